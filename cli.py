@@ -1,0 +1,325 @@
+"""The ``structcolor`` command line: one front door for every part of the pipeline.
+
+Commands (angles in degrees, θ from the normal, φ from the tangent X)::
+
+    info FILE [--channel NAME] [--pixel-size 5nm] [--json]
+    build FILE -o DIR [--period-mean 230nm --period-std 72nm --filter ideal ...] [--json]
+    brdf DIR --wi θ,φ --wo θ,φ [--wavelengths 380:780:5] [--json]
+    slice DIR --wi θ,φ -o slice.png [--size 256]
+    render [FILE|DIR] -o OUT.png|exr [...]   (needs the bpy module; see README)
+    demo [-o out] [FILE]                     (tables + slice, then the render)
+
+Bad input exits with status 2 and one line on stderr naming the file or
+option; no traceback for user errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from .precompute.errors import UserError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad option in one line (exit 2), no usage dump."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"structcolor {self.prog.split()[-1]}: {message}\n")
+        raise SystemExit(2)
+
+
+def _angles(text: str, name: str) -> tuple[float, float]:
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)") from None
+    if len(parts) != 2 or not all(math.isfinite(p) for p in parts):
+        raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)")
+    if not 0.0 <= parts[0] <= 90.0:
+        raise UserError(f"{name}: θ = {parts[0]:g}° is outside 0..90 (directions point away from the surface)")
+    return parts[0], parts[1]
+
+
+def _wavelengths(text: str) -> list[float]:
+    try:
+        lo, hi, step = (float(p) for p in text.split(":"))
+    except ValueError:
+        raise UserError(f"--wavelengths: '{text}' is not START:STOP:STEP in nm") from None
+    if not (380.0 <= lo <= hi <= 780.0) or step <= 0:
+        raise UserError(f"--wavelengths: '{text}' must lie within 380:780 with a positive step")
+    n = int(math.floor((hi - lo) / step + 1e-9)) + 1
+    return [lo + i * step for i in range(n)]
+
+
+def _pixel_size(text: str | None) -> tuple[float, float] | None:
+    from .precompute.units import parse_length_m
+
+    if text is None:
+        return None
+    parts = text.split(",")
+    if len(parts) == 1:
+        v = parse_length_m(parts[0], "--pixel-size")
+        return (v, v)
+    if len(parts) == 2:
+        return (parse_length_m(parts[0], "--pixel-size"), parse_length_m(parts[1], "--pixel-size"))
+    raise UserError(f"--pixel-size: '{text}' is not one length or dy,dx")
+
+
+def _emit(data: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(data, allow_nan=False))
+    else:
+        for k, v in data.items():
+            print(f"{k}: {v}")
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+# --- info -------------------------------------------------------------------------------------------
+def cmd_info(args: argparse.Namespace) -> int:
+    """Read a scan and report what it holds."""
+    from .precompute.detect import detect_period
+    from .precompute.readers import list_channels, read_scan
+
+    hf = read_scan(args.file, channel=args.channel, pixel_size_m=_pixel_size(args.pixel_size))
+    per = detect_period(hf)
+    v = hf.heights_m[hf.valid]
+    try:
+        channels = list_channels(args.file)
+    except UserError:
+        channels = [hf.channel]
+    _emit(
+        {
+            "file": str(args.file),
+            "format": hf.format,
+            "channel": hf.channel,
+            "channels": channels,
+            "shape": list(hf.shape),
+            "pixel_size_m": list(hf.pixel_size_m),
+            "size_m": list(hf.size_m),
+            "height_min_m": float(v.min()),
+            "height_max_m": float(v.max()),
+            "invalid_count": hf.invalid_count,
+            "dominant_period_m": _finite(per.period_m),
+            "dominant_orientation_deg": _finite(per.orientation_deg),
+        },
+        args.json,
+    )
+    return 0
+
+
+# --- build ------------------------------------------------------------------------------------------
+def build_params_from_args(args: argparse.Namespace):
+    """BuildParams from the build options (shared by build, render and demo)."""
+    from .precompute.params import BuildParams, parse_medium
+    from .precompute.units import parse_length_m
+
+    kw: dict[str, object] = {}
+    if getattr(args, "period_mean", None):
+        kw["period_mean_m"] = parse_length_m(args.period_mean, "--period-mean")
+    if getattr(args, "period_std", None):
+        kw["period_std_m"] = parse_length_m(args.period_std, "--period-std", positive=False)
+    if getattr(args, "filter", None):
+        kw["filter"] = args.filter
+    if getattr(args, "layers_sigma", None) is not None:
+        kw["layers_sigma_per_um"] = float(args.layers_sigma)
+    if getattr(args, "coherence_fwhm", None):
+        kw["coherence_fwhm_m"] = (
+            float("inf") if args.coherence_fwhm in ("inf", "off") else parse_length_m(args.coherence_fwhm, "--coherence-fwhm")
+        )
+    if getattr(args, "medium", None):
+        kw["medium_ior"] = parse_medium(args.medium)
+    if getattr(args, "material_ior", None) is not None:
+        kw["material_ior"] = float(args.material_ior)
+    if getattr(args, "resolution", None) is not None:
+        kw["resolution"] = int(args.resolution)
+    if getattr(args, "remove_lines", False):
+        kw["remove_lines"] = True
+    if getattr(args, "no_level", False):
+        kw["level"] = False
+    return BuildParams(**kw)
+
+
+def _add_build_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--channel", help="channel name (default: the height channel)")
+    p.add_argument("--pixel-size", help="pixel size for plain arrays: 5nm or dy,dx")
+    p.add_argument("--period-mean", help="band centre μ (default: detected), e.g. 230nm")
+    p.add_argument("--period-std", help="band spread σ (default 30%% of μ), e.g. 72nm")
+    p.add_argument("--filter", choices=("ideal", "gaussian", "butterworth"), help="band-pass kernel (ideal)")
+    p.add_argument("--layers-sigma", type=float, help="layer blur σ_m in cycles/µm (0.41; 0 = off)")
+    p.add_argument("--coherence-fwhm", help="coherence window FWHM (65um; 'off' = none)")
+    p.add_argument("--medium", help="air | water | refractive index (water = 1.33)")
+    p.add_argument("--material-ior", type=float, help="material refractive index n2 (1.56)")
+    p.add_argument("--resolution", type=int, help="spectrum table texels per side (512)")
+    p.add_argument("--remove-lines", action="store_true", help="subtract each scan line's median")
+    p.add_argument("--no-level", action="store_true", help="skip the plane levelling")
+
+
+def load_scan_or_default(file: str | None, channel: str | None = None, pixel_size: str | None = None):
+    """The user's scan, or the embedded egg-sac-like default when ``file`` is None."""
+    from .precompute.readers import read_scan
+    from .precompute.synthetic import egg_sac_like
+
+    if file is None:
+        return egg_sac_like()
+    return read_scan(file, channel=channel, pixel_size_m=_pixel_size(pixel_size))
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    """Build a table folder from a scan (cached: unchanged inputs are not rebuilt)."""
+    from .precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables
+
+    t0 = time.perf_counter()
+    params = build_params_from_args(args)
+    hf = load_scan_or_default(args.file, args.channel, args.pixel_size)
+    key = cache_key(hf.content_hash(), params)
+    cached = tables_up_to_date(args.output, key)
+    if cached:
+        manifest = json.loads((Path(args.output) / "manifest.json").read_text())
+    else:
+        progress = None
+        if not args.json and sys.stderr.isatty():
+            progress = lambda f, m: sys.stderr.write(f"\r{int(100 * f):3d}% {m:<24}")  # noqa: E731
+        tables = build_tables(hf, params, progress=progress)
+        if progress:
+            sys.stderr.write("\n")
+        write_tables(tables, args.output)
+        manifest = tables.manifest
+    _emit(
+        {
+            "output": str(Path(args.output).resolve()),
+            "cached": cached,
+            "diffraction_visible": manifest["diffraction_visible"],
+            "reachable_nm": manifest["medium"]["reachable_nm"],
+            "band_m": manifest["band"]["band_m"],
+            "period_mean_m": manifest["band"]["period_mean_m"],
+            "period_std_m": manifest["band"]["period_std_m"],
+            "seconds": time.perf_counter() - t0,
+        },
+        args.json,
+    )
+    return 0
+
+
+# --- brdf -------------------------------------------------------------------------------------------
+def cmd_brdf(args: argparse.Namespace) -> int:
+    """Evaluate the reference BRDF for one direction pair."""
+    import numpy as np
+
+    from .precompute import brdf
+    from .precompute.colour_tables import integrate_rgb
+    from .precompute.tables import load_tables
+
+    tables = load_tables(args.dir)
+    wi = brdf.direction(*_angles(args.wi, "--wi"))
+    wo = brdf.direction(*_angles(args.wo, "--wo"))
+    lam = np.asarray(_wavelengths(args.wavelengths))
+    diff = brdf.diffraction_per_sr(tables, wi, wo, lam)
+    spec = float(brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0))
+    rgb = integrate_rgb(diff, lam) + spec
+    rendered = brdf.rendered_rgb_per_sr(tables, wi, wo)
+    _emit(
+        {
+            "wavelength_nm": lam.tolist(),
+            "diffraction_per_sr": diff.tolist(),
+            "specular_per_sr": [spec] * len(lam),
+            "rgb_per_sr": rgb.tolist(),
+            "rgb_rendered_per_sr": np.asarray(rendered).tolist(),
+            "units": tables.units,
+        },
+        args.json,
+    )
+    return 0
+
+
+# --- slice ------------------------------------------------------------------------------------------
+def cmd_slice(args: argparse.Namespace) -> int:
+    """Write the BRDF-slice disk image for a fixed incident direction."""
+    from .precompute.slices import slice_image, write_png
+    from .precompute.tables import load_tables
+
+    tables = load_tables(args.dir)
+    theta, phi = _angles(args.wi, "--wi")
+    if args.size < 8 or args.size > 4096:
+        raise UserError(f"--size: {args.size} is outside 8..4096")
+    out = Path(args.output)
+    if out.suffix.lower() != ".png":
+        raise UserError(f"-o: '{out}' must end in .png")
+    write_png(out, slice_image(tables, theta, phi, args.size))
+    _emit({"output": str(out.resolve())}, args.json)
+    return 0
+
+
+# --- render / demo ----------------------------------------------------------------------------------
+def cmd_render(argv: list[str]) -> int:
+    """Hand over to the headless Cycles renderer (imports bpy)."""
+    try:
+        from .addon import render_cli
+    except ImportError as exc:
+        raise UserError(f"render: the Blender renderer is not available ({exc})") from exc
+    return int(render_cli.main(argv) or 0)
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="structcolor", description="Structural colour from AFM scans.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("info", help="read a scan and report it")
+    p.add_argument("file")
+    p.add_argument("--channel")
+    p.add_argument("--pixel-size")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("build", help="build the diffraction tables of a scan")
+    p.add_argument("file", nargs="?", help="AFM file (default: the embedded egg-sac-like scan)")
+    p.add_argument("-o", "--output", required=True, help="table folder to write")
+    _add_build_options(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("brdf", help="evaluate the reference BRDF")
+    p.add_argument("dir")
+    p.add_argument("--wi", required=True, help="θ,φ of the light (degrees)")
+    p.add_argument("--wo", required=True, help="θ,φ of the viewer (degrees)")
+    p.add_argument("--wavelengths", default="380:780:5", help="START:STOP:STEP in nm")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_brdf)
+
+    p = sub.add_parser("slice", help="write a BRDF-slice disk image")
+    p.add_argument("dir")
+    p.add_argument("--wi", required=True)
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--size", type=int, default=256)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_slice)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == "render":
+            return cmd_render(argv[1:])
+        if argv and argv[0] == "demo":
+            from .demo import main as demo_main
+
+            return int(demo_main(argv[1:]) or 0)
+        args = make_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        sys.stderr.write(f"structcolor: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("structcolor: interrupted\n")
+        return 130

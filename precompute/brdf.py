@@ -1,0 +1,295 @@
+"""The NumPy reference BRDF: the single source of truth the shader is tested against.
+
+Local frame: X = tangent (the scan's X axis), Y = bitangent, Z = normal.
+``wi`` points to the light and ``wo`` to the viewer, both unit vectors with
+``z > 0``; ``(u, v, w) = −(wi + wo)``.  A medium of index n1 shortens λ to
+λ/n1, so the spatial frequency probed is ``f = n1 (u, v) / λ``.
+
+First-order diffraction (Stam 1999, Kirchhoff, with the geometry factor the
+DESIGN.md study validated against RCWA)::
+
+    ρ_d(wi, wo, λ) = 4π² (n1/λ)⁴ · F(θh) · q⁴ / (4 cos θi cos θo) · PSD(f)
+
+with ``q² = u² + v² + w² = |wi + wo|²`` (``1 + wi·wo = q²/2``), ``F`` the exact
+unpolarised dielectric reflectance n1→n2 at the half-vector angle
+(``cos θh = q/2``; Fresnel at θi would break reciprocity), and ``PSD`` in m⁴
+(``∫ PSD d²f`` = height variance).  At normal incidence this integrates to
+Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``.  The PSD is piecewise constant per
+table texel, exactly as the shader samples it.
+
+Glossy highlight: Cycles' Beckmann microfacet lobe (α from the paper's
+Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with Schlick Fresnel
+``R0 = ((n1−n2)/(n1+n2))²`` at ``wo·h`` and the height-correlated Smith
+shadowing Cycles uses.
+
+Rendered expectation: the shader replaces each sampled diffraction direction
+by a narrow GGX lobe (the paper's incoherent-scattering blur, Step 4); what
+it renders on average is ρ_d blurred by that lobe,
+:func:`rendered_diffraction_rgb_per_sr`.
+
+All functions broadcast over leading axes; cosines are clamped so grazing
+directions give finite values.
+
+References
+----------
+Stam, J. (1999). Diffraction shaders. SIGGRAPH.
+Dhillon, D. S. et al. (2014). Interactive diffraction from biological nanostructures. CGF.
+Walter, B. et al. (2007). Microfacet models for refraction through rough surfaces. EGSR.
+Bennett, H. E., Porteus, J. O. (1961). Relation between surface roughness and specular reflectance. JOSA.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .colour_tables import integrate_rgb, rgb_weights
+
+if TYPE_CHECKING:
+    from .tables import Tables
+
+__all__ = [
+    "direction",
+    "r0_from_ior",
+    "fresnel_dielectric",
+    "fresnel_schlick",
+    "blinn_phong_to_beckmann",
+    "diffraction_factor",
+    "probed_frequency_per_m",
+    "diffraction_per_sr",
+    "specular_per_sr",
+    "beckmann_D",
+    "ggx_D",
+    "smith_G",
+    "microfacet_eval",
+    "integrate_rgb_diffraction",
+    "brdf_rgb_per_sr",
+    "rendered_diffraction_rgb_per_sr",
+    "rendered_rgb_per_sr",
+]
+
+#: Smallest cosine used in divisions (grazing directions stay finite).
+COS_EPS = 1e-6
+
+
+def direction(theta_deg: ArrayLike, phi_deg: ArrayLike) -> NDArray[np.float64]:
+    """Unit vector at polar angle θ from the normal and azimuth φ from the tangent X."""
+    t = np.radians(np.asarray(theta_deg, dtype=np.float64))
+    p = np.radians(np.asarray(phi_deg, dtype=np.float64))
+    return np.stack(np.broadcast_arrays(np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)), axis=-1)
+
+
+def r0_from_ior(n1: float, n2: float) -> float:
+    """Normal-incidence reflectance ``((n1−n2)/(n1+n2))²``."""
+    return ((n1 - n2) / (n1 + n2)) ** 2
+
+
+def fresnel_dielectric(cos_i: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
+    """Exact unpolarised Fresnel reflectance from medium n1 onto n2.
+
+    Total internal reflection (n1 > n2 beyond the critical angle) gives 1;
+    ``n1 == n2`` gives exactly 0.
+    """
+    c = np.clip(np.asarray(cos_i, dtype=np.float64), 0.0, 1.0)
+    eta = n1 / n2
+    sin_t2 = eta * eta * (1.0 - c * c)
+    tir = sin_t2 >= 1.0
+    ct = np.sqrt(np.clip(1.0 - sin_t2, 0.0, 1.0))
+    rs_num, rs_den = n1 * c - n2 * ct, n1 * c + n2 * ct
+    rp_num, rp_den = n2 * c - n1 * ct, n2 * c + n1 * ct
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rs = np.where(rs_den > 0, rs_num / rs_den, 1.0)
+        rp = np.where(rp_den > 0, rp_num / rp_den, 1.0)
+    return np.where(tir, 1.0, 0.5 * (rs * rs + rp * rp))
+
+
+def fresnel_schlick(cos_h: ArrayLike, r0: float) -> NDArray[np.float64]:
+    """Schlick's approximation ``R0 + (1 − R0)(1 − cos)⁵``."""
+    c = np.clip(np.asarray(cos_h, dtype=np.float64), 0.0, 1.0)
+    return r0 + (1.0 - r0) * (1.0 - c) ** 5
+
+
+def blinn_phong_to_beckmann(exponent: float) -> float:
+    """Beckmann α matching a Blinn–Phong exponent: ``sqrt(2/(e+2))`` (Walter 2007)."""
+    if not np.isfinite(exponent) or exponent < 0:
+        raise ValueError(f"glossy exponent must be >= 0, got {exponent}")
+    return float(np.sqrt(2.0 / (exponent + 2.0)))
+
+
+def _split(wi: ArrayLike, wo: ArrayLike) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    wi = np.asarray(wi, dtype=np.float64)
+    wo = np.asarray(wo, dtype=np.float64)
+    s = wi + wo
+    q2 = np.sum(s * s, axis=-1)
+    cos_i = np.clip(wi[..., 2], 0.0, 1.0)
+    cos_o = np.clip(wo[..., 2], 0.0, 1.0)
+    return s, q2, cos_i, cos_o, (wi[..., 2] > 0) & (wo[..., 2] > 0)
+
+
+def probed_frequency_per_m(wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float) -> NDArray[np.float64]:
+    """``f = n1 (u, v) / λ`` (cycles/m), shape ``(..., L, 2)`` for λ on a new axis."""
+    s, *_ = _split(wi, wo)
+    lam_m = np.asarray(lam_nm, dtype=np.float64) * 1e-9
+    return -s[..., None, :2] * (n1 / lam_m)[..., :, None]
+
+
+def diffraction_factor(wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
+    """Everything in ρ_d but the PSD: ``4π²(n1/λ)⁴ F(θh) q⁴/(4 cos θi cos θo)`` (1/m⁴ sr).
+
+    Shape ``(..., L)``; zero for directions below the surface.  The geometry
+    factor is written with ``q⁴`` (bounded by 16) so that no cancelling large
+    terms appear near grazing angles.
+    """
+    s, q2, cos_i, cos_o, above = _split(wi, wo)
+    lam_m = np.asarray(lam_nm, dtype=np.float64) * 1e-9
+    cos_h = np.sqrt(q2) / 2.0
+    fres = fresnel_dielectric(cos_h, n1, n2)
+    geom = q2 * q2 / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
+    pref = 4.0 * np.pi**2 * (n1 / lam_m) ** 4
+    return np.where(above, fres * geom, 0.0)[..., None] * pref
+
+
+def diffraction_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+    """First-order diffraction BRDF ρ_d (1/sr), shape ``(..., L)``."""
+    f = probed_frequency_per_m(wi, wo, lam_nm, tables.n1)
+    psd = tables.psd_m4(f[..., 0], f[..., 1], units=units)
+    return diffraction_factor(wi, wo, lam_nm, tables.n1, tables.n2) * psd
+
+
+def beckmann_D(cos_m: ArrayLike, alpha: float) -> NDArray[np.float64]:
+    """Beckmann normal distribution (per steradian of the half vector)."""
+    c = np.clip(np.asarray(cos_m, dtype=np.float64), COS_EPS, 1.0)
+    c2 = c * c
+    tan2 = (1.0 - c2) / c2
+    return np.exp(-tan2 / (alpha * alpha)) / (np.pi * alpha * alpha * c2 * c2)
+
+
+def ggx_D(cos_m: ArrayLike, alpha: float) -> NDArray[np.float64]:
+    """GGX / Trowbridge–Reitz normal distribution."""
+    c = np.clip(np.asarray(cos_m, dtype=np.float64), 0.0, 1.0)
+    a2 = alpha * alpha
+    d = 1.0 + (a2 - 1.0) * c * c
+    return a2 / (np.pi * d * d)
+
+
+def _smith_lambda(cos_n: NDArray, alpha: float, dist: str) -> NDArray[np.float64]:
+    c = np.clip(cos_n, COS_EPS, 1.0)
+    tan2 = (1.0 - c * c) / (c * c)
+    if dist == "ggx":
+        return 0.5 * (np.sqrt(1.0 + alpha * alpha * tan2) - 1.0)
+    # Beckmann, Walter et al.'s rational fit (as in Cycles' bsdf_lambda).
+    a = 1.0 / np.maximum(alpha * np.sqrt(tan2), 1e-30)
+    return np.where(a < 1.6, (1.0 - 1.259 * a + 0.396 * a * a) / (3.535 * a + 2.181 * a * a), 0.0)
+
+
+def smith_G(cos_i: ArrayLike, cos_o: ArrayLike, alpha: float, dist: str = "beckmann") -> NDArray[np.float64]:
+    """Height-correlated Smith shadowing-masking ``1/(1 + Λ(i) + Λ(o))`` (Cycles' form)."""
+    ci = np.asarray(cos_i, dtype=np.float64)
+    co = np.asarray(cos_o, dtype=np.float64)
+    return 1.0 / (1.0 + _smith_lambda(ci, alpha, dist) + _smith_lambda(co, alpha, dist))
+
+
+def microfacet_eval(wi: ArrayLike, wo: ArrayLike, normal: ArrayLike, alpha: float, dist: str = "ggx") -> NDArray[np.float64]:
+    """A Cycles microfacet reflection closure (no Fresnel) as rendered: ``f · cos(N, wi)``.
+
+    ``normal`` is the closure's own normal (for diffraction lobes, the half
+    vector of the sampled direction).  Zero when either direction is below it.
+    """
+    wi = np.asarray(wi, dtype=np.float64)
+    wo = np.asarray(wo, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    cni = np.sum(wi * n, axis=-1)
+    cno = np.sum(wo * n, axis=-1)
+    h = wi + wo
+    h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-30)
+    cnh = np.sum(h * n, axis=-1)
+    d = ggx_D(cnh, alpha) if dist == "ggx" else beckmann_D(cnh, alpha)
+    g = smith_G(cni, cno, alpha, dist)
+    val = d * g / (4.0 * np.maximum(cno, COS_EPS))
+    return np.where((cni > 0) & (cno > 0) & (cnh > 0), val, 0.0)
+
+
+def specular_per_sr(wi: ArrayLike, wo: ArrayLike, alpha: float, r0: float) -> NDArray[np.float64]:
+    """Glossy highlight BRDF: Beckmann D · Smith G · Schlick F(wo·h) / (4 cos θi cos θo)."""
+    wi = np.asarray(wi, dtype=np.float64)
+    wo = np.asarray(wo, dtype=np.float64)
+    s, q2, cos_i, cos_o, above = _split(wi, wo)
+    q = np.sqrt(np.maximum(q2, 1e-300))
+    cos_h = s[..., 2] / q
+    cos_oh = q / 2.0
+    val = (
+        beckmann_D(cos_h, alpha)
+        * smith_G(cos_i, cos_o, alpha, "beckmann")
+        * fresnel_schlick(cos_oh, r0)
+        / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
+    )
+    return np.where(above, val, 0.0)
+
+
+def integrate_rgb_diffraction(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+    """Diffraction BRDF against a white D65 light, linear Rec.709 (1/sr), shape ``(..., 3)``."""
+    return integrate_rgb(diffraction_per_sr(tables, wi, wo, lam_nm, units), lam_nm)
+
+
+def brdf_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+    """Total BRDF (diffraction + glossy) against a white D65 light, linear Rec.709 (1/sr)."""
+    diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units)
+    spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
+    return diff + np.asarray(spec)[..., None]
+
+
+def rendered_diffraction_rgb_per_sr(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    lam_step_nm: float = 5.0,
+    lobe_alpha: float | None = None,
+    units: str | None = None,
+) -> NDArray[np.float64]:
+    """Expected value of the shader's diffraction lobes for one (wi, wo) pair (1/sr, RGB).
+
+    The shader samples (λ, f) with f from the alias table, maps each pair to
+    the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a GGX lobe
+    of roughness ``lobe_alpha`` about the half vector of (wi_k, wo), weighted
+    by the energy ρ_d(wi_k) cos θi_k dω_k.  This sums the same over every
+    texel (midpoint rule) and every λ (rectangle rule, ``lam_step_nm``), then
+    divides by cos θi to give a BRDF value.
+    """
+    wi = np.asarray(wi, dtype=np.float64).reshape(3)
+    wo = np.asarray(wo, dtype=np.float64).reshape(3)
+    if wi[2] <= 0 or wo[2] <= 0:
+        return np.zeros(3)
+    alpha = tables.lobe_alpha if lobe_alpha is None else lobe_alpha
+    fxy, psd, cell = tables.nonzero_texels(units)
+    if fxy.shape[0] == 0:
+        return np.zeros(3)
+    lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
+    w_rgb = rgb_weights(lam) * lam_step_nm
+    acc = np.zeros(3)
+    n1 = tables.n1
+    for li, lam_nm in enumerate(lam):
+        scale = lam_nm * 1e-9 / n1
+        xy = -wo[:2] - scale * fxy
+        r2 = np.sum(xy * xy, axis=1)
+        # Only lobes that can reach wi matter: a GGX lobe of roughness α falls
+        # off as (α²/(angle²))², so beyond 20α in the projected disk it is < 1e-5.
+        near = (r2 < 1.0) & (np.sum((xy - wi[:2]) ** 2, axis=1) < (20 * alpha + 1e-3) ** 2)
+        if not near.any():
+            continue
+        xy_k = xy[near]
+        wi_k = np.concatenate([xy_k, np.sqrt(1.0 - r2[near])[:, None]], axis=1)
+        rho = diffraction_factor(wi_k, wo, [lam_nm], n1, tables.n2)[:, 0] * psd[near]
+        energy = rho * scale * scale * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
+        h = wi_k + wo
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        lobe = microfacet_eval(wi, wo, h, alpha, "ggx")
+        acc += np.sum(energy * lobe) * w_rgb[li]
+    return acc / wi[2]
+
+
+def rendered_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_step_nm: float = 5.0, units: str | None = None) -> NDArray[np.float64]:
+    """Expected value of the whole material for one direction pair (lobes + glossy)."""
+    spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
+    return rendered_diffraction_rgb_per_sr(tables, wi, wo, lam_step_nm, units=units) + np.asarray(spec)[..., None]

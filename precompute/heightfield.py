@@ -1,0 +1,219 @@
+"""The height-field: heights in metres on a regular grid, with its mask.
+
+Every reader returns a :class:`HeightField`; everything after the reader works on
+it.  Conventions: the array is ``(rows, cols)``, rows run along Y and columns
+along X; ``pixel_size_m`` is ``(dy, dx)`` in metres, read from the file and not
+assumed square; ``valid`` is ``False`` where the instrument recorded nothing
+(NaN, Inf, dropout).  Heights under the mask are kept as they came (NaN) and
+are only filled for the FFT, by :func:`filled`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import UserError
+
+__all__ = [
+    "HeightField",
+    "make_heightfield",
+    "level_plane",
+    "remove_line_offsets",
+    "filled",
+    "check_plausible_heights",
+]
+
+#: Largest height range (metres) an AFM can record; beyond it the unit is wrong.
+MAX_PLAUSIBLE_RANGE_M = 1e-3
+#: Scans larger than this many pixels are refused (an 8000² float64 pipeline
+#: needs several GiB); users crop or downsample first.
+MAX_PIXELS = 6000 * 6000
+
+
+@dataclass(frozen=True)
+class HeightField:
+    """A scan: heights in metres, pixel size per axis, validity mask.
+
+    Attributes
+    ----------
+    heights_m
+        Heights, shape ``(rows, cols)``, float64, metres; NaN where invalid.
+    pixel_size_m
+        ``(dy, dx)``: metres per pixel along Y (rows) and X (columns).
+    valid
+        Boolean mask, ``True`` where the height was measured.
+    format
+        Name of the file format (``"gwy"``, ``"nanoscope"``, ...).
+    channel
+        Name of the channel read (``"Height"``, ``"HeightRetrace"``, ...).
+    source
+        Path or description of where it came from.
+    metadata
+        Extra facts from the file header worth showing (free-form strings).
+    """
+
+    heights_m: NDArray[np.float64]
+    pixel_size_m: tuple[float, float]
+    valid: NDArray[np.bool_]
+    format: str = "array"
+    channel: str = "Height"
+    source: str = ""
+    metadata: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(rows, cols)``."""
+        return (int(self.heights_m.shape[0]), int(self.heights_m.shape[1]))
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """Physical extent ``(height_y, width_x)`` in metres."""
+        return (self.shape[0] * self.pixel_size_m[0], self.shape[1] * self.pixel_size_m[1])
+
+    @property
+    def invalid_count(self) -> int:
+        """Number of pixels without a measurement."""
+        return int(self.valid.size - np.count_nonzero(self.valid))
+
+    def content_hash(self) -> str:
+        """SHA-256 of heights, mask and pixel size: the cache key of the scan."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(np.where(self.valid, self.heights_m, 0.0)).tobytes())
+        h.update(np.packbits(self.valid).tobytes())
+        h.update(np.asarray(self.shape + self.pixel_size_m, dtype=np.float64).tobytes())
+        return h.hexdigest()
+
+    def replace(self, **changes: object) -> "HeightField":
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+def make_heightfield(
+    heights: NDArray,
+    pixel_size_m: tuple[float, float] | float,
+    *,
+    format: str = "array",
+    channel: str = "Height",
+    source: str = "",
+    metadata: dict[str, str] | None = None,
+    height_scale_m: float = 1.0,
+) -> HeightField:
+    """Validate an array and wrap it as a :class:`HeightField`.
+
+    Parameters
+    ----------
+    heights
+        2-D array of heights in the unit given by ``height_scale_m``.
+    pixel_size_m
+        ``(dy, dx)`` or one value for square pixels, metres.
+    height_scale_m
+        Metres per unit of ``heights`` (1e-9 for nanometres).
+
+    Raises
+    ------
+    UserError
+        Not 2-D, empty, too large, no valid pixel, bad pixel size.
+    """
+    name = source or format
+    arr = np.asarray(heights)
+    if arr.ndim != 2:
+        raise UserError(f"{name}: height data must be 2-D, got shape {arr.shape}")
+    if arr.size == 0 or min(arr.shape) < 1:
+        raise UserError(f"{name}: the scan is empty (shape {arr.shape})")
+    if arr.size > MAX_PIXELS:
+        raise UserError(
+            f"{name}: scan of {arr.shape[0]}x{arr.shape[1]} pixels is larger than the "
+            f"{int(MAX_PIXELS**0.5)}x{int(MAX_PIXELS**0.5)} this tool processes in memory; crop or downsample it first"
+        )
+    if np.iscomplexobj(arr) or not np.issubdtype(arr.dtype, np.number):
+        raise UserError(f"{name}: height data must be real numbers, got {arr.dtype}")
+    if np.isscalar(pixel_size_m) or np.ndim(pixel_size_m) == 0:
+        pixel = (float(pixel_size_m), float(pixel_size_m))  # type: ignore[arg-type]
+    else:
+        pixel = tuple(float(p) for p in pixel_size_m)  # type: ignore[union-attr]
+    if len(pixel) != 2 or not all(np.isfinite(p) and p > 0 for p in pixel):
+        raise UserError(f"{name}: pixel size must be two positive lengths, got {pixel_size_m}")
+    h = arr.astype(np.float64) * float(height_scale_m)
+    valid = np.isfinite(h)
+    if not valid.any():
+        raise UserError(f"{name}: no valid height in the scan (all NaN or Inf)")
+    h = np.where(valid, h, np.nan)
+    return HeightField(
+        heights_m=h,
+        pixel_size_m=(pixel[0], pixel[1]),
+        valid=valid,
+        format=format,
+        channel=channel,
+        source=source,
+        metadata=dict(metadata or {}),
+    )
+
+
+def check_plausible_heights(hf: HeightField) -> None:
+    """Refuse height ranges no AFM records: the unit in the file is wrong.
+
+    An AFM's Z range is at most some tens of µm; a range above 1 mm means the
+    values are not metres (nanometres or raw counts stored as metres).
+    """
+    v = hf.heights_m[hf.valid]
+    rng = float(v.max() - v.min())
+    if rng > MAX_PLAUSIBLE_RANGE_M:
+        raise UserError(
+            f"{hf.source or hf.format}: height range {rng:.3g} m is implausible for an AFM scan "
+            "(more than 1 mm): the file's Z unit is probably nanometres or raw counts; "
+            "convert it or give the unit"
+        )
+
+
+def _coords(shape: tuple[int, int]) -> tuple[NDArray, NDArray]:
+    """Centred, unit-range pixel coordinates (y, x) for a well-conditioned fit."""
+    ny, nx = shape
+    y = (np.arange(ny) - (ny - 1) / 2) / max(ny, 1)
+    x = (np.arange(nx) - (nx - 1) / 2) / max(nx, 1)
+    return y, x
+
+
+def level_plane(hf: HeightField) -> HeightField:
+    """Subtract the least-squares plane through the valid pixels.
+
+    A residual tilt of 0.05 doubles the first-order energy and a mean offset
+    inflates the specular term (see DESIGN.md), so this runs by default.
+    """
+    y, x = _coords(hf.shape)
+    yy, xx = np.meshgrid(y, x, indexing="ij")
+    m = hf.valid
+    a = np.stack([np.ones(np.count_nonzero(m)), xx[m], yy[m]], axis=1)
+    coef, *_ = np.linalg.lstsq(a, hf.heights_m[m], rcond=None)
+    plane = coef[0] + coef[1] * xx + coef[2] * yy
+    return hf.replace(heights_m=np.where(m, hf.heights_m - plane, np.nan))
+
+
+def remove_line_offsets(hf: HeightField) -> HeightField:
+    """Subtract each scan line's median (scan lines are rows, along X).
+
+    Scan-line offsets are the commonest AFM artefact; they put a strong false
+    ridge along f_x = 0 in the spectrum.
+    """
+    h = hf.heights_m.copy()
+    for i in range(h.shape[0]):
+        row_valid = hf.valid[i]
+        if row_valid.any():
+            h[i] -= np.median(h[i, row_valid])
+    return hf.replace(heights_m=np.where(hf.valid, h, np.nan))
+
+
+def filled(hf: HeightField) -> NDArray[np.float64]:
+    """Heights with invalid pixels set to the mean of the valid ones.
+
+    After levelling the mean is ~0, so the fill adds no spectral power of its
+    own beyond the hole's edges.
+    """
+    if hf.invalid_count == 0:
+        return hf.heights_m
+    mean = float(np.mean(hf.heights_m[hf.valid]))
+    return np.where(hf.valid, hf.heights_m, mean)

@@ -1,0 +1,106 @@
+"""Build parameters of the diffraction tables, validated, with their units in their names."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from .errors import UserError
+from .filters import FILTER_TYPES
+
+__all__ = ["BuildParams", "MEDIA", "parse_medium", "VISIBLE_NM"]
+
+#: Refractive indices of the named surrounding media.
+MEDIA: dict[str, float] = {"air": 1.0, "water": 1.33}
+#: The visible range integrated over (nm), CIE 1931 tables at 1 nm.
+VISIBLE_NM: tuple[float, float] = (380.0, 780.0)
+
+
+def parse_medium(text: str | float) -> float:
+    """``"air"``, ``"water"`` or a refractive index like ``"1.33"``."""
+    if isinstance(text, (int, float)):
+        n = float(text)
+    else:
+        key = str(text).strip().lower()
+        if key in MEDIA:
+            return MEDIA[key]
+        try:
+            n = float(key)
+        except ValueError:
+            raise UserError(f"medium: '{text}' is not air, water or a refractive index") from None
+    if not math.isfinite(n) or not 1.0 <= n <= 4.0:
+        raise UserError(f"medium: refractive index {n:g} is outside [1, 4]")
+    return n
+
+
+@dataclass(frozen=True)
+class BuildParams:
+    """Everything that shapes the tables (the cache key, with the scan hash).
+
+    Attributes
+    ----------
+    period_mean_m, period_std_m
+        Band-pass centre μ and spread σ (pass band ``1/(μ+σ) ≤ |f| ≤ 1/(μ−σ)``);
+        ``None`` mean: detected from the scan.
+    filter
+        ``ideal`` | ``gaussian`` | ``butterworth``.
+    layers_sigma_per_um
+        Multi-layer blur σ_m of the power spectrum, cycles/µm (0 = off).
+    coherence_fwhm_m
+        Coherence window FWHM (sunlight ≈ 65 µm; ``inf`` = off).
+    medium_ior, material_ior
+        n1 (surrounding medium) and n2 (the surface).
+    resolution
+        Texels per side of the spectrum and alias tables.
+    level, remove_lines
+        Plane levelling and scan-line median removal before the FFT.
+    reference_rms_m
+        Relative units: the band-passed heights are scaled to this RMS so that
+        every scan has the same average power in μ±σ (the paper's convention).
+    direct_resolution
+        Texels per side of the direct-light table L(s) over |s| ≤ 2.
+    """
+
+    period_mean_m: float | None = None
+    period_std_m: float | None = None
+    filter: str = "ideal"
+    layers_sigma_per_um: float = 0.41
+    coherence_fwhm_m: float = 65e-6
+    medium_ior: float = 1.33
+    material_ior: float = 1.56
+    resolution: int = 512
+    level: bool = True
+    remove_lines: bool = False
+    reference_rms_m: float = 10e-9
+    direct_resolution: int = 256
+
+    def __post_init__(self) -> None:
+        if self.filter not in FILTER_TYPES:
+            raise UserError(f"filter: '{self.filter}' is not one of {', '.join(FILTER_TYPES)}")
+        if self.period_mean_m is not None and not (math.isfinite(self.period_mean_m) and self.period_mean_m > 0):
+            raise UserError(f"period-mean: must be a positive length, got {self.period_mean_m}")
+        if self.period_std_m is not None and not (math.isfinite(self.period_std_m) and self.period_std_m >= 0):
+            raise UserError(f"period-std: must be a length >= 0, got {self.period_std_m}")
+        if not (math.isfinite(self.layers_sigma_per_um) and self.layers_sigma_per_um >= 0):
+            raise UserError(f"layers-sigma: must be >= 0 cycles/µm, got {self.layers_sigma_per_um}")
+        if not (self.coherence_fwhm_m > 0):
+            raise UserError(f"coherence-fwhm: must be a positive length, got {self.coherence_fwhm_m}")
+        for name, n in (("medium", self.medium_ior), ("material-ior", self.material_ior)):
+            if not (math.isfinite(n) and 1.0 <= n <= 4.0):
+                raise UserError(f"{name}: refractive index {n} is outside [1, 4]")
+        if not (16 <= int(self.resolution) <= 4096):
+            raise UserError(f"resolution: {self.resolution} is outside 16..4096 texels")
+        if not (16 <= int(self.direct_resolution) <= 2048):
+            raise UserError(f"direct-resolution: {self.direct_resolution} is outside 16..2048 texels")
+        if not (math.isfinite(self.reference_rms_m) and self.reference_rms_m > 0):
+            raise UserError(f"reference-rms: must be a positive length, got {self.reference_rms_m}")
+
+    def to_json(self) -> dict[str, object]:
+        """Plain dict for the manifest (``inf`` written as ``null``)."""
+        out = dataclasses.asdict(self)
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+
+    def replace(self, **changes: object) -> "BuildParams":
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)

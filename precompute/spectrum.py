@@ -1,0 +1,236 @@
+"""The power-spectrum pipeline: height-field → band-limited power spectral density.
+
+Steps (DESIGN.md §1, Dhillon 2021): level and fill, Blackman–Harris
+pre-window, band-pass around μ±σ, coherence window, power spectrum, layer
+blur σ_m, band-pass again.  The result is a power spectral density in m⁴ (so
+that ``∫ PSD d²f`` is the height variance in m²) on the *table grid*: the
+square ``|f_x|, |f_y| ≤ f_max`` that covers everything a visible wavelength can
+reach in the medium, ``resolution`` texels per side, texel centres at
+``−f_max + (j + ½) Δf``; row index along f_y, column along f_x.
+
+Memory is kept to a few copies of the input: one ``rfft2`` half-plane at a
+time, in place where NumPy allows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import UserError
+from .filters import band_limits, bandpass_kernel, blackman_harris, coherence_window, gaussian_blur
+from .heightfield import HeightField, filled, level_plane, remove_line_offsets
+from .params import VISIBLE_NM, BuildParams
+
+__all__ = ["SpectrumResult", "compute_spectrum", "reach_max_per_m", "table_axis"]
+
+Progress = Callable[[float, str], None]
+
+
+@dataclass(frozen=True)
+class SpectrumResult:
+    """The band-limited PSD on the table grid and how it was made.
+
+    Attributes
+    ----------
+    psd_m4
+        ``(N, N)`` power spectral density, m⁴, non-negative, finite.
+    f_max_per_m
+        Half-extent of the grid (cycles/m).
+    band_per_m
+        ``(f_lo, f_hi)`` of the radial pass band actually used (cycles/m).
+    period_mean_m, period_std_m
+        μ and σ used.
+    band_variance_m2
+        ``∫ PSD d²f`` over the final table (m²).
+    native_df_per_m
+        ``(dfy, dfx)``: frequency step of the scan's FFT.
+    """
+
+    psd_m4: NDArray[np.float64]
+    f_max_per_m: float
+    band_per_m: tuple[float, float]
+    period_mean_m: float
+    period_std_m: float
+    band_variance_m2: float
+    native_df_per_m: tuple[float, float]
+
+    @property
+    def resolution(self) -> int:
+        return int(self.psd_m4.shape[0])
+
+    @property
+    def texel_per_m(self) -> float:
+        """Δf of the table grid, cycles/m."""
+        return 2.0 * self.f_max_per_m / self.resolution
+
+
+def reach_max_per_m(medium_ior: float) -> float:
+    """Highest |f| any visible λ reaches: ``|s| ≤ 2`` at λ_min, ``f = n1 s/λ``."""
+    return 2.0 * medium_ior / (VISIBLE_NM[0] * 1e-9)
+
+
+def table_axis(resolution: int, f_max_per_m: float) -> NDArray[np.float64]:
+    """Texel-centre frequencies of the table grid along one axis (cycles/m)."""
+    df = 2.0 * f_max_per_m / resolution
+    return -f_max_per_m + (np.arange(resolution) + 0.5) * df
+
+
+def _resample_to_table(
+    power: NDArray[np.float64],
+    fy: NDArray[np.float64],
+    fx: NDArray[np.float64],
+    resolution: int,
+    f_max: float,
+) -> NDArray[np.float64]:
+    """Average a half-plane PSD (rfft2 layout) onto the full-plane table grid.
+
+    Texels coarser than the FFT step get the mean of the FFT bins they hold
+    (energy kept); texels finer than it, which would hold none, take the
+    value of the nearest bin (the PSD is piecewise constant at FFT resolution).
+    The half-plane is mirrored through the origin (PSD(−f) = PSD(f)).
+    """
+    df = 2.0 * f_max / resolution
+    iy = np.flatnonzero(np.abs(fy) < f_max)
+    ix = np.flatnonzero(fx < f_max)
+    sub = power[np.ix_(iy, ix)]
+    fyy = fy[iy][:, None]
+    fxx = fx[ix][None, :]
+    sums = np.zeros(resolution * resolution)
+    counts = np.zeros(resolution * resolution)
+    for sign in (1.0, -1.0):
+        keep = np.ones(sub.shape, dtype=bool) if sign > 0 else (np.broadcast_to(fxx, sub.shape) > 0)
+        ty = np.floor((sign * fyy + f_max) / df).astype(np.int64)
+        tx = np.floor((sign * fxx + f_max) / df).astype(np.int64)
+        ty = np.broadcast_to(ty, sub.shape)[keep]
+        tx = np.broadcast_to(tx, sub.shape)[keep]
+        ok = (ty >= 0) & (ty < resolution) & (tx >= 0) & (tx < resolution)
+        flat = ty[ok] * resolution + tx[ok]
+        sums += np.bincount(flat, weights=sub[keep][ok], minlength=resolution * resolution)
+        counts += np.bincount(flat, minlength=resolution * resolution)
+    table = np.divide(sums, counts, out=np.zeros_like(sums), where=counts > 0).reshape(resolution, resolution)
+    if np.all(counts > 0):
+        return table
+    # Finer than the FFT: nearest FFT bin for every texel centre.
+    c = table_axis(resolution, f_max)
+    cyy, cxx = np.meshgrid(c, c, indexing="ij")
+    flip = cxx < 0
+    qy = np.where(flip, -cyy, cyy)
+    qx = np.abs(cxx)
+    dfy = fy[1] - fy[0] if len(fy) > 1 else 1.0
+    dfx = fx[1] - fx[0] if len(fx) > 1 else 1.0
+    jy = np.rint(qy / dfy).astype(np.int64) % len(fy)
+    jx = np.clip(np.rint(qx / dfx).astype(np.int64), 0, len(fx) - 1)
+    nearest = power[jy, jx]
+    # Outside the FFT's frequency range (beyond Nyquist) there is no power.
+    beyond = (np.abs(qy) > np.abs(fy).max() + dfy / 2) | (qx > fx.max() + dfx / 2)
+    nearest[beyond] = 0.0
+    return np.where(counts.reshape(resolution, resolution) > 0, table, nearest)
+
+
+def compute_spectrum(
+    hf: HeightField,
+    params: BuildParams,
+    period_mean_m: float,
+    period_std_m: float,
+    progress: Progress | None = None,
+) -> SpectrumResult:
+    """Run the spectrum pipeline on a scan.
+
+    Parameters
+    ----------
+    hf
+        The scan.
+    params
+        Filter type, windows, blur, medium, resolution.
+    period_mean_m, period_std_m
+        μ and σ of the pass band (the caller resolves detected defaults).
+    progress
+        Called with (fraction, message) between steps; may raise to cancel.
+
+    Raises
+    ------
+    UserError
+        When the pass band lies beyond the scan's Nyquist frequency or below
+        its fundamental (the scan cannot resolve that period).
+    """
+    report = progress or (lambda fraction, message: None)
+    dy, dx = hf.pixel_size_m
+    ny, nx = hf.shape
+    f_lo, f_hi = band_limits(period_mean_m, period_std_m)
+    nyquist = 0.5 / max(dy, dx)
+    fundamental = 1.0 / min(hf.size_m)
+    name = hf.source or hf.format
+    if f_lo > nyquist:
+        raise UserError(
+            f"period-mean: {period_mean_m * 1e9:.0f} nm is finer than the scan resolves "
+            f"({name}: pixel {max(dy, dx) * 1e9:.1f} nm, Nyquist period {1e9 / nyquist:.0f} nm)"
+        )
+    if f_hi < fundamental:
+        raise UserError(
+            f"period-mean: {period_mean_m * 1e6:.3g} µm is longer than the scan "
+            f"({name}: {min(hf.size_m) * 1e6:.3g} µm)"
+        )
+    f_max = min(reach_max_per_m(params.medium_ior), 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
+    f_max = max(f_max, 1.05 * f_lo)
+    f_hi_eff = min(f_hi, f_max)
+
+    report(0.05, "levelling")
+    if params.remove_lines:
+        hf = remove_line_offsets(hf)
+    if params.level:
+        hf = level_plane(hf)
+    h = filled(hf)
+    h = h - h.mean()
+
+    report(0.15, "band-pass")
+    pre = np.outer(blackman_harris(ny), blackman_harris(nx))
+    spec = np.fft.rfft2(h * pre)
+    del h
+    fy = np.fft.fftfreq(ny, dy)
+    fx = np.fft.rfftfreq(nx, dx)
+    fr = np.hypot(fy[:, None], fx[None, :])
+    spec *= bandpass_kernel(fr, f_lo, f_hi_eff, params.filter)
+    del fr
+
+    report(0.40, "coherence window")
+    coh = coherence_window((ny, nx), hf.pixel_size_m, params.coherence_fwhm_m)
+    field = np.fft.irfft2(spec, s=(ny, nx))
+    del spec
+    field *= coh
+    window_power = float(np.mean((pre * coh) ** 2))
+    del coh, pre
+
+    report(0.60, "power spectrum")
+    spec = np.fft.rfft2(field)
+    del field
+    # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴.
+    power = spec.real**2 + spec.imag**2
+    del spec
+    power *= dx * dy / (nx * ny * max(window_power, 1e-300))
+
+    report(0.75, "resampling")
+    psd = _resample_to_table(power, fy, fx, params.resolution, f_max)
+    del power
+    df_t = 2.0 * f_max / params.resolution
+
+    report(0.85, "layer blur")
+    sigma_px = params.layers_sigma_per_um * 1e6 / df_t
+    psd = gaussian_blur(psd, sigma_px)
+    c = table_axis(params.resolution, f_max)
+    fr_t = np.hypot(c[:, None], c[None, :])
+    psd *= bandpass_kernel(fr_t, f_lo, f_hi_eff, params.filter)
+    psd = np.where(np.isfinite(psd) & (psd > 0), psd, 0.0)
+    report(0.95, "spectrum done")
+    return SpectrumResult(
+        psd_m4=psd,
+        f_max_per_m=float(f_max),
+        band_per_m=(float(f_lo), float(f_hi_eff)),
+        period_mean_m=float(period_mean_m),
+        period_std_m=float(period_std_m),
+        band_variance_m2=float(psd.sum() * df_t * df_t),
+        native_df_per_m=(1.0 / (ny * dy), 1.0 / (nx * dx)),
+    )

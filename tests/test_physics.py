@@ -1,0 +1,174 @@
+"""The NumPy reference against theory that no one here wrote.
+
+Grating equation, Bessel efficiencies of a sinusoidal phase grating (scipy's
+J1), Bennett–Porteus total integrated scatter, reciprocity, and the paper's
+air/water claims for T = 190 and 225 nm.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+from scipy.special import j1
+
+from structcolor.precompute import brdf
+from structcolor.precompute.params import BuildParams
+from structcolor.precompute.synthetic import egg_sac_like, random_rough, sinusoidal_grating
+from structcolor.precompute.tables import build_tables
+
+# Spectra of ideal gratings: no layer blur, no coherence window.
+SHARP = dict(layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"), resolution=1024)
+
+
+@functools.lru_cache(maxsize=None)
+def grating_tables(period_m: float, amplitude_m: float, n1: float = 1.0, size_px: int = 1024, px_per_period: int = 16):
+    """Tables of a sinusoidal grating (cached: several tests share one)."""
+    hf = sinusoidal_grating(period_m, amplitude_m, size_px=size_px, pixel_m=period_m / px_per_period)
+    kw: dict = {}
+    params = BuildParams(period_mean_m=period_m, period_std_m=0.1 * period_m, medium_ior=n1, **{**SHARP, **kw})
+    return build_tables(hf, params, units="physical")
+
+
+def first_order_efficiency(tables, wi, lam_nm: float, sign: float = 1.0) -> float:
+    """∫ ρ_d cos θo dωo over one diffraction peak (texels on the side ``sign·f_x > 0``).
+
+    Uses the texel-exact change of variables dωo cos θo = (λ/n1)² d²f.
+    """
+    fxy, psd, cell = tables.nonzero_texels()
+    side = sign * fxy[:, 0] > 0
+    fxy = fxy[side]
+    scale = lam_nm * 1e-9 / tables.n1
+    xy = -wi[:2] - scale * fxy
+    ok = np.sum(xy * xy, axis=1) < 1
+    wo = np.concatenate([xy[ok], np.sqrt(1 - np.sum(xy[ok] ** 2, axis=1))[:, None]], axis=1)
+    rho = brdf.diffraction_per_sr(tables, wi, wo, [lam_nm])[:, 0]
+    return float(np.sum(rho) * scale * scale * cell)
+
+
+class TestGratingEquation:
+    """Peaks sit where n1 (sin θm − sin θi) = m λ / T says (in plane, m = ±1)."""
+
+    @pytest.mark.parametrize(
+        "period_nm, lam_nm, n1, theta_i",
+        [(600.0, 500.0, 1.0, 0.0), (600.0, 450.0, 1.33, 30.0), (1000.0, 650.0, 1.0, 45.0), (230.0, 420.0, 1.33, 60.0)],
+    )
+    def test_peak_direction(self, period_nm, lam_nm, n1, theta_i):
+        tables = grating_tables(period_nm * 1e-9, 10e-9, n1)
+        wi = brdf.direction(theta_i, 180.0)  # light on the −X side
+        # Scan view directions in the XZ plane: x = sin θo cos φo from −1 to 1.
+        x = np.linspace(-0.999, 0.999, 20001)
+        wo = np.stack([x, np.zeros_like(x), np.sqrt(1 - x * x)], axis=1)
+        rho = brdf.diffraction_per_sr(tables, wi, wo, [lam_nm])[:, 0]
+        assert rho.max() > 0
+        # The spectrum seen along the line (ρ without its smooth factors): its
+        # centroid is the peak; the geometry factor would bias a plain argmax.
+        psd = rho / np.maximum(brdf.diffraction_factor(wi, wo, [lam_nm], n1, tables.n2)[:, 0], 1e-300)
+        # Theory: x_m = sin θi + m λ/(n1 T) (wi_x = −sin θi, so −(wi_x + x) = ∓ λ/(n1 T)).
+        predicted = [np.sin(np.radians(theta_i)) + m * lam_nm / (n1 * period_nm) for m in (-1, 1)]
+        predicted = [p for p in predicted if abs(p) < 0.98]
+        assert predicted
+        # Resolution in x: the coarser of the scan's FFT step and the table texel, times λ/n1.
+        df = max(max(tables.manifest["scan"]["pixel_size_m"]) and 1.0 / (tables.manifest["scan"]["shape"][1] * tables.manifest["scan"]["pixel_size_m"][1]), tables.texel_per_m)
+        tol = 0.5 * df * lam_nm * 1e-9 / n1
+        for p in predicted:
+            window = np.abs(x - p) < 0.05
+            centroid = np.sum(x[window] * psd[window]) / np.sum(psd[window])
+            assert abs(centroid - p) < tol, (centroid, p, tol)
+            assert psd[window].max() > 1e3 * np.median(psd[~window] + 1e-300)
+
+
+class TestPhaseGratingEfficiency:
+    """First-order efficiency equals R (β/2)², the small-β limit of R J₁²(β)."""
+
+    @pytest.mark.parametrize("amplitude_nm", [5.0, 20.0, 40.0])
+    def test_first_order_against_bessel(self, amplitude_nm):
+        period, lam, n1 = 5e-6, 500.0, 1.0
+        tables = grating_tables(period, amplitude_nm * 1e-9, n1, size_px=512)
+        wi = brdf.direction(0.0, 0.0)
+        eta = first_order_efficiency(tables, wi, lam)
+        sin_m = lam * 1e-9 / (n1 * period)
+        cos_m = np.sqrt(1 - sin_m**2)
+        beta = 2 * np.pi * n1 / (lam * 1e-9) * (1 + cos_m) * amplitude_nm * 1e-9 / 2
+        # Fresnel at the half-vector of the first order.
+        r = float(brdf.fresnel_dielectric(np.sqrt((1 + cos_m) / 2), n1, tables.n2))
+        first_order_theory = r * (beta / 2) ** 2
+        np.testing.assert_allclose(eta, first_order_theory, rtol=0.03)
+        # The drift from the full phasor grows as theory says: (β/2)² / J₁(β)².
+        drift = (beta / 2) ** 2 / j1(beta) ** 2
+        np.testing.assert_allclose(eta / (r * j1(beta) ** 2), drift, rtol=0.03)
+        if beta < 0.2:
+            assert drift < 1.02
+
+    def test_drift_near_beta_0_6_is_about_ten_percent(self):
+        beta = 0.6
+        assert 1.08 < (beta / 2) ** 2 / j1(beta) ** 2 < 1.11
+
+
+def test_bennett_porteus_total_integrated_scatter():
+    """TIS = R (4π σ n1/λ)² at normal incidence when all scatter propagates."""
+    hf = random_rough(2e-9, 2e-6, size_px=512, pixel_m=100e-9)
+    lam = 550.0
+    params = BuildParams(period_mean_m=20e-6, period_std_m=20e-6, medium_ior=1.0, **SHARP)
+    tables = build_tables(hf, params, units="physical")
+    wi = brdf.direction(0.0, 0.0)
+    tis = first_order_efficiency(tables, wi, lam, 1.0) + first_order_efficiency(tables, wi, lam, -1.0)
+    sigma2 = tables.manifest["band"]["band_variance_m2"]
+    r = brdf.r0_from_ior(1.0, tables.n2)
+    np.testing.assert_allclose(tis, r * (4 * np.pi * np.sqrt(sigma2) / (lam * 1e-9)) ** 2, rtol=0.03)
+    # The PSD keeps the scan's variance through the windows (band covers nearly all of it).
+    np.testing.assert_allclose(np.sqrt(sigma2), 2e-9, rtol=0.15)
+
+
+def test_reciprocity_on_egg_sac_tables():
+    tables = build_tables(egg_sac_like(size_px=512, extent_m=24e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    rng = np.random.default_rng(3)
+    th = rng.uniform(0, 85, size=(200, 2))
+    ph = rng.uniform(-180, 180, size=(200, 2))
+    a = brdf.direction(th[:, 0], ph[:, 0])
+    b = brdf.direction(th[:, 1], ph[:, 1])
+    lam = np.arange(380.0, 781.0, 20.0)
+    np.testing.assert_allclose(brdf.diffraction_per_sr(tables, a, b, lam), brdf.diffraction_per_sr(tables, b, a, lam), rtol=1e-12)
+    np.testing.assert_allclose(
+        brdf.specular_per_sr(a, b, tables.glossy_alpha, tables.r0), brdf.specular_per_sr(b, a, tables.glossy_alpha, tables.r0), rtol=1e-12
+    )
+    assert np.any(brdf.diffraction_per_sr(tables, a, b, lam) > 0)
+
+
+class TestPaperClaims:
+    """Dhillon 2021: T = 190 nm shows no visible diffraction in air; in water only
+    blue-green from a minimum incidence; T = 225 nm reaches further."""
+
+    def test_190nm_in_air_has_no_visible_diffraction(self):
+        tables = grating_tables(190e-9, 10e-9, 1.0, 2048, 8)
+        assert tables.manifest["diffraction_visible"] is False
+
+    def test_190nm_in_water_diffracts_blue_green_only(self):
+        tables = grating_tables(190e-9, 10e-9, 1.33, 2048, 8)
+        assert tables.manifest["diffraction_visible"] is True
+        lo, hi = tables.manifest["medium"]["reachable_nm"]
+        # λ_max = 2 n1 T = 505 nm (grazing in, grazing out).
+        assert lo == 380.0 and 495.0 < hi < 515.0
+
+    @pytest.mark.parametrize("period_nm, lam_nm, theta_min_deg", [(190.0, 400.0, 35.7), (190.0, 450.0, 51.3), (230.0, 500.0, 39.4)])
+    def test_minimum_incidence_in_water(self, period_nm, lam_nm, theta_min_deg):
+        tables = grating_tables(period_nm * 1e-9, 10e-9, 1.33, 4096, 8)
+        x = np.linspace(-0.9999, 0.9999, 40001)
+        wo = np.stack([x, np.zeros_like(x), np.sqrt(1 - x * x)], axis=1)
+
+        def reaches(theta_i: float) -> bool:
+            wi = brdf.direction(theta_i, 0.0)
+            psd = brdf.diffraction_per_sr(tables, wi, wo, [lam_nm])[:, 0] / np.maximum(
+                brdf.diffraction_factor(wi, wo, [lam_nm], 1.33, tables.n2)[:, 0], 1e-300
+            )
+            # The grating's line, not the window's leakage: 1 % of the peak texel.
+            return bool(np.any(psd > 1e-2 * tables.spectrum.max() * tables.psd_scale_m4["physical"]))
+
+        assert not reaches(theta_min_deg - 2.0)
+        assert reaches(theta_min_deg + 2.0)
+
+    def test_225nm_reaches_further_than_190nm_in_air(self):
+        t225 = grating_tables(225e-9, 10e-9, 1.0, 2048, 8)
+        assert t225.manifest["diffraction_visible"] is True
+        assert 440.0 < t225.manifest["medium"]["reachable_nm"][1] < 460.0
