@@ -219,10 +219,10 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     from .precompute.colour_tables import integrate_rgb
     from .precompute.tables import load_tables
 
-    tables = load_tables(args.dir)
     wi = brdf.direction(*_angles(args.wi, "--wi"))
     wo = brdf.direction(*_angles(args.wo, "--wo"))
     lam = np.asarray(_wavelengths(args.wavelengths))
+    tables = load_tables(args.dir)
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam)
     spec = float(brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0))
     rgb = integrate_rgb(diff, lam) + spec
@@ -247,13 +247,13 @@ def cmd_slice(args: argparse.Namespace) -> int:
     from .precompute.slices import slice_image, write_png
     from .precompute.tables import load_tables
 
-    tables = load_tables(args.dir)
     theta, phi = _angles(args.wi, "--wi")
     if args.size < 8 or args.size > 4096:
         raise UserError(f"--size: {args.size} is outside 8..4096")
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise UserError(f"-o: '{out}' must end in .png")
+    tables = load_tables(args.dir)
     write_png(out, slice_image(tables, theta, phi, args.size))
     _emit({"output": str(out.resolve())}, args.json)
     return 0

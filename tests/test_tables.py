@@ -1,0 +1,192 @@
+"""Tables: alias sampling, spectral weights, atomic writes, cache, real files end to end."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from structcolor.precompute import brdf
+from structcolor.precompute.colour_tables import rgb_weights, rgb_weights_exact
+from structcolor.precompute.errors import UserError
+from structcolor.precompute.params import BuildParams
+from structcolor.precompute.readers import read_scan
+from structcolor.precompute.synthetic import egg_sac_like
+from structcolor.precompute.tables import (
+    build_alias_table,
+    build_tables,
+    cache_key,
+    load_tables,
+    tables_up_to_date,
+    write_tables,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+EGG = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256)
+
+
+@pytest.fixture(scope="module")
+def egg_tables():
+    return build_tables(egg_sac_like(size_px=768, extent_m=36e-6), EGG)
+
+
+class TestAliasTable:
+    def test_samples_follow_weights_and_never_zeros(self):
+        rng = np.random.default_rng(0)
+        w = rng.random((16, 16)) ** 4
+        w[3:6, 2:9] = 0.0
+        table = build_alias_table(w)
+        n = w.size
+        u1, u2 = rng.random(400_000), rng.random(400_000)
+        k = np.minimum((u1 * n).astype(int), n - 1)
+        flat = table.reshape(n, 3)
+        keep = u2 < flat[k, 0]
+        picked = np.where(keep, k, flat[k, 1].astype(int))
+        counts = np.bincount(picked, minlength=n)
+        p = (w / w.sum()).ravel()
+        assert counts[p == 0].sum() == 0
+        expected = p * picked.size
+        big = expected > 50
+        # Poisson: 5 standard deviations per bin.
+        assert np.all(np.abs(counts[big] - expected[big]) < 5 * np.sqrt(expected[big]))
+        np.testing.assert_allclose(flat[:, 2], p, rtol=1e-6, atol=1e-12)
+
+    def test_all_zero_weights_give_empty_table(self):
+        table = build_alias_table(np.zeros((4, 4)))
+        assert np.all(table == 0)
+
+    def test_alias_indices_are_exact_in_float32(self, egg_tables):
+        idx = egg_tables.alias[..., 1]
+        assert np.all(idx == np.round(idx)) and idx.max() < egg_tables.resolution**2
+
+
+class TestSpectralWeights:
+    def test_white_preserving_and_non_negative(self):
+        w = rgb_weights()
+        assert w.min() >= 0.0
+        np.testing.assert_allclose(w.sum(axis=0), 1.0, rtol=1e-12)
+
+    def test_exact_weights_reproduce_d65_white(self):
+        np.testing.assert_allclose(rgb_weights_exact().sum(axis=0), 1.0, rtol=1e-12)
+
+    def test_monochromatic_hues(self):
+        w = rgb_weights([450.0, 530.0, 620.0])
+        assert np.argmax(w[0]) == 2 and np.argmax(w[1]) == 1 and np.argmax(w[2]) == 0
+
+
+class TestWriteAndCache:
+    def test_round_trip_and_manifest(self, egg_tables, tmp_path):
+        out = write_tables(egg_tables, tmp_path / "t")
+        manifest = json.loads((out / "manifest.json").read_text())
+        for key in ("scan", "params", "band", "grid", "normalisation", "shading", "medium", "diffraction_visible", "cache_key"):
+            assert key in manifest
+        assert set(manifest["normalisation"]["psd_scale_m4"]) == {"relative", "physical"}
+        loaded = load_tables(out)
+        np.testing.assert_allclose(loaded.spectrum, egg_tables.spectrum, rtol=1e-6)
+        for name in ("spectrum", "alias", "direct"):
+            arr = getattr(loaded, name)
+            assert np.all(np.isfinite(arr))
+        assert not list(tmp_path.glob(".t.tmp-*"))
+
+    def test_cache_key_changes_with_any_parameter(self):
+        hf = egg_sac_like(size_px=64, extent_m=6e-6)
+        base = cache_key(hf.content_hash(), EGG)
+        assert cache_key(hf.content_hash(), EGG) == base
+        assert cache_key(hf.content_hash(), EGG.replace(medium_ior=1.0)) != base
+        assert cache_key(hf.content_hash(), EGG.replace(filter="gaussian")) != base
+        other = hf.replace(heights_m=hf.heights_m * 2)
+        assert cache_key(other.content_hash(), EGG) != base
+
+    def test_up_to_date_detects_missing_file(self, egg_tables, tmp_path):
+        out = write_tables(egg_tables, tmp_path / "t")
+        key = egg_tables.manifest["cache_key"]
+        assert tables_up_to_date(out, key)
+        assert not tables_up_to_date(out, "0" * 64)
+        (out / "alias.exr").unlink()
+        assert not tables_up_to_date(out, key)
+
+    def test_replacing_keeps_a_complete_folder(self, egg_tables, tmp_path):
+        out = write_tables(egg_tables, tmp_path / "t")
+        write_tables(egg_tables, out)
+        assert sorted(p.name for p in out.iterdir()) == sorted(
+            ["manifest.json", "spectrum.exr", "alias.exr", "rgb_weights.exr", "direct.exr"]
+        )
+        assert [p.name for p in tmp_path.iterdir()] == ["t"]
+
+    def test_killed_build_leaves_no_partial_folder(self, tmp_path):
+        """SIGKILL a build in the middle of writing: the target is absent or complete."""
+        target = tmp_path / "tables"
+        code = (
+            "import sys, time; sys.path.insert(0, %r); import _bootstrap; _bootstrap.load()\n"
+            "import structcolor.precompute.tables as t\n"
+            "from structcolor.precompute.synthetic import egg_sac_like\n"
+            "from structcolor.precompute.params import BuildParams\n"
+            "tab = t.build_tables(egg_sac_like(size_px=256, extent_m=12e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=128))\n"
+            "orig = t._write_exr\n"
+            "def slow(path, data):\n"
+            "    orig(path, data); print('wrote', path.name, flush=True); time.sleep(30)\n"
+            "t._write_exr = slow\n"
+            "t.write_tables(tab, %r)\n"
+        ) % (str(ROOT), str(target))
+        proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+        line = proc.stdout.readline()
+        assert line.startswith("wrote")
+        proc.kill()
+        proc.wait()
+        assert not target.exists()
+        leftovers = list(tmp_path.iterdir())
+        # Only the hidden temporary folder may remain; it is never mistaken for tables.
+        assert all(p.name.startswith(".tables.tmp-") for p in leftovers)
+        assert not tables_up_to_date(leftovers[0], "x") if leftovers else True
+
+
+class TestReferenceValues:
+    def test_no_nan_over_random_directions(self, egg_tables):
+        rng = np.random.default_rng(1)
+        th = rng.uniform(0, 90, (500, 2))
+        ph = rng.uniform(-180, 180, (500, 2))
+        wi, wo = brdf.direction(th[:, 0], ph[:, 0]), brdf.direction(th[:, 1], ph[:, 1])
+        rgb = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0, 781.0, 10.0))
+        assert np.all(np.isfinite(rgb)) and rgb.min() >= 0
+
+    def test_rendered_expectation_matches_exact_brdf_where_smooth(self, egg_tables):
+        """Away from spectrum edges the lobe blur changes the colour little."""
+        wi, wo = brdf.direction(50.0, 180.0), brdf.direction(50.0, 180.0)
+        exact = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0 + 2.5, 780.0, 5.0))
+        spec = brdf.specular_per_sr(wi, wo, egg_tables.glossy_alpha, egg_tables.r0)
+        rendered = brdf.rendered_rgb_per_sr(egg_tables, wi, wo)
+        diff_exact, diff_rendered = exact - spec, rendered - spec
+        assert diff_exact.sum() > 0
+        np.testing.assert_allclose(diff_rendered.sum(), diff_exact.sum(), rtol=0.25)
+
+
+def _afm_files(afm_dir: Path) -> list[Path]:
+    return sorted(p for p in afm_dir.iterdir() if p.is_file() and p.name != "MANIFEST.md")
+
+
+def test_every_real_file_builds_finite_tables(afm_dir, tmp_path):
+    """Each instrument file that reads builds tables (detected period) with no NaN/Inf."""
+    built = 0
+    for path in _afm_files(afm_dir):
+        try:
+            hf = read_scan(path, pixel_size_m=10e-9)
+        except UserError:
+            continue  # formats not supported are covered by test_readers
+        params = BuildParams(resolution=128, direct_resolution=64)
+        try:
+            tables = build_tables(hf, params)
+        except UserError as exc:
+            # A scan may have no usable period; the error must name the problem in one line.
+            assert "\n" not in str(exc)
+            continue
+        for arr in (tables.spectrum, tables.alias, tables.direct):
+            assert np.all(np.isfinite(arr)), path.name
+        out = write_tables(tables, tmp_path / path.stem)
+        assert (out / "manifest.json").is_file()
+        built += 1
+    assert built >= 12
