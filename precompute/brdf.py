@@ -66,6 +66,9 @@ __all__ = [
     "microfacet_eval",
     "integrate_rgb_diffraction",
     "brdf_rgb_per_sr",
+    "direct_table_lookup",
+    "direct_geometry",
+    "direct_diffraction_rgb_per_sr",
     "rendered_diffraction_rgb_per_sr",
     "rendered_rgb_per_sr",
 ]
@@ -93,6 +96,8 @@ def fresnel_dielectric(cos_i: ArrayLike, n1: float, n2: float) -> NDArray[np.flo
     ``n1 == n2`` gives exactly 0.
     """
     c = np.clip(np.asarray(cos_i, dtype=np.float64), 0.0, 1.0)
+    if n1 == n2:  # no interface: exactly 0, also at grazing where the formula is 0/0
+        return np.zeros_like(c)
     eta = n1 / n2
     sin_t2 = eta * eta * (1.0 - c * c)
     tir = sin_t2 >= 1.0
@@ -238,6 +243,41 @@ def brdf_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: Arra
     diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units)
     spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
     return diff + np.asarray(spec)[..., None]
+
+
+def direct_table_lookup(table: NDArray, s_xy: ArrayLike) -> NDArray[np.float64]:
+    """L(s) from the direct-light table (nearest texel, as the shader's "closest" lookup).
+
+    ``table`` is ``(n, n, 3)`` over ``s ∈ [−2, 2]²`` (row along s_y); ``s_xy``
+    is ``(..., 2)``.  Outside the grid the value is 0.
+    """
+    s_xy = np.asarray(s_xy, dtype=np.float64)
+    n = table.shape[0]
+    j = np.floor((s_xy[..., 0] + 2.0) * n / 4.0)
+    i = np.floor((s_xy[..., 1] + 2.0) * n / 4.0)
+    ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    ii = np.where(ok, i, 0).astype(np.int64)
+    jj = np.where(ok, j, 0).astype(np.int64)
+    return np.where(ok[..., None], np.asarray(table, dtype=np.float64)[ii, jj], 0.0)
+
+
+def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
+    """The λ-free factor of ρ_d: ``F(θh) q⁴ / (4 cos θi cos θo)`` (0 below the surface)."""
+    s, q2, cos_i, cos_o, above = _split(wi, wo)
+    fres = fresnel_dielectric(np.sqrt(q2) / 2.0, n1, n2)
+    geom = q2 * q2 / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
+    return np.where(above, fres * geom, 0.0)
+
+
+def direct_diffraction_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, table: NDArray | None = None) -> NDArray[np.float64]:
+    """Diffraction colour the direct-light path renders: ``g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``.
+
+    Equal to :func:`integrate_rgb_diffraction` at 1 nm up to the table's
+    sampling and its incoherent-scattering blur (see ``tables.build_direct_table``).
+    """
+    lut = tables.direct if table is None else table
+    s, *_ = _split(wi, wo)
+    return direct_geometry(wi, wo, tables.n1, tables.n2)[..., None] * direct_table_lookup(lut, s[..., :2])
 
 
 def rendered_diffraction_rgb_per_sr(

@@ -52,31 +52,34 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
         first only when it keeps the peak below Nyquist; detection needs no
         more resolution than the peak itself.
     """
-    h = filled(level_plane(hf))
+    # Detection needs the peak, not every frequency: a central crop of at most
+    # max_pixels per side keeps the period resolved and the cost bounded.
+    ny0, nx0 = hf.shape
+    cy, cx = min(ny0, max_pixels), min(nx0, max_pixels)
+    oy, ox = (ny0 - cy) // 2, (nx0 - cx) // 2
+    crop = hf.replace(heights_m=hf.heights_m[oy : oy + cy, ox : ox + cx], valid=hf.valid[oy : oy + cy, ox : ox + cx])
+    if not crop.valid.any():
+        return Periodicity(float("nan"), float("nan"), 0.0)
+    h = filled(level_plane(crop))
     ny, nx = h.shape
     if ny < 8 or nx < 8:
         return Periodicity(float("nan"), float("nan"), 0.0)
-    w = np.outer(blackman_harris(ny), blackman_harris(nx))
-    power = np.abs(np.fft.rfft2((h - h.mean()) * w)) ** 2
+    h = (h - h.mean()) * blackman_harris(ny)[:, None] * blackman_harris(nx)[None, :]
+    power = np.abs(np.fft.rfft2(h)) ** 2
     fy = np.fft.fftfreq(ny, hf.pixel_size_m[0])
     fx = np.fft.rfftfreq(nx, hf.pixel_size_m[1])
     fyy, fxx = np.meshgrid(fy, fx, indexing="ij")
     fr = np.hypot(fxx, fyy)
-    f_min = MIN_FUNDAMENTALS / min(hf.size_m)
-    # Whiten by the radial median so a weak grating beats the 1/f background.
-    step = max(1.0 / hf.size_m[0], 1.0 / hf.size_m[1])
-    ring = np.minimum((fr / step).astype(np.int64), int(fr.max() / step))
-    order = np.argsort(ring, axis=None)
-    ring_sorted = ring.ravel()[order]
-    pw_sorted = power.ravel()[order]
-    bounds = np.flatnonzero(np.diff(ring_sorted)) + 1
-    medians = np.array([np.median(c) for c in np.split(pw_sorted, bounds)])
-    ring_ids = ring_sorted[np.r_[0, bounds]]
-    median_of_ring = np.zeros(ring.max() + 1)
-    median_of_ring[ring_ids] = medians
+    f_min = MIN_FUNDAMENTALS / min(crop.size_m)
+    # Whiten by the radial geometric mean so a weak grating beats the 1/f background.
+    step = max(1.0 / crop.size_m[0], 1.0 / crop.size_m[1])
+    ring = (fr / step).astype(np.int64).ravel()
     # Floor: rings of numerical zeros must not turn a leakage speck into a peak.
     floor = 1e-6 * float(np.max(np.where(fr >= f_min, power, 0.0))) + 1e-300
-    background = np.maximum(median_of_ring[ring], floor)
+    logp = np.log(np.maximum(power, floor)).ravel()
+    counts = np.bincount(ring)
+    ring_mean = np.bincount(ring, weights=logp) / np.maximum(counts, 1)
+    background = np.exp(ring_mean[ring]).reshape(power.shape)
     score = np.where(fr >= f_min, power / background, 0.0)
     idx = np.unravel_index(int(np.argmax(score)), score.shape)
     if score[idx] <= 0:

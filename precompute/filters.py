@@ -24,6 +24,7 @@ __all__ = [
     "bandpass_kernel",
     "blackman_harris",
     "coherence_window",
+    "coherence_window_1d",
     "gaussian_blur",
 ]
 
@@ -98,18 +99,27 @@ def blackman_harris(n: int) -> NDArray[np.float64]:
     return a[0] - a[1] * np.cos(t) + a[2] * np.cos(2 * t) - a[3] * np.cos(3 * t)
 
 
-def coherence_window(shape: tuple[int, int], pixel_size_m: tuple[float, float], fwhm_m: float) -> NDArray[np.float64]:
-    """Gaussian coherence window (field multiplier) centred on the scan.
+def coherence_window_1d(
+    shape: tuple[int, int], pixel_size_m: tuple[float, float], fwhm_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gaussian coherence window as its separable factors ``(w_y, w_x)``.
 
-    Multiplying the field by it convolves the spectrum with the window's
-    transform: light of coherence length ``fwhm_m`` (sunlight ≈ 65 µm) cannot
-    resolve spectral detail finer than ~1/fwhm.  ``fwhm_m = inf`` gives ones.
+    The window (``w_y[:, None] * w_x[None, :]``) multiplies the field, which
+    convolves the spectrum with its transform: light of coherence length
+    ``fwhm_m`` (sunlight ≈ 65 µm) cannot resolve spectral detail finer than
+    ~1/fwhm.  ``fwhm_m = inf`` gives ones.
     """
     if not np.isfinite(fwhm_m):
-        return np.ones(shape)
+        return np.ones(shape[0]), np.ones(shape[1])
     sigma = fwhm_m / FWHM_PER_SIGMA
     wy = np.exp(-0.5 * (((np.arange(shape[0]) - (shape[0] - 1) / 2) * pixel_size_m[0]) / sigma) ** 2)
     wx = np.exp(-0.5 * (((np.arange(shape[1]) - (shape[1] - 1) / 2) * pixel_size_m[1]) / sigma) ** 2)
+    return wy, wx
+
+
+def coherence_window(shape: tuple[int, int], pixel_size_m: tuple[float, float], fwhm_m: float) -> NDArray[np.float64]:
+    """The coherence window as a full 2-D array (see :func:`coherence_window_1d`)."""
+    wy, wx = coherence_window_1d(shape, pixel_size_m, fwhm_m)
     return np.outer(wy, wx)
 
 

@@ -183,14 +183,25 @@ def level_plane(hf: HeightField) -> HeightField:
 
     A residual tilt of 0.05 doubles the first-order energy and a mean offset
     inflates the specular term (see DESIGN.md), so this runs by default.
+    The normal equations are built from row and column sums (O(N²) adds, no
+    N×3 design matrix), which keeps a 3000² scan well under a second.
     """
     y, x = _coords(hf.shape)
-    yy, xx = np.meshgrid(y, x, indexing="ij")
-    m = hf.valid
-    a = np.stack([np.ones(np.count_nonzero(m)), xx[m], yy[m]], axis=1)
-    coef, *_ = np.linalg.lstsq(a, hf.heights_m[m], rcond=None)
-    plane = coef[0] + coef[1] * xx + coef[2] * yy
-    return hf.replace(heights_m=np.where(m, hf.heights_m - plane, np.nan))
+    m = hf.valid.astype(np.float64)
+    hm = np.where(hf.valid, hf.heights_m, 0.0)
+    col_n, row_n = m.sum(axis=0), m.sum(axis=1)
+    col_h, row_h = hm.sum(axis=0), hm.sum(axis=1)
+    n = col_n.sum()
+    sx, sy = x @ col_n, y @ row_n
+    sxx, syy = (x * x) @ col_n, (y * y) @ row_n
+    sxy = y @ m @ x
+    a = np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]])
+    b = np.array([col_h.sum(), x @ col_h, y @ row_h])
+    coef = np.linalg.lstsq(a, b, rcond=None)[0]
+    h = hf.heights_m - coef[0]
+    h -= coef[1] * x[None, :]
+    h -= coef[2] * y[:, None]
+    return hf.replace(heights_m=np.where(hf.valid, h, np.nan))
 
 
 def remove_line_offsets(hf: HeightField) -> HeightField:

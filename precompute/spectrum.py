@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import UserError
-from .filters import band_limits, bandpass_kernel, blackman_harris, coherence_window, gaussian_blur
+from .filters import band_limits, bandpass_kernel, blackman_harris, coherence_window_1d, gaussian_blur
 from .heightfield import HeightField, filled, level_plane, remove_line_offsets
 from .params import VISIBLE_NM, BuildParams
 
@@ -174,6 +174,12 @@ def compute_spectrum(
             f"period-mean: {period_mean_m * 1e6:.3g} µm is longer than the scan "
             f"({name}: {min(hf.size_m) * 1e6:.3g} µm)"
         )
+    # σ = 0 (or a band narrower than a frequency bin) would pass nothing: widen it to
+    # one FFT bin and two table texels about its centre.
+    min_width = max(1.0 / (ny * dy), 1.0 / (nx * dx), 4.5 * 0.5 * (f_lo + f_hi) / params.resolution)
+    if f_hi - f_lo < min_width:
+        centre = 0.5 * (f_lo + f_hi)
+        f_lo, f_hi = max(centre - 0.5 * min_width, 0.0), centre + 0.5 * min_width
     f_max = min(reach_max_per_m(params.medium_ior), 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
     f_max = max(f_max, 1.05 * f_lo)
     f_hi_eff = min(f_hi, f_max)
@@ -184,11 +190,14 @@ def compute_spectrum(
     if params.level:
         hf = level_plane(hf)
     h = filled(hf)
-    h = h - h.mean()
+    h = h - h.mean()  # a new array: the scan itself is never modified
 
     report(0.15, "band-pass")
-    pre = np.outer(blackman_harris(ny), blackman_harris(nx))
-    spec = np.fft.rfft2(h * pre)
+    # Windows are separable: apply them as row/column vectors (no N² window array).
+    pre_y, pre_x = blackman_harris(ny), blackman_harris(nx)
+    h *= pre_y[:, None]
+    h *= pre_x[None, :]
+    spec = np.fft.rfft2(h)
     del h
     fy = np.fft.fftfreq(ny, dy)
     fx = np.fft.rfftfreq(nx, dx)
@@ -197,12 +206,12 @@ def compute_spectrum(
     del fr
 
     report(0.40, "coherence window")
-    coh = coherence_window((ny, nx), hf.pixel_size_m, params.coherence_fwhm_m)
+    coh_y, coh_x = coherence_window_1d((ny, nx), hf.pixel_size_m, params.coherence_fwhm_m)
     field = np.fft.irfft2(spec, s=(ny, nx))
     del spec
-    field *= coh
-    window_power = float(np.mean((pre * coh) ** 2))
-    del coh, pre
+    field *= coh_y[:, None]
+    field *= coh_x[None, :]
+    window_power = float(np.mean((pre_y * coh_y) ** 2) * np.mean((pre_x * coh_x) ** 2))
 
     report(0.60, "power spectrum")
     spec = np.fft.rfft2(field)

@@ -154,6 +154,8 @@ def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     n_rows, n_cols = weights.shape
     w = np.asarray(weights, dtype=np.float64).ravel()
     w = np.where(np.isfinite(w) & (w > 0), w, 0.0)
+    if w.max(initial=0.0) > 0:
+        w = w / w.max()  # huge weights must not overflow the sum, denormal ones not lose precision
     m = w.size
     out = np.zeros((m, 3), dtype=np.float64)
     total = w.sum()
@@ -231,18 +233,32 @@ def build_direct_table(
     w = rgb_weights(lam) * lam_step_nm
     nt = spectrum.shape[0]
     df = 2.0 * f_max_per_m / nt
-    out = np.zeros((n, n, 3))
+    # Only texels whose frequency n1 s/λ holds power contribute: sort the disk
+    # by |s| once, and per λ visit the slice whose radius maps into the
+    # spectrum's non-zero annulus (a fraction of the disk).
+    ct = -f_max_per_m + (np.arange(nt) + 0.5) * df
+    fr_nonzero = np.hypot(ct[:, None], ct[None, :])[spectrum > 0]
+    out = np.zeros((n * n, 3))
+    if fr_nonzero.size == 0:
+        return out.reshape(n, n, 3).astype(np.float32)
+    f_lo, f_hi = fr_nonzero.min() - df, fr_nonzero.max() + df
+    flat = np.flatnonzero(inside.ravel())
+    radius = np.hypot(sx.ravel()[flat], sy.ravel()[flat])
+    order = np.argsort(radius)
+    flat, radius = flat[order], radius[order]
+    px, py = sx.ravel()[flat], sy.ravel()[flat]
     for li, lam_nm in enumerate(lam):
         k = n1 / (lam_nm * 1e-9)
-        j = np.floor((k * sx + f_max_per_m) / df)
-        i = np.floor((k * sy + f_max_per_m) / df)
-        ok = inside & (i >= 0) & (i < nt) & (j >= 0) & (j < nt)
-        if not ok.any():
+        a, b = np.searchsorted(radius, [f_lo / k, f_hi / k])
+        if a >= b:
             continue
-        val = np.zeros((n, n))
-        val[ok] = spectrum[i[ok].astype(np.int64), j[ok].astype(np.int64)]
-        val *= 4.0 * np.pi**2 * k**4 * psd_scale_m4
-        out += val[..., None] * w[li]
+        j = np.floor((k * px[a:b] + f_max_per_m) / df).astype(np.int64)
+        i = np.floor((k * py[a:b] + f_max_per_m) / df).astype(np.int64)
+        ok = (i >= 0) & (i < nt) & (j >= 0) & (j < nt)
+        val = np.zeros(b - a)
+        val[ok] = spectrum[i[ok], j[ok]] * (4.0 * np.pi**2 * k**4 * psd_scale_m4)
+        out[flat[a:b]] += val[:, None] * w[li]
+    out = out.reshape(n, n, 3)
     if blur_sigma_s > 0:
         sigma_px = blur_sigma_s / (4.0 / n)
         for ch in range(3):
@@ -260,6 +276,9 @@ def cache_key(scan_hash: str, params: BuildParams) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
+#: Band RMS below this (a femtometre, 10⁴ under any AFM's noise floor) is rounding
+#: residue of the levelling (flat, constant or planar scans), not structure: no power.
+MIN_BAND_RMS_M = 1e-15
 #: Fraction of the band's power allowed to lie below the reach radius: window
 #: leakage and blur tails carry a little power to every frequency, and a
 #: part in a thousand of it is no visible colour.
@@ -327,7 +346,7 @@ def build_tables(
     band_area = math.pi * (f_hi**2 - f_lo**2)
     variance = spec.band_variance_m2
     mean_band = variance / band_area if band_area > 0 else 0.0
-    if mean_band > 0 and math.isfinite(mean_band):
+    if mean_band > 0 and math.isfinite(mean_band) and variance > MIN_BAND_RMS_M**2:
         spectrum = spec.psd_m4 / mean_band
         scales = {"physical": mean_band, "relative": params.reference_rms_m**2 / band_area}
     else:
@@ -342,7 +361,8 @@ def build_tables(
     direct = build_direct_table(
         spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, blur_s
     )
-    reach = _visible_reach(spec, params.medium_ior)
+    no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
+    reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
     scan_hash = hf.content_hash()
     manifest = {
         "structcolor_tables": TABLES_FORMAT,
@@ -358,7 +378,10 @@ def build_tables(
             "invalid_count": hf.invalid_count,
         },
         "params": params.to_json(),
-        "detected": {"period_m": period.period_m, "orientation_deg": period.orientation_deg, "prominence": period.prominence},
+        "detected": {  # NaN (no peak) written as null: the manifest is strict JSON
+            k: (v if math.isfinite(v) else None)
+            for k, v in (("period_m", period.period_m), ("orientation_deg", period.orientation_deg), ("prominence", period.prominence))
+        },
         "band": {
             "period_mean_m": mu,
             "period_std_m": sigma,

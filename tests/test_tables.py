@@ -190,3 +190,14 @@ def test_every_real_file_builds_finite_tables(afm_dir, tmp_path):
         assert (out / "manifest.json").is_file()
         built += 1
     assert built >= 12
+
+
+def test_direct_table_matches_spectral_sum(egg_tables):
+    """Issue 9: L(s) at the shipped resolution is within mean ΔE2000 0.5 of the 1 nm sum."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    from direct_table import table_error
+
+    err = table_error(egg_tables, 256, thetas=(60.0,))
+    assert err["mean_delta_e2000"] <= 0.5, err

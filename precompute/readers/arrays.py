@@ -30,7 +30,7 @@ def read_npy(path: Path, channel: str | None = None, pixel_size_m=None) -> Heigh
     """Read a 2-D ``.npy`` array of heights in metres."""
     pixel = _need_pixel(path, pixel_size_m)
     try:
-        arr = np.load(path, allow_pickle=False)
+        arr = np.load(path, allow_pickle=False, mmap_mode="r")  # size checked before reading it all
     except (ValueError, OSError, EOFError) as exc:
         raise UserError(f"{path.name}: not a valid .npy array ({exc})") from exc
     return make_heightfield(arr, pixel, format="npy", channel=channel or "Height", source=str(path))

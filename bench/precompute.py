@@ -1,0 +1,112 @@
+"""Precompute cost against one ``scipy.fft.rfft2`` of the same array, same run.
+
+Time and peak extra memory (tracemalloc: NumPy allocations) of the spectrum
+pipeline and of the whole table build, for square scans of several sizes, each
+as a ratio to one rfft2 of the same float64 array measured in the same run;
+medians over repeats; machine and core count recorded.  Also the cache-hit
+time.  Usage::
+
+    .venv/bin/python bench/precompute.py [--sizes 512,1024,2048,3000] [--repeats 3] [--out bench/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import scipy.fft
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import _bootstrap  # noqa: E402
+
+_bootstrap.load()
+from structcolor.precompute.heightfield import make_heightfield  # noqa: E402
+from structcolor.precompute.params import BuildParams  # noqa: E402
+from structcolor.precompute.spectrum import compute_spectrum  # noqa: E402
+from structcolor.precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables  # noqa: E402
+
+
+def machine() -> dict[str, object]:
+    return {"machine": platform.machine(), "processor": platform.processor(), "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
+
+
+def measure(fn, repeats: int) -> tuple[float, float]:
+    """Median seconds of ``fn()`` and its peak traced allocation (bytes).
+
+    Timing runs without tracemalloc (it slows Python-level allocation many
+    times over); the memory peak comes from one extra traced run.
+    """
+    fn()  # warm-up: imports, caches
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return statistics.median(times), float(peak)
+
+
+def scan(n: int) -> object:
+    rng = np.random.default_rng(n)
+    # A 230 nm grating with noise on a 40 nm grid: the pipeline's work does not depend on content.
+    x = np.arange(n) * 40e-9
+    h = 5e-9 * np.sin(2 * np.pi * x / 230e-9)[None, :] + 1e-9 * rng.standard_normal((n, n))
+    return make_heightfield(h, (40e-9, 40e-9), source=f"bench {n}")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser()
+    p.add_argument("--sizes", default="512,1024,2048,3000")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--out", default=str(ROOT / "bench" / "results"))
+    args = p.parse_args(argv)
+    params = BuildParams(period_mean_m=230e-9, period_std_m=72e-9)
+    rows = []
+    for n in (int(s) for s in args.sizes.split(",")):
+        hf = scan(n)
+        a = hf.heights_m.copy()
+        base_t, base_m = measure(lambda: scipy.fft.rfft2(a), args.repeats)
+        spec_t, spec_m = measure(lambda: compute_spectrum(hf, params, 230e-9, 72e-9), args.repeats)
+        tab_t, tab_m = measure(lambda: build_tables(hf, params), args.repeats)
+        with tempfile.TemporaryDirectory() as d:
+            write_tables(build_tables(hf, params), Path(d) / "t")
+            key = cache_key(hf.content_hash(), params)
+            hit_t, _ = measure(lambda: (cache_key(hf.content_hash(), params), tables_up_to_date(Path(d) / "t", key)), args.repeats)
+        row = {
+            "size": n,
+            "rfft2_s": base_t,
+            "spectrum_s": spec_t,
+            "tables_s": tab_t,
+            "spectrum_time_ratio": spec_t / base_t,
+            "tables_time_ratio": tab_t / base_t,
+            "spectrum_peak_bytes": spec_m,
+            "tables_peak_bytes": tab_m,
+            "spectrum_memory_ratio_to_input": spec_m / a.nbytes,
+            "tables_memory_ratio_to_input": tab_m / a.nbytes,
+            "rfft2_peak_bytes": base_m,
+            "cache_hit_s": hit_t,
+        }
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    result = {"machine": machine(), "repeats": args.repeats, "rows": rows}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "precompute.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()
