@@ -1,0 +1,184 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The structcolor panel, in Material Properties and the Shader Editor's sidebar.
+
+One set of ``draw_*`` functions; :func:`_make_panels` builds the panel
+classes for each space (a main panel and sub-panels: Scan, Band-Pass,
+Optics, Quality, Previews).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+
+from . import previews
+
+__all__ = ["classes"]
+
+
+def _settings(context: bpy.types.Context):
+    return context.scene.structcolor
+
+
+def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Presets, the Apply button and the status line."""
+    s = _settings(context)
+    row = layout.row(align=True)
+    row.operator_menu_enum("structcolor.preset_load", "name", text=s.preset or "Presets", icon="PRESET")
+    row.operator("structcolor.preset_save", text="", icon="ADD")
+    col = layout.column(align=True)
+    col.scale_y = 1.3
+    col.operator("structcolor.apply", icon="MATERIAL")
+    col.operator("structcolor.precompute", icon="FILE_REFRESH")
+    scene = context.scene
+    if scene.render.engine != "CYCLES":
+        layout.label(text="Renders in Cycles with OSL (Apply switches)", icon="INFO")
+    elif not scene.cycles.shading_system:
+        layout.label(text="Open Shading Language is off (Apply turns it on)", icon="INFO")
+    if s.scan_loaded and s.tables_ready and not s.diffraction_visible:
+        box = layout.box()
+        box.label(text="No visible diffraction in this medium:", icon="ERROR")
+        box.label(text="the structure is too fine for visible light here")
+    if s.status:
+        layout.label(text=s.status, icon="NONE")
+
+
+def draw_scan(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Source, file, channel and what was read."""
+    s = _settings(context)
+    layout.prop(s, "source")
+    if s.source == "FILE":
+        row = layout.row(align=True)
+        row.prop(s, "filepath", text="")
+        row.operator("structcolor.import_scan", text="", icon="FILEBROWSER")
+        if s.channels_csv.count("\t") >= 1:
+            layout.prop(s, "channel")
+        layout.prop(s, "pixel_size_nm")
+    elif s.source == "GRATING":
+        layout.prop(s, "grating_period_nm")
+    if s.source != "FILE" and not s.scan_loaded:
+        layout.operator("structcolor.use_sample", text="Load Sample").source = s.source
+    if not s.scan_loaded:
+        layout.label(text="No scan read yet", icon="INFO")
+        return
+    col = layout.column(align=True)
+    col.label(text=f"{s.scan_format}: {s.scan_cols} × {s.scan_rows} px")
+    col.label(text=f"Pixel {s.scan_pixel_x_nm:.2f} × {s.scan_pixel_y_nm:.2f} nm, "
+              f"{s.scan_cols * s.scan_pixel_x_nm / 1000:.1f} × {s.scan_rows * s.scan_pixel_y_nm / 1000:.1f} µm")
+    if s.detected_period_nm > 0:
+        col.label(text=f"Detected period {s.detected_period_nm:.0f} nm at {s.detected_orientation_deg:.0f}°"
+                  f" (prominence {s.detected_prominence:.0f})")
+    else:
+        col.label(text="No periodic structure detected", icon="ERROR")
+    icon = previews.icon_id("height")
+    if icon:
+        layout.template_icon(icon_value=icon, scale=8.0)
+
+
+def draw_band(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Band-pass filter: period mean/spread, filter, coherence, layers."""
+    s = _settings(context)
+    layout.use_property_split = True
+    layout.prop(s, "use_detected_period")
+    col = layout.column(align=True)
+    col.enabled = not s.use_detected_period
+    col.prop(s, "period_mean_nm", text="Period μ (nm)")
+    col.prop(s, "period_std_nm", text="Spread σ (nm)")
+    layout.prop(s, "filter")
+    layout.prop(s, "coherence_um", text="Coherence (µm)")
+    layout.prop(s, "layers_sigma_per_um", text="Layer Blur (1/µm)")
+    if s.band_text:
+        layout.label(text=s.band_text)
+
+
+def draw_optics(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Medium, material IOR and glossiness."""
+    s = _settings(context)
+    layout.use_property_split = True
+    layout.prop(s, "medium")
+    if s.medium == "CUSTOM":
+        layout.prop(s, "medium_ior_custom")
+    layout.prop(s, "material_ior")
+    layout.prop(s, "glossy_exponent")
+
+
+def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Lobes, spectral mode, table resolution."""
+    s = _settings(context)
+    layout.use_property_split = True
+    layout.prop(s, "lobes")
+    layout.prop(s, "lobes_diffuse")
+    layout.prop(s, "spectral_mode")
+    layout.prop(s, "resolution")
+    if s.table_dir:
+        layout.label(text=f"Tables: {Path(s.table_dir).name}", icon="FILE_CACHE")
+
+
+def draw_previews(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Filtered spectrum and BRDF slice."""
+    s = _settings(context)
+    if not s.tables_ready:
+        layout.label(text="Parameters changed: Build Tables to update", icon="INFO")
+    row = layout.row()
+    for name, label in (("spectrum", "Filtered spectrum (log)"), ("slice", "BRDF slice")):
+        col = row.column()
+        col.label(text=label)
+        icon = previews.icon_id(name)
+        if icon:
+            col.template_icon(icon_value=icon, scale=6.0)
+        else:
+            col.label(text="—")
+    layout.prop(s, "slice_theta_deg")
+
+
+_SECTIONS = (
+    ("scan", "Scan", draw_scan, False),
+    ("band", "Band-Pass", draw_band, False),
+    ("optics", "Optics", draw_optics, True),
+    ("quality", "Quality", draw_quality, True),
+    ("previews", "Previews", draw_previews, False),
+)
+
+
+def _make_panels(space: str) -> list[type]:
+    """The main panel and its sub-panels for ``space`` ("MATERIAL" or "NODE")."""
+    if space == "MATERIAL":
+        base = {"bl_space_type": "PROPERTIES", "bl_region_type": "WINDOW", "bl_context": "material"}
+    else:
+        base = {"bl_space_type": "NODE_EDITOR", "bl_region_type": "UI", "bl_category": "structcolor"}
+
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if getattr(context.scene, "structcolor", None) is None:
+            return False
+        if space == "NODE":
+            sd = context.space_data
+            return sd is not None and getattr(sd, "tree_type", "") == "ShaderNodeTree"
+        return True
+
+    main_id = f"STRUCTCOLOR_PT_{space.lower()}"
+    out: list[type] = [
+        type(main_id, (bpy.types.Panel,), {
+            **base,
+            "bl_idname": main_id,
+            "bl_label": "Structural Colour",
+            "__doc__": "Structural colour from an AFM scan (structcolor)",
+            "poll": classmethod(poll),
+            "draw": lambda self, context: draw_main(self.layout, context),
+        })
+    ]
+    for key, label, draw, closed in _SECTIONS:
+        idname = f"{main_id}_{key}"
+        out.append(type(idname, (bpy.types.Panel,), {
+            **base,
+            "bl_idname": idname,
+            "bl_label": label,
+            "bl_parent_id": main_id,
+            "bl_options": {"DEFAULT_CLOSED"} if closed else set(),
+            "__doc__": f"structcolor: {label}",
+            "draw": (lambda d: lambda self, context: d(self.layout, context))(draw),
+        }))
+    return out
+
+
+classes = tuple(_make_panels("MATERIAL") + _make_panels("NODE"))

@@ -1,0 +1,239 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Scene settings of structcolor: the scan, the band-pass, the optics, the quality.
+
+Everything the panel shows lives in ``scene.structcolor``
+(:class:`StructcolorSettings`).  Lengths carry their unit in the property
+name (``period_mean_nm``); :func:`build_params` converts them to the SI
+:class:`~..precompute.params.BuildParams` that shapes the tables.
+"""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from ..precompute.errors import UserError
+from ..precompute.params import MEDIA, BuildParams
+
+__all__ = ["StructcolorSettings", "build_params", "scan_spec", "medium_ior", "classes", "register", "unregister"]
+
+SOURCES = (
+    ("FILE", "AFM File", "A height scan read from an instrument file"),
+    ("EGG_SAC", "Egg-Sac Sample", "The built-in synthetic egg-sac-like scan (μ 230 nm folds on a 72 µm patch)"),
+    ("GRATING", "Grating Sample", "A built-in synthetic sinusoidal grating of the period below"),
+)
+FILTERS = (
+    ("ideal", "Ideal", "Sharp band-pass 1/(μ+σ) ≤ |f| ≤ 1/(μ−σ)"),
+    ("gaussian", "Gaussian", "Gaussian band-pass centred on 1/μ"),
+    ("butterworth", "Butterworth", "Smooth 4th-order band-pass"),
+)
+MEDIUMS = (
+    ("AIR", "Air", f"Surrounding medium air, n₁ = {MEDIA['air']:g}"),
+    ("WATER", "Water", f"Surrounding medium water, n₁ = {MEDIA['water']:g}"),
+    ("CUSTOM", "Custom", "Surrounding medium of the refractive index below"),
+)
+SPECTRAL_MODES = (
+    ("auto", "Auto", "Direct-light table for sun/point/spot lights when the scene has them, lobes otherwise"),
+    ("lobes", "Lobes", "Sample diffraction lobes for all light (environment, area lights; noisier)"),
+    ("direct", "Direct", "Direct-light table lookup for the scene's sun/point/spot lights (smooth, fast)"),
+    ("hybrid", "Hybrid", "Direct-light table for the lamps plus lobes for the rest of the light"),
+)
+RESOLUTIONS = (
+    ("256", "256", "256² texel tables: quick previews"),
+    ("512", "512", "512² texel tables: the default"),
+    ("1024", "1024", "1024² texel tables: fine detail, slower precompute"),
+)
+
+# Enum items built by callbacks must stay referenced from Python (Blender keeps raw pointers).
+_channel_items: list[tuple[str, str, str]] = []
+
+
+def _channels(self: "StructcolorSettings", context: bpy.types.Context | None) -> list[tuple[str, str, str]]:
+    """Channels of the current file, as read by :func:`list_channels` at import."""
+    _channel_items.clear()
+    names = [c for c in self.channels_csv.split("\t") if c]
+    for name in names or ["Height"]:
+        _channel_items.append((name, name, f"Read the '{name}' channel"))
+    return _channel_items
+
+
+def _params_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
+    """Any table-shaping change: refresh the previews if cached tables already match."""
+    from . import previews
+
+    previews.refresh_from_cache(self)
+
+
+def _channel_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
+    """A new channel is a new scan: re-read it (quietly; errors go to the status line)."""
+    from . import operators, previews
+
+    if previews.updates_suspended():
+        return
+    if self.source == "FILE" and self.filepath:
+        operators.load_scan_into(self, report=None)
+
+
+class StructcolorSettings(bpy.types.PropertyGroup):
+    """What structcolor builds its tables from, per scene."""
+
+    # -- the scan -----------------------------------------------------------
+    source: EnumProperty(name="Source", items=SOURCES, default="FILE", update=_params_changed,
+                         description="Where the height-field comes from")  # type: ignore[valid-type]
+    filepath: StringProperty(name="Scan File", subtype="FILE_PATH", default="",
+                             description="AFM height scan (Gwyddion, Nanoscope, JPK, Igor, NID, MI, TIFF, NumPy, text …)")  # type: ignore[valid-type]
+    channels_csv: StringProperty(name="Channels", default="", options={"HIDDEN"},
+                                 description="Tab-separated channel names of the file (internal)")  # type: ignore[valid-type]
+    channel: EnumProperty(name="Channel", items=_channels, update=_channel_changed,
+                          description="Which channel of the file holds the heights")  # type: ignore[valid-type]
+    pixel_size_nm: FloatProperty(name="Pixel Size", default=0.0, min=0.0, soft_max=1000.0, precision=2,
+                                 description="Pixel size in nm for files that carry none (NumPy, text); 0 = from the file")  # type: ignore[valid-type]
+    grating_period_nm: FloatProperty(name="Grating Period", default=1000.0, min=50.0, soft_max=10000.0,
+                                     update=_params_changed,
+                                     description="Period of the built-in grating sample, nm")  # type: ignore[valid-type]
+
+    # -- what was read (filled by the import operator) -----------------------
+    scan_loaded: BoolProperty(name="Scan Loaded", default=False, options={"HIDDEN"})  # type: ignore[valid-type]
+    scan_hash: StringProperty(name="Scan Hash", default="", options={"HIDDEN"})  # type: ignore[valid-type]
+    scan_rows: IntProperty(name="Rows", default=0, options={"HIDDEN"})  # type: ignore[valid-type]
+    scan_cols: IntProperty(name="Columns", default=0, options={"HIDDEN"})  # type: ignore[valid-type]
+    scan_pixel_y_nm: FloatProperty(name="Pixel Y", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+    scan_pixel_x_nm: FloatProperty(name="Pixel X", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+    scan_format: StringProperty(name="Format", default="", options={"HIDDEN"})  # type: ignore[valid-type]
+    detected_period_nm: FloatProperty(name="Detected Period", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+    detected_orientation_deg: FloatProperty(name="Detected Orientation", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+    detected_prominence: FloatProperty(name="Peak Prominence", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+
+    # -- band-pass ------------------------------------------------------------
+    use_detected_period: BoolProperty(name="Use Detected Period", default=True, update=_params_changed,
+                                      description="Centre the band-pass on the period detected in the scan (σ = 30 % of it)")  # type: ignore[valid-type]
+    period_mean_nm: FloatProperty(name="Period Mean μ", default=230.0, min=1.0, soft_max=20000.0, precision=1,
+                                  update=_params_changed,
+                                  description="Band-pass centre period μ, nm")  # type: ignore[valid-type]
+    period_std_nm: FloatProperty(name="Period Spread σ", default=72.0, min=0.0, soft_max=10000.0, precision=1,
+                                 update=_params_changed,
+                                 description="Band-pass spread σ, nm: passes 1/(μ+σ) ≤ |f| ≤ 1/(μ−σ)")  # type: ignore[valid-type]
+    filter: EnumProperty(name="Filter", items=FILTERS, default="ideal", update=_params_changed,
+                         description="Shape of the band-pass filter")  # type: ignore[valid-type]
+    coherence_um: FloatProperty(name="Coherence Length", default=65.0, min=0.0, soft_max=500.0, precision=1,
+                                update=_params_changed,
+                                description="Coherence window FWHM, µm (sunlight ≈ 65 µm; 0 = fully coherent, no window)")  # type: ignore[valid-type]
+    layers_sigma_per_um: FloatProperty(name="Layer Blur σₘ", default=0.41, min=0.0, soft_max=5.0, precision=2,
+                                       update=_params_changed,
+                                       description="Multi-layer blur of the power spectrum, cycles/µm (0 = off)")  # type: ignore[valid-type]
+
+    # -- optics -----------------------------------------------------------------
+    medium: EnumProperty(name="Medium", items=MEDIUMS, default="WATER", update=_params_changed,
+                         description="What surrounds the surface (sets n₁)")  # type: ignore[valid-type]
+    medium_ior_custom: FloatProperty(name="Medium IOR", default=1.0, min=1.0, max=4.0, precision=3,
+                                     update=_params_changed,
+                                     description="Refractive index n₁ of a custom medium")  # type: ignore[valid-type]
+    material_ior: FloatProperty(name="Material IOR", default=1.56, min=1.0, max=4.0, precision=3,
+                                update=_params_changed,
+                                description="Refractive index n₂ of the surface material (chitin ≈ 1.56)")  # type: ignore[valid-type]
+    glossy_exponent: FloatProperty(name="Glossy Exponent", default=500.0, min=1.0, soft_max=5000.0,
+                                   update=_params_changed,
+                                   description="Blinn–Phong exponent of the specular and diffraction lobes (paper: 500)")  # type: ignore[valid-type]
+
+    # -- quality ----------------------------------------------------------------
+    lobes: IntProperty(name="Lobes K", default=8, min=0, max=48,
+                       description="Diffraction lobes sampled per shading point (more = less noise, slower)")  # type: ignore[valid-type]
+    lobes_diffuse: IntProperty(name="Diffuse Lobes", default=2, min=0, max=48,
+                               description="Lobes sampled for indirect (diffuse-bounce) light")  # type: ignore[valid-type]
+    spectral_mode: EnumProperty(name="Spectral Mode", items=SPECTRAL_MODES, default="auto",
+                                description="How the shader integrates over wavelength")  # type: ignore[valid-type]
+    resolution: EnumProperty(name="Table Resolution", items=RESOLUTIONS, default="512", update=_params_changed,
+                             description="Texels per side of the spectrum tables")  # type: ignore[valid-type]
+
+    # -- state of the last build ------------------------------------------------
+    table_dir: StringProperty(name="Tables", subtype="DIR_PATH", default="", options={"HIDDEN"},
+                              description="Folder of the tables built last")  # type: ignore[valid-type]
+    table_key: StringProperty(name="Table Key", default="", options={"HIDDEN"})  # type: ignore[valid-type]
+    tables_ready: BoolProperty(name="Tables Ready", default=False, options={"HIDDEN"})  # type: ignore[valid-type]
+    diffraction_visible: BoolProperty(name="Diffraction Visible", default=True, options={"HIDDEN"})  # type: ignore[valid-type]
+    band_text: StringProperty(name="Band", default="", options={"HIDDEN"})  # type: ignore[valid-type]
+    status: StringProperty(name="Status", default="", options={"HIDDEN"})  # type: ignore[valid-type]
+    slice_theta_deg: FloatProperty(name="Slice θᵢ", default=30.0, min=0.0, max=89.0, update=_params_changed,
+                                   description="Incidence angle of the BRDF-slice preview, degrees")  # type: ignore[valid-type]
+    preset: StringProperty(name="Preset", default="", description="Name of the preset applied last")  # type: ignore[valid-type]
+
+
+def scan_spec(settings: StructcolorSettings) -> "ScanSpec":
+    """Where the settings say the scan comes from (the key of the in-memory scan cache)."""
+    import os
+
+    from .jobs import ScanSpec
+
+    path = bpy.path.abspath(settings.filepath) if settings.source == "FILE" else ""
+    try:
+        mtime = os.stat(path).st_mtime_ns if path else 0
+    except OSError:
+        mtime = 0
+    channel = settings.channel if settings.channels_csv else None
+    return ScanSpec(
+        source=settings.source,
+        filepath=path,
+        channel=channel or None,
+        pixel_size_m=settings.pixel_size_nm * 1e-9 if settings.pixel_size_nm > 0 else None,
+        grating_period_m=settings.grating_period_nm * 1e-9,
+        mtime_ns=mtime,
+    )
+
+
+def medium_ior(settings: StructcolorSettings) -> float:
+    """n₁ of the chosen medium."""
+    if settings.medium == "AIR":
+        return MEDIA["air"]
+    if settings.medium == "WATER":
+        return MEDIA["water"]
+    return float(settings.medium_ior_custom)
+
+
+def build_params(settings: StructcolorSettings) -> BuildParams:
+    """The validated :class:`BuildParams` of the settings (SI units).
+
+    Raises
+    ------
+    UserError
+        A value out of range (e.g. σ ≥ μ), named as in the panel.
+    """
+    if settings.use_detected_period:
+        mean_m = std_m = None
+    else:
+        mean_m = settings.period_mean_nm * 1e-9
+        std_m = settings.period_std_nm * 1e-9
+        if settings.period_std_nm >= settings.period_mean_nm:
+            raise UserError(
+                f"Period Spread σ ({settings.period_std_nm:g} nm) must be below Period Mean μ "
+                f"({settings.period_mean_nm:g} nm); lower σ"
+            )
+    coherence_m = settings.coherence_um * 1e-6 if settings.coherence_um > 0 else math.inf
+    return BuildParams(
+        period_mean_m=mean_m,
+        period_std_m=std_m,
+        filter=settings.filter,
+        layers_sigma_per_um=float(settings.layers_sigma_per_um),
+        coherence_fwhm_m=coherence_m,
+        medium_ior=medium_ior(settings),
+        material_ior=float(settings.material_ior),
+        resolution=int(settings.resolution),
+    )
+
+
+classes = (StructcolorSettings,)
+
+
+def register() -> None:
+    """Register the settings and attach them to every scene."""
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.structcolor = bpy.props.PointerProperty(type=StructcolorSettings, name="structcolor")
+
+
+def unregister() -> None:
+    """Detach the settings from scenes and unregister them."""
+    del bpy.types.Scene.structcolor
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

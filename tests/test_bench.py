@@ -1,0 +1,42 @@
+"""The benchmark code runs and writes its files (CI-sized; no timing asserts)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytest.importorskip("bpy")
+
+
+@pytest.mark.slow
+def test_bench_quick_writes_results(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "run.py"), "--quick", "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = list(csv.DictReader(open(tmp_path / "renders.csv")))
+    assert rows and all(float(row["seconds"]) > 0 for row in rows)
+    assert all(int(row["nan_count"]) == 0 for row in rows)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["machine"]["cores"] >= 1 and set(summary["pareto"]) == {row["scene"] for row in rows}
+    assert (tmp_path / "error_vs_time.png").stat().st_size > 1000
+
+
+def test_precompute_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "precompute.py"), "--sizes", "128", "--repeats", "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = json.loads((tmp_path / "precompute.json").read_text())
+    row = data["rows"][0]
+    assert row["size"] == 128 and row["rfft2_s"] > 0 and row["tables_time_ratio"] > 0
+
+
+def test_direct_table_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "direct_table.py"), "--resolutions", "64", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = json.loads((tmp_path / "direct_table.json").read_text())["rows"]
+    assert rows[0]["resolution"] == 64 and rows[0]["mean_delta_e2000"] >= 0

@@ -1,0 +1,121 @@
+"""The extension zip: build it, install it into a clean Blender user folder, apply, render.
+
+The bpy parts run in a subprocess whose ``BLENDER_USER_*`` variables point at
+a temporary folder, so the install goes through Blender's extension
+repository mechanism exactly as for a user (``user_default`` repository).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("bpy")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+INSTALL_AND_RENDER = textwrap.dedent(
+    r"""
+    import json, sys
+    from pathlib import Path
+    import bpy
+
+    zip_path, out_dir = Path(sys.argv[1]), Path(sys.argv[2])
+    facts = {}
+    res = bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default", enable_on_install=True)
+    facts["install"] = sorted(res)
+    facts["enabled"] = "bl_ext.user_default.structcolor" in bpy.context.preferences.addons
+    facts["module"] = getattr(sys.modules.get("bl_ext.user_default.structcolor"), "__file__", None)
+
+    scene = bpy.context.scene
+    for ob in list(bpy.data.objects):
+        if ob.type == "MESH":
+            bpy.data.objects.remove(ob)
+    bpy.ops.mesh.primitive_plane_add(size=4.0)
+    assert bpy.ops.structcolor.use_sample(source="GRATING") == {"FINISHED"}
+    scene.structcolor.resolution = "256"
+    facts["apply"] = sorted(bpy.ops.structcolor.apply())
+    mat = bpy.context.active_object.active_material
+    facts["material"] = mat.name
+    facts["table_dir"] = scene.structcolor.table_dir
+    facts["extensions_dir"] = bpy.utils.user_resource("EXTENSIONS")
+
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    scene.render.resolution_percentage = 100
+    scene.cycles.samples = 1
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.filepath = str(out_dir / "render.png")
+    bpy.ops.render.render(write_still=True)
+    facts["render"] = str(out_dir / "render.png")
+    print("FACTS " + json.dumps(facts))
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def extension_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Build the zip with build_extension.py (skip when wheels can be neither found nor downloaded)."""
+    out = tmp_path_factory.mktemp("dist")
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "build_extension.py"), "--output-dir", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )
+    if proc.returncode == 2:
+        pytest.skip("wheels for the extension are not in wheels/ and could not be downloaded (no network?):\n"
+                    + proc.stderr[-2000:])
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    zips = sorted(out.glob("structcolor-*.zip"))
+    assert len(zips) == 1
+    return zips[0]
+
+
+def test_zip_contents(extension_zip: Path) -> None:
+    names = set(zipfile.ZipFile(extension_zip).namelist())
+    assert {"blender_manifest.toml", "__init__.py", "addon/operators.py", "osl/structcolor.osl",
+            "precompute/tables.py"} <= names
+    assert any(n.startswith("wheels/colour_science-0.4.7") for n in names)
+    assert any(n.startswith("wheels/openexr-3.5.3-cp313") for n in names)
+    leaked = [n for n in names if n.startswith(("tests/", "bench/", ".venv/", "dist/")) or "__pycache__" in n]
+    assert not leaked
+    assert "_bootstrap.py" not in names and "build_extension.py" not in names
+
+
+def test_install_apply_render_in_clean_user_folder(extension_zip: Path, tmp_path: Path) -> None:
+    user = tmp_path / "user"
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("BLENDER_", "STRUCTCOLOR_"))}
+    env.update(
+        BLENDER_USER_RESOURCES=str(user / "resources"),
+        BLENDER_USER_CONFIG=str(user / "config"),
+        BLENDER_USER_SCRIPTS=str(user / "scripts"),
+        BLENDER_USER_DATAFILES=str(user / "datafiles"),
+        BLENDER_USER_EXTENSIONS=str(user / "resources" / "extensions"),
+    )
+    script = tmp_path / "install_and_render.py"
+    script.write_text(INSTALL_AND_RENDER)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(extension_zip), str(tmp_path)],
+        capture_output=True, text=True, timeout=240, env=env, cwd=tmp_path,
+    )
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-4000:]
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("FACTS ")]
+    assert line, out[-4000:]
+    facts = json.loads(line[-1][6:])
+    assert facts["install"] == ["FINISHED"] and facts["enabled"]
+    ext_dir = Path(facts["extensions_dir"])
+    assert ext_dir.is_relative_to(user)
+    assert Path(facts["module"]).is_relative_to(ext_dir / "user_default" / "structcolor")
+    site = list((ext_dir / ".local").glob("lib/python*/site-packages"))
+    assert site and (site[0] / "colour").is_dir() and any(site[0].glob("OpenEXR*"))
+    assert facts["apply"] == ["FINISHED"] and facts["material"] == "structcolor"
+    # tables cached in the extension's own user folder
+    assert Path(facts["table_dir"]).is_relative_to(ext_dir / ".user" / "user_default" / "structcolor" / "tables")
+    png = Path(facts["render"])
+    assert png.is_file() and png.stat().st_size > 0
