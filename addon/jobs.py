@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import getpass
-import hashlib
 import os
 import tempfile
 import threading
@@ -134,15 +133,13 @@ def remember(spec: ScanSpec, hf: HeightField) -> None:
 def table_location(hf: HeightField, params: BuildParams, glossy_exponent: float) -> tuple[Path, str]:
     """Cache folder and manifest cache key of the tables for these inputs.
 
-    The manifest key (:func:`~..precompute.tables.cache_key`) covers the scan
-    and :class:`BuildParams`; the folder name adds what else shapes the files
-    (glossy exponent: the direct-light blur; units).
+    The key (:func:`~..precompute.tables.cache_key`) covers the scan and
+    every :class:`BuildParams` field, glossy exponent and units included.
     """
     from ..precompute.tables import cache_key
 
-    key = cache_key(hf.content_hash(), params)
-    folder = hashlib.sha256(f"{key}|{glossy_exponent!r}|{UNITS}".encode()).hexdigest()[:24]
-    return cache_root() / folder, key
+    key = cache_key(hf.content_hash(), params.replace(glossy_exponent=float(glossy_exponent), units=UNITS))
+    return cache_root() / key[:24], key
 
 
 def build_sync(

@@ -60,6 +60,12 @@ class BuildParams:
         every scan has the same average power in μ±σ (the paper's convention).
     direct_resolution
         Texels per side of the direct-light table L(s) over |s| ≤ 2.
+    units
+        ``relative`` | ``physical``: the normalisation the direct-light table
+        is written in (both scales are always in the manifest).
+    glossy_exponent
+        The paper's Blinn–Phong exponent; sets the glossy and lobe roughness
+        and so the blur folded into the direct-light table.
     """
 
     period_mean_m: float | None = None
@@ -74,6 +80,8 @@ class BuildParams:
     remove_lines: bool = False
     reference_rms_m: float = 10e-9
     direct_resolution: int = 256
+    units: str = "relative"
+    glossy_exponent: float = 500.0
 
     def __post_init__(self) -> None:
         if self.filter not in FILTER_TYPES:
@@ -93,6 +101,10 @@ class BuildParams:
             raise UserError(f"resolution: {self.resolution} is outside 16..4096 texels")
         if not (16 <= int(self.direct_resolution) <= 2048):
             raise UserError(f"direct-resolution: {self.direct_resolution} is outside 16..2048 texels")
+        if self.units not in ("relative", "physical"):
+            raise UserError(f"units: '{self.units}' is not relative or physical")
+        if not (math.isfinite(self.glossy_exponent) and self.glossy_exponent >= 0):
+            raise UserError(f"glossy-exponent: must be a finite number >= 0, got {self.glossy_exponent}")
         if not (math.isfinite(self.reference_rms_m) and self.reference_rms_m > 0):
             raise UserError(f"reference-rms: must be a positive length, got {self.reference_rms_m}")
 

@@ -60,7 +60,7 @@ UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
 TABLES_FORMAT = 1
 #: Glossy exponent of the paper's renders (Blinn–Phong).
-DEFAULT_GLOSSY_EXPONENT = 500.0
+DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 
 Progress = Callable[[float, str], None]
 
@@ -324,16 +324,25 @@ def build_tables(
     hf: HeightField,
     params: BuildParams,
     progress: Progress | None = None,
-    units: str = "relative",
-    glossy_exponent: float = DEFAULT_GLOSSY_EXPONENT,
+    units: str | None = None,
+    glossy_exponent: float | None = None,
 ) -> Tables:
     """Compute all tables of a scan in memory (nothing written).
+
+    ``units`` and ``glossy_exponent`` override ``params.units`` and
+    ``params.glossy_exponent`` (the overridden values are what the manifest
+    and its cache key record).
 
     The period defaults to the detected one when ``params.period_mean_m`` is
     ``None`` (and σ to 30 % of it when ``period_std_m`` is ``None``).
     """
     report = progress or (lambda fraction, message: None)
     t0 = time.perf_counter()
+    params = params.replace(
+        units=params.units if units is None else units,
+        glossy_exponent=params.glossy_exponent if glossy_exponent is None else float(glossy_exponent),
+    )
+    units, glossy_exponent = params.units, params.glossy_exponent
     check_plausible_heights(hf)
     report(0.0, "detecting period")
     period = detect_period(hf)

@@ -435,7 +435,8 @@ class TestJobs:
         hf = sinusoidal_grating(1e-6, 100e-9, size_px=64)
         a, key_a = jobs.table_location(hf, BuildParams(), 500.0)
         b, key_b = jobs.table_location(hf, BuildParams(), 100.0)
-        assert a != b and key_a == key_b
+        # The exponent shapes the direct-light table, so it is part of the cache key.
+        assert a != b and key_a != key_b
 
     def test_user_folder_outside_an_extension(self, monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.delenv(jobs.ENV_USER_DIR)
