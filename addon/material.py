@@ -1,0 +1,444 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Material wiring: the structcolor OSL shader in a node group, usable headless.
+
+``apply_material(obj, table_dir)`` loads ``osl/structcolor.osl`` into a text
+datablock (Internal script mode: the .blend carries the shader, nothing is
+compiled into the extension folder), wraps the script node in a node group
+with labelled sockets, links a UV Tangent node into its tangent input, sets
+the table paths and the constants of ``manifest.json`` and assigns the
+material.  ``sync_lights(scene)`` passes the scene's sun/point/spot lights to
+the shader's direct path and sets up light linking for the hybrid mode.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import bpy
+
+from ..precompute.errors import UserError
+
+__all__ = [
+    "apply_material",
+    "ensure_cycles_osl",
+    "sync_lights",
+    "resolve_mode",
+    "script_node",
+    "register_handlers",
+    "unregister_handlers",
+    "MODES",
+    "MAX_DIRECT_LIGHTS",
+    "POINT_INTENSITY_PER_WATT",
+    "SHADER_PATH",
+]
+
+Report = Callable[[str, str], None]
+
+SHADER_PATH = Path(__file__).resolve().parent.parent / "osl" / "structcolor.osl"
+TEXT_NAME = "structcolor.osl"
+SCRIPT_NODE = "structcolor_osl"
+MODES = ("auto", "lobes", "direct", "hybrid")
+_MODE_INDEX = {"lobes": 0, "direct": 1, "hybrid": 2}
+MAX_DIRECT_LIGHTS = 8
+#: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
+#: glossy patch lit by a point light renders the same through the closure and the direct path).
+POINT_INTENSITY_PER_WATT = 1.0 / (4.0 * math.pi)
+RECEIVERS = "structcolor direct-light receivers"
+_PROP = "structcolor_mode"
+
+# Group sockets: (name, socket type, default, script input, min, max, description)
+_GROUP_INPUTS = (
+    ("Tangent", "NodeSocketVector", None, "Tangent", None, None, "Grating X axis (UV tangent)"),
+    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48, "Diffraction lobes per shading point"),
+    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48, "Diffraction lobes on diffuse bounces"),
+    ("Diffraction", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 100.0, "Weight of the diffraction"),
+    ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight"),
+    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None, "Diffuse base colour"),
+    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0, "0 structural colour only, 1 base colour only"),
+    ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Seed of the lobe sampling"),
+)
+
+
+def _report(report: Report | None, level: str, msg: str) -> None:
+    if report is not None:
+        report(level, msg)
+
+
+def ensure_cycles_osl(scene: bpy.types.Scene) -> None:
+    """Cycles on the CPU with the OSL shading system (needed before assigning a script)."""
+    if hasattr(bpy.utils, "expose_bundled_modules"):
+        bpy.utils.expose_bundled_modules()
+    scene.render.engine = "CYCLES"
+    scene.cycles.shading_system = True
+    scene.cycles.device = "CPU"
+
+
+def _shader_text() -> bpy.types.Text:
+    source = SHADER_PATH.read_text()
+    text = bpy.data.texts.get(TEXT_NAME)
+    if text is None:
+        text = bpy.data.texts.new(TEXT_NAME)
+    if text.as_string() != source:
+        text.from_string(source)
+    return text
+
+
+def _read_manifest(table_dir: str) -> tuple[Path, dict]:
+    d = Path(bpy.path.abspath(str(table_dir))).resolve()
+    mpath = d / "manifest.json"
+    if not mpath.is_file():
+        raise UserError(f"{d}: not a structcolor table folder (no manifest.json); build it with 'structcolor build'")
+    try:
+        manifest = json.loads(mpath.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise UserError(f"{mpath}: damaged manifest ({exc}); rebuild the tables") from exc
+    for key in ("alias", "rgb_weights", "direct"):
+        name = manifest.get("files", {}).get(key)
+        if not name or not (d / name).is_file():
+            raise UserError(f"{d}: table file for '{key}' is missing; rebuild the tables")
+    return d, manifest
+
+
+def _band_extent(d: Path, manifest: dict) -> tuple[float, float]:
+    """Lowest and highest |f| (cycles/m) of texels with power, widened by half a texel diagonal."""
+    import numpy as np
+
+    from ..precompute.tables import read_exr
+
+    grid = manifest["grid"]
+    n = int(grid["resolution"])
+    f_max = float(grid["f_max_per_m"])
+    df = 2.0 * f_max / n
+    spec = read_exr(d / manifest["files"]["spectrum"])
+    c = -f_max + (np.arange(n) + 0.5) * df
+    fr = np.hypot(c[:, None], c[None, :])[spec > 0]
+    if fr.size == 0:
+        return 0.0, 0.0
+    pad = df / math.sqrt(2.0)
+    return max(float(fr.min()) - pad, 0.0), float(fr.max()) + pad
+
+
+def script_node(mat: bpy.types.Material) -> bpy.types.Node | None:
+    """The OSL script node of a structcolor material (inside its node group)."""
+    if mat is None or not mat.use_nodes:
+        return None
+    for node in mat.node_tree.nodes:
+        if node.type == "GROUP" and node.node_tree is not None:
+            sn = node.node_tree.nodes.get(SCRIPT_NODE)
+            if sn is not None:
+                return sn
+    return None
+
+
+def _set_input(node: bpy.types.Node, name: str, value: object) -> None:
+    sock = node.inputs.get(name)
+    if sock is None:
+        raise RuntimeError(f"structcolor shader has no input '{name}' (OSL compile failed?)")
+    if sock.type == "INT":
+        value = int(value)
+    elif sock.type == "VALUE":
+        value = float(value)
+    elif sock.type == "RGBA" and len(value) == 3:
+        value = (*value, 1.0)
+    cur = sock.default_value
+    try:
+        same = tuple(cur) == tuple(value)  # vectors, colours
+    except TypeError:
+        same = cur == value
+    if not same:
+        sock.default_value = value
+
+
+def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
+    group = bpy.data.node_groups.get(name)
+    if group is None or group.bl_idname != "ShaderNodeTree":
+        group = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    group.nodes.clear()
+    group.interface.clear()
+    for sname, stype, default, _target, lo, hi, desc in _GROUP_INPUTS:
+        sock = group.interface.new_socket(sname, in_out="INPUT", socket_type=stype, description=desc)
+        if default is not None:
+            sock.default_value = default
+        if lo is not None:
+            sock.min_value = lo
+            sock.max_value = hi
+        if sname == "Tangent":
+            sock.hide_value = True
+    group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader")
+    gin = group.nodes.new("NodeGroupInput")
+    gin.location = (-400, 0)
+    gout = group.nodes.new("NodeGroupOutput")
+    gout.location = (400, 0)
+    sn = group.nodes.new("ShaderNodeScript")
+    sn.name = SCRIPT_NODE
+    sn.label = "structcolor (OSL)"
+    sn.mode = "INTERNAL"
+    sn.script = _shader_text()
+    from cycles import osl as cycles_osl
+
+    errors: list[str] = []
+
+    def _rep(kind: object, msg: str) -> None:
+        if "ERROR" in str(kind):
+            errors.append(msg)
+        _report(report, "ERROR" if "ERROR" in str(kind) else "INFO", msg)
+
+    cycles_osl.update_script_node(sn, _rep)
+    if "BSDF" not in sn.outputs:
+        raise RuntimeError("structcolor.osl did not compile: " + ("; ".join(errors) or "no sockets (oslquery missing?)"))
+    for sname, _stype, _default, target, *_ in _GROUP_INPUTS:
+        group.links.new(gin.outputs[sname], sn.inputs[target])
+    group.links.new(sn.outputs["BSDF"], gout.inputs["BSDF"])
+    return group
+
+
+def apply_material(
+    obj: bpy.types.Object,
+    table_dir: str,
+    *,
+    name: str = "structcolor",
+    lobes: int = 8,
+    lobes_diffuse: int = 2,
+    mode: str = "auto",
+    base_color: tuple[float, float, float] | None = None,
+    base_alpha: float = 0.0,
+    report: Report | None = None,
+) -> bpy.types.Material:
+    """Give ``obj`` the structcolor material for the tables in ``table_dir``.
+
+    Re-applying with the same ``name`` updates the material and its node group
+    in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
+    without UV map, a bad table folder or a bad option.
+    """
+    if mode not in MODES:
+        raise UserError(f"mode: '{mode}' is not one of {', '.join(MODES)}")
+    if not (0 <= int(lobes) <= 48 and 0 <= int(lobes_diffuse) <= 48):
+        raise UserError(f"lobes: {lobes}/{lobes_diffuse} outside 0..48 (Cycles keeps at most 64 closures)")
+    if obj is None or obj.type != "MESH":
+        raise UserError(f"{getattr(obj, 'name', obj)}: not a mesh object")
+    uv = obj.data.uv_layers.active
+    if uv is None:
+        raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction")
+    d, manifest = _read_manifest(table_dir)
+    scene = bpy.context.scene
+    ensure_cycles_osl(scene)
+
+    group = _build_group(f"{name} shader", report)
+    sn = group.nodes[SCRIPT_NODE]
+    files = manifest["files"]
+    _set_input(sn, "AliasTable", str(d / files["alias"]))
+    _set_input(sn, "RgbWeights", str(d / files["rgb_weights"]))
+    _set_input(sn, "DirectTable", str(d / files["direct"]))
+    grid = manifest["grid"]
+    norm = manifest["normalisation"]
+    sh = manifest["shading"]
+    _set_input(sn, "FMax", grid["f_max_per_m"])
+    _set_input(sn, "Resolution", grid["resolution"])
+    _set_input(sn, "PsdScale", norm["psd_scale_m4"][norm.get("units_used", "relative")])
+    _set_input(sn, "SpectrumSum", norm["spectrum_sum"])
+    f_lo, f_hi = _band_extent(d, manifest)
+    _set_input(sn, "BandLow", f_lo)
+    _set_input(sn, "BandHigh", f_hi)
+    _set_input(sn, "MediumIOR", sh["n1"])
+    _set_input(sn, "MaterialIOR", sh["n2"])
+    _set_input(sn, "GlossyRoughness", sh["glossy_alpha"])
+    _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
+
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    out.location = (300, 0)
+    gnode = nt.nodes.new("ShaderNodeGroup")
+    gnode.node_tree = group
+    gnode.label = "Structural Colour"
+    tan = nt.nodes.new("ShaderNodeTangent")
+    tan.direction_type = "UV_MAP"
+    tan.uv_map = uv.name
+    tan.location = (-300, 0)
+    nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
+    nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
+    gnode.inputs["Lobes"].default_value = int(lobes)
+    gnode.inputs["Lobes Diffuse"].default_value = int(lobes_diffuse)
+    if base_color is not None:
+        c = tuple(base_color)[:3]
+        gnode.inputs["Base Color"].default_value = (*c, 1.0)
+    gnode.inputs["Base Alpha"].default_value = float(base_alpha)
+    if not manifest.get("diffraction_visible", True):
+        gnode.inputs["Diffraction"].default_value = 0.0
+        n1 = sh["n1"]
+        band = manifest.get("band", {}).get("band_m", [float("nan")] * 2)
+        _report(
+            report,
+            "WARNING",
+            f"no visible wavelength diffracts into the hemisphere (periods {band[0] * 1e9:.0f}-{band[1] * 1e9:.0f} nm "
+            f"in n1 = {n1:g}: first order needs λ < 2·n1·T); glossy only",
+        )
+    mat.cycles.emission_sampling = "NONE"
+    mat[_PROP] = mode
+    mat["structcolor_tables"] = str(d)
+    if obj.data.materials:
+        obj.data.materials[0] = mat
+    else:
+        obj.data.materials.append(mat)
+    sync_lights(scene, report=report)
+    return mat
+
+
+def _world_has_light(scene: bpy.types.Scene) -> bool:
+    world = scene.world
+    if world is None:
+        return False
+    if not world.use_nodes or world.node_tree is None:
+        return any(c > 0 for c in world.color)
+    for node in world.node_tree.nodes:
+        if node.type == "BACKGROUND":
+            strength = node.inputs["Strength"]
+            col = node.inputs["Color"]
+            if strength.is_linked or col.is_linked:
+                return True
+            if strength.default_value > 0 and any(c > 0 for c in col.default_value[:3]):
+                return True
+    return False
+
+
+def _scene_lights(scene: bpy.types.Scene) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
+    direct, other = [], []
+    for ob in scene.objects:
+        if ob.type != "LIGHT" or ob.hide_render:
+            continue
+        (direct if ob.data.type in {"SUN", "POINT", "SPOT"} else other).append(ob)
+    return direct, other
+
+
+def resolve_mode(scene: bpy.types.Scene, mode: str) -> str:
+    """'auto' → 'direct' (only sun/point/spot), 'lobes' (none of them) or 'hybrid' (both kinds)."""
+    if mode != "auto":
+        return mode
+    direct, other = _scene_lights(scene)
+    env = _world_has_light(scene) or bool(other)
+    if not direct:
+        return "lobes"
+    return "hybrid" if env else "direct"
+
+
+def _light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple]:
+    light = ob.data
+    mw = ob.matrix_world
+    pos = tuple(mw.translation)
+    axis = (mw.to_3x3() @ __import__("mathutils").Vector((0.0, 0.0, -1.0))).normalized()
+    col = tuple(light.color)
+    if light.type == "SUN":
+        s = light.energy
+        return 1, pos, tuple(axis), tuple(c * s for c in col), (-1.0, 1.0, 0.0)
+    s = light.energy * POINT_INTENSITY_PER_WATT
+    if light.type == "POINT":
+        return 2, pos, tuple(axis), tuple(c * s for c in col), (-1.0, 1.0, 0.0)
+    cos_half = math.cos(0.5 * light.spot_size)
+    width = max((1.0 - cos_half) * light.spot_blend, 1e-6)
+    return 3, pos, tuple(axis), tuple(c * s for c in col), (cos_half, width, 0.0)
+
+
+def _receivers(scene: bpy.types.Scene) -> bpy.types.Collection:
+    coll = bpy.data.collections.get(RECEIVERS)
+    if coll is None:
+        coll = bpy.data.collections.new(RECEIVERS)
+    return coll
+
+
+def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = None) -> dict[str, object]:
+    """Pass the scene's direct lights to every structcolor material; set light linking.
+
+    Returns ``{"mode": resolved mode, "direct_lights": [names]}`` (of the last
+    material synced).  Only values that changed are written, so calling it
+    from a depsgraph handler does not loop.
+    """
+    scene = scene or bpy.context.scene
+    if not _syncing:
+        for vl in scene.view_layers:
+            vl.update()  # matrix_world of lights moved since the last depsgraph evaluation
+    direct, _other = _scene_lights(scene)
+    info: dict[str, object] = {"mode": None, "direct_lights": []}
+    mats = [m for m in bpy.data.materials if _PROP in m.keys()]
+    hybrid_objects = []
+    any_direct = False
+    for mat in mats:
+        sn = script_node(mat)
+        if sn is None:
+            continue
+        mode = resolve_mode(scene, str(mat[_PROP]))
+        _set_input(sn, "Mode", _MODE_INDEX[mode])
+        used = direct[:MAX_DIRECT_LIGHTS] if mode in ("direct", "hybrid") else []
+        if mode in ("direct", "hybrid") and len(direct) > MAX_DIRECT_LIGHTS:
+            _report(report, "WARNING", f"{len(direct)} sun/point/spot lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
+        for i in range(MAX_DIRECT_LIGHTS):
+            if i < len(used):
+                t, pos, axis, col, spot = _light_params(used[i])
+            else:
+                t, pos, axis, col, spot = 0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-1.0, 1.0, 0.0)
+            _set_input(sn, f"Light{i}Type", t)
+            _set_input(sn, f"Light{i}Position", pos)
+            _set_input(sn, f"Light{i}Direction", axis)
+            _set_input(sn, f"Light{i}Color", col)
+            _set_input(sn, f"Light{i}Spot", spot)
+        if used:
+            any_direct = True
+            for ob in scene.objects:
+                if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots):
+                    hybrid_objects.append(ob)
+        info = {"mode": mode, "direct_lights": [o.name for o in used]}
+    # Light linking: direct-handled lights do not light structcolor objects through closures.
+    used_names = set(info["direct_lights"]) if any_direct else set()
+    coll = bpy.data.collections.get(RECEIVERS)
+    if any_direct:
+        coll = _receivers(scene)
+        for ob in list(coll.objects):
+            if ob not in hybrid_objects:
+                coll.objects.unlink(ob)
+        for ob in hybrid_objects:
+            if ob.name not in coll.objects:
+                coll.objects.link(ob)
+        for entry in coll.collection_objects:
+            if entry.light_linking.link_state != "EXCLUDE":
+                entry.light_linking.link_state = "EXCLUDE"
+    for ob in scene.objects:
+        if ob.type != "LIGHT":
+            continue
+        ll = ob.light_linking
+        if ob.name in used_names:
+            if ll.receiver_collection != coll:
+                ll.receiver_collection = coll
+        elif coll is not None and ll.receiver_collection == coll:
+            ll.receiver_collection = None
+    return info
+
+
+_syncing = False
+
+
+def _handler(scene: bpy.types.Scene, *_args: object) -> None:
+    global _syncing
+    if _syncing:
+        return
+    _syncing = True
+    try:
+        sync_lights(scene)
+    finally:
+        _syncing = False
+
+
+def register_handlers() -> None:
+    """Keep the shader's light parameters in sync (render, frame change, edits)."""
+    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
+        if _handler not in lst:
+            lst.append(_handler)
+
+
+def unregister_handlers() -> None:
+    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
+        while _handler in lst:
+            lst.remove(_handler)

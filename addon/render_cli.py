@@ -1,0 +1,258 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``structcolor render``: the headless render front door.
+
+    structcolor render [FILE|DIR] -o OUT.(png|exr) [--mesh plane|sphere|tube]
+        [--camera θ,φ] [--sun θ,φ,STRENGTH] [--point-at-camera STRENGTH]
+        [--hdri PATH] [--medium water] [--samples N] [--resolution WxH]
+        [--lobes K] [--seed S] [--material structcolor|principled-glossy]
+        [--mode auto|lobes|direct|hybrid] [--json]
+
+Without FILE|DIR it renders the embedded egg-sac-like scan with the
+egg-sac-in-water preset (μ 230 nm, σ 72 nm, ideal filter, n1 1.33).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..precompute.errors import UserError
+
+__all__ = ["main", "build_parser", "prepare_tables", "render_scene", "image_stats"]
+
+
+def _default_params():
+    """The egg-sac-in-water preset: μ 230 nm, σ 72 nm, ideal filter, n1 1.33."""
+    from ..precompute.params import BuildParams
+
+    return BuildParams(period_mean_m=230e-9, period_std_m=72e-9, filter="ideal", medium_ior=1.33)
+
+
+def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise UserError(f"{what}: '{text}' is not {' or '.join(str(k) for k in n)} comma-separated numbers") from None
+    if len(vals) not in n or not all(np.isfinite(vals)):
+        raise UserError(f"{what}: '{text}' needs {' or '.join(str(k) for k in n)} comma-separated numbers")
+    return vals
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="structcolor render", description="Render a structural-colour test scene with Cycles.")
+    p.add_argument("source", nargs="?", help="AFM file or table folder (default: the embedded egg-sac-like scan)")
+    p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
+    p.add_argument("--mesh", default="plane", choices=["plane", "sphere", "tube"])
+    p.add_argument("--camera", default="30,180", help="θ,φ of the viewer in degrees (default 30,180)")
+    p.add_argument("--sun", help="θ,φ,STRENGTH of a sun light (direction it comes from)")
+    p.add_argument("--point-at-camera", type=float, metavar="STRENGTH", help="point light of STRENGTH W at the camera")
+    p.add_argument("--hdri", help="equirectangular environment image")
+    p.add_argument("--medium", help="surrounding medium for building tables: air, water or an index")
+    p.add_argument("--samples", type=int, default=64)
+    p.add_argument("--resolution", default="128x128", help="WxH pixels")
+    p.add_argument("--lobes", type=int, default=8)
+    p.add_argument("--lobes-diffuse", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--material", default="structcolor", choices=["structcolor", "principled-glossy"])
+    p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
+    p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    return p
+
+
+def _cache_root(arg: str | None) -> Path:
+    if arg:
+        return Path(arg)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "structcolor" / "tables"
+
+
+def prepare_tables(source: str | None, medium: str | None, cache: str | None = None) -> Path:
+    """A table folder for FILE (built into the cache), DIR (as is) or the default scan."""
+    from ..precompute.params import parse_medium
+    from ..precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables
+
+    if source is not None and Path(source).is_dir():
+        d = Path(source)
+        mpath = d / "manifest.json"
+        if not mpath.is_file():
+            raise UserError(f"{d}: not a structcolor table folder (no manifest.json)")
+        if medium is not None:
+            n1 = json.loads(mpath.read_text())["shading"]["n1"]
+            if abs(parse_medium(medium) - n1) > 1e-9:
+                raise UserError(f"medium: the tables in {d} were built for n1 = {n1:g}; rebuild them for {medium}")
+        return d
+    params = _default_params()
+    if source is None:
+        from ..precompute.synthetic import egg_sac_like
+
+        hf = egg_sac_like()
+    else:
+        from ..precompute.params import BuildParams
+        from ..precompute.readers import read_scan
+
+        if not Path(source).exists():
+            raise UserError(f"{source}: no such file or folder")
+        hf = read_scan(source)
+        params = BuildParams()
+    if medium is not None:
+        params = params.replace(medium_ior=parse_medium(medium))
+    key = cache_key(hf.content_hash(), params)
+    folder = _cache_root(cache) / key[:16]
+    if not tables_up_to_date(folder, key):
+        write_tables(build_tables(hf, params), folder)
+    return folder
+
+
+def _read_exr_rgb(path: str) -> np.ndarray:
+    import OpenEXR
+
+    with OpenEXR.File(path) as f:
+        ch = f.channels()
+        if "RGBA" in ch:
+            return np.asarray(ch["RGBA"].pixels, dtype=np.float64)[..., :3]
+        if "RGB" in ch:
+            return np.asarray(ch["RGB"].pixels, dtype=np.float64)
+        return np.stack([np.asarray(ch[c].pixels, dtype=np.float64) for c in ("R", "G", "B")], axis=-1)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Blender's render log goes to fd 1; keep stdout clean for --json."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def image_stats(rgb: np.ndarray) -> dict[str, object]:
+    finite = np.isfinite(rgb)
+    good = rgb[np.all(finite, axis=-1)]
+    return {
+        "mean_rgb": [float(x) for x in (good.mean(axis=0) if good.size else np.zeros(3))],
+        "std_rgb": [float(x) for x in (good.std(axis=0) if good.size else np.zeros(3))],
+        "nan_count": int(np.isnan(rgb).sum()),
+        "inf_count": int(np.isinf(rgb).sum()),
+    }
+
+
+def render_scene(scene, output: str) -> dict[str, object]:
+    """Render the scene; write ``output`` (.exr linear float / .png Standard view). Returns stats."""
+    import bpy
+
+    from .material import sync_lights
+
+    out = Path(output).resolve()
+    if out.suffix.lower() not in (".png", ".exr"):
+        raise UserError(f"output: '{output}' must end in .png or .exr")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sync_lights(scene)
+    with tempfile.TemporaryDirectory(prefix="structcolor-render-") as tmp:
+        exr = str(Path(tmp) / "render.exr")
+        scene.render.image_settings.file_format = "OPEN_EXR"
+        scene.render.image_settings.color_depth = "32"
+        scene.render.image_settings.exr_codec = "ZIP"
+        scene.render.filepath = exr
+        with _stdout_to_stderr():
+            t0 = time.perf_counter()
+            bpy.ops.render.render(write_still=True)
+            seconds = time.perf_counter() - t0
+        rgb = _read_exr_rgb(exr)
+        if out.suffix.lower() == ".exr":
+            import shutil
+
+            shutil.copyfile(exr, out)
+        else:
+            img = bpy.data.images.load(exr)
+            img.colorspace_settings.name = "Linear Rec.709"
+            scene.render.image_settings.file_format = "PNG"
+            scene.render.image_settings.color_depth = "8"
+            scene.render.image_settings.color_mode = "RGB"
+            img.save_render(str(out), scene=scene)
+            bpy.data.images.remove(img)
+    stats = image_stats(rgb)
+    return {"seconds": seconds, **stats, "output": str(out)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(args_list)
+    except SystemExit as exc:
+        return int(exc.code or 0) if exc.code in (0, None) else 2
+    try:
+        return _run(args)
+    except UserError as exc:
+        print(f"structcolor render: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.samples < 1:
+        raise UserError(f"samples: {args.samples} must be >= 1")
+    try:
+        w, h = (int(x) for x in args.resolution.lower().split("x"))
+    except ValueError:
+        raise UserError(f"resolution: '{args.resolution}' is not WxH") from None
+    if not (1 <= w <= 16384 and 1 <= h <= 16384):
+        raise UserError(f"resolution: {w}x{h} is out of range")
+    cam = _floats(args.camera, (2,), "camera")
+    sun = _floats(args.sun, (2, 3), "sun") if args.sun else None
+    if cam[0] >= 90 or (sun and sun[0] >= 90):
+        raise UserError("camera/sun: θ must be below 90° (measured from the normal)")
+    if Path(args.output).suffix.lower() not in (".png", ".exr"):
+        raise UserError(f"output: '{args.output}' must end in .png or .exr")
+    table_dir = prepare_tables(args.source, args.medium, args.cache)
+    manifest = json.loads((table_dir / "manifest.json").read_text())
+
+    from . import scene_setup as ss
+    from .material import apply_material
+
+    scene = ss.new_scene()
+    ss.configure_render(scene, args.samples, (w, h), args.seed)
+    obj = ss.add_mesh(scene, args.mesh)
+    cam_ob = ss.add_camera(scene, cam[0], cam[1], args.mesh)
+    if sun:
+        ss.add_sun(scene, sun[0], sun[1], sun[2] if len(sun) == 3 else 3.0)
+    if args.point_at_camera is not None:
+        ss.add_point(scene, cam_ob.location.copy(), args.point_at_camera)
+    ss.set_world(scene, args.hdri)
+    messages: list[str] = []
+
+    def report(level: str, msg: str) -> None:
+        if level in ("WARNING", "ERROR"):
+            messages.append(f"{level}: {msg}")
+            print(f"structcolor render: {level.lower()}: {msg}", file=sys.stderr)
+
+    if args.material == "structcolor":
+        mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode, report=report)
+        for node in mat.node_tree.nodes:
+            if node.type == "GROUP":
+                node.inputs["Seed"].default_value = float(args.seed)
+    else:
+        sh = manifest["shading"]
+        ss.principled_glossy(obj, sh["glossy_alpha"], sh["n1"], sh["n2"])
+    from .material import sync_lights
+
+    info = sync_lights(scene)
+    result = render_scene(scene, args.output)
+    result.update({"tables": str(table_dir), "material": args.material, "mode": info.get("mode"), "messages": messages})
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{result['output']}: {result['seconds']:.2f} s, mean {result['mean_rgb']}")
+    return 0 if result["nan_count"] == 0 and result["inf_count"] == 0 else 1

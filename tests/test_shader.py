@@ -1,0 +1,303 @@
+"""The OSL shader against the NumPy reference (precompute/brdf.py).
+
+Flat patch, orthographic camera, delta sun: every pixel sees one (ωi, ωo)
+pair, so the image mean estimates E[radiance] = ρ(ωi, ωo) · E_sun · cos θi.
+Tolerances of the lobe path come from the render itself: the per-pixel
+standard deviation gives the standard error of the mean (pixels are
+independent: Cycles importance-samples the pixel filter), and the mean must
+lie within 5 standard errors plus a stated systematic term (the reference
+integrates λ at 5 nm and texels at their midpoints; the shader jitters both).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from structcolor.addon import material as scm  # noqa: E402
+from structcolor.addon import scene_setup as ss  # noqa: E402
+from structcolor.addon.render_cli import render_scene  # noqa: E402
+from structcolor.precompute import brdf  # noqa: E402
+from structcolor.precompute.colour_tables import rgb_weights  # noqa: E402
+from structcolor.precompute.params import VISIBLE_NM, BuildParams  # noqa: E402
+from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
+from structcolor.precompute.tables import build_tables, load_tables, write_tables  # noqa: E402
+
+OSL = Path(scm.SHADER_PATH)
+#: Systematic allowance of the lobe path (relative), besides 5 standard errors.
+SYSTEMATIC = 0.02
+SUN = 3.0
+
+
+@pytest.fixture(scope="session")
+def egg_tables(tmp_path_factory):
+    d = tmp_path_factory.mktemp("egg") / "tables"
+    write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), d)
+    return d
+
+
+@pytest.fixture(scope="session")
+def grating_air_tables(tmp_path_factory):
+    d = tmp_path_factory.mktemp("g190") / "tables"
+    hf = sinusoidal_grating(190e-9, 20e-9, size_px=256)
+    write_tables(build_tables(hf, BuildParams(period_mean_m=190e-9, period_std_m=2e-9, medium_ior=1.0, resolution=256)), d)
+    return d
+
+
+def _patch(tables_dir, wi_deg, wo_deg, *, mode="lobes", samples=128, res=48, lobes=8, sun=SUN, report=None):
+    scene = ss.new_scene()
+    ss.configure_render(scene, samples, (res, res))
+    ob = ss.add_mesh(scene, "plane")
+    ss.add_camera(scene, *wo_deg)
+    ss.add_sun(scene, *wi_deg, sun)
+    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, report=report)
+    return scene, mat
+
+
+def _group(mat):
+    return next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+
+
+def _render(scene, tmp_path, name="r.exr"):
+    from structcolor.addon.render_cli import _read_exr_rgb
+
+    out = tmp_path / name
+    stats = render_scene(scene, str(out))
+    return stats, _read_exr_rgb(str(out))
+
+
+def _reference(tables_dir, wi_deg, wo_deg, sun=SUN):
+    t = load_tables(tables_dir)
+    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+    return brdf.rendered_rgb_per_sr(t, wi, wo) * sun * wi[2]
+
+
+def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-7):
+    pix = img.reshape(-1, 3)
+    mean = pix.mean(axis=0)
+    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
+    tol = 5.0 * se + systematic * np.abs(ref) + floor
+    assert np.all(np.abs(mean - ref) <= tol), f"mean {mean} ref {ref} tol {tol} (se {se})"
+    return mean, se
+
+
+# --- the OSL source mirrors the Python constants ---------------------------------------------
+
+
+def _defines():
+    return {m[1]: float(m[2]) for m in re.finditer(r"#define\s+(SC_\w+)\s+([-0-9.e]+)", OSL.read_text())}
+
+
+def test_osl_constants_match_python():
+    d = _defines()
+    assert d["SC_LAMBDA_MIN_NM"] == VISIBLE_NM[0]
+    assert d["SC_LAMBDA_MIN_NM"] + d["SC_LAMBDA_RANGE_NM"] == VISIBLE_NM[1]
+    assert d["SC_RGB_TEXELS"] == rgb_weights().shape[0]
+    assert d["SC_COS_EPS"] == brdf.COS_EPS
+    assert d["SC_PI"] == pytest.approx(math.pi, rel=1e-14)
+    # Cycles drops closures whose mean weight is < 1e-5: the floor must clear it.
+    assert d["SC_WEIGHT_FLOOR"] > 1e-5
+    # K lobes + the glossy closure (counts double) must stay within Cycles' 64 closures.
+    assert d["SC_MAX_LOBES"] + 2 <= 64
+    # Sums use acc = w * lobe + acc (acc += keeps ~16 lobes only).
+    src = OSL.read_text()
+    assert "+=" not in "".join(line for line in src.splitlines() if "closure" in line or "acc" in line)
+
+
+def test_shader_compiles_with_labelled_sockets(egg_tables):
+    scene, mat = _patch(egg_tables, (60, 0), (60, 0), samples=1, res=4)
+    sn = scm.script_node(mat)
+    assert sn.mode == "INTERNAL" and sn.script.name == scm.TEXT_NAME
+    for name in ("AliasTable", "RgbWeights", "DirectTable", "Tangent", "Lobes", "LobesDiffuse", "Mode", "Light7Color"):
+        assert name in sn.inputs
+    assert sn.inputs["Tangent"].is_linked
+    g = _group(mat)
+    assert [s.name for s in g.inputs][:3] == ["Tangent", "Lobes", "Lobes Diffuse"]
+    assert mat.cycles.emission_sampling == "NONE"
+    assert scene.cycles.shading_system and scene.render.engine == "CYCLES"
+
+
+# --- lobe path: mean colour against brdf.rendered_rgb_per_sr ---------------------------------
+
+PAIRS = [
+    ((60, 0), (60, 0)),  # back-scatter, strongly coloured
+    ((50, 0), (40, 0)),  # blue
+    ((70, 20), (40, -10)),  # off-plane
+    ((82, 0), (20, 0)),  # near-grazing incidence
+    ((35, 0), (35, 180)),  # mirror direction: the glossy highlight (generalized_schlick_bsdf)
+]
+
+
+@pytest.mark.parametrize("wi_deg,wo_deg", PAIRS)
+def test_lobes_mean_matches_reference(egg_tables, tmp_path, wi_deg, wo_deg):
+    scene, _ = _patch(egg_tables, wi_deg, wo_deg)
+    stats, img = _render(scene, tmp_path)
+    assert stats["nan_count"] == 0 and stats["inf_count"] == 0
+    ref = _reference(egg_tables, wi_deg, wo_deg)
+    assert ref.max() > 1e-5
+    _check_mean(img, ref)
+
+
+def test_coloured_pair_is_coloured(egg_tables, tmp_path):
+    scene, _ = _patch(egg_tables, (60, 0), (60, 0), samples=64, res=32)
+    _, img = _render(scene, tmp_path)
+    m = img.reshape(-1, 3).mean(axis=0)
+    assert m[2] > 2.5 * m[0]  # blue back-scatter
+
+
+def test_small_weights_keep_their_energy(egg_tables, tmp_path):
+    """Lobes below Cycles' 1e-5 cutoff go through Russian roulette instead of vanishing."""
+    scene, mat = _patch(egg_tables, (60, 0), (60, 0), samples=256, res=48)
+    _group(mat).inputs["Diffraction"].default_value = 2e-3  # every lobe weight ≪ 1e-5
+    _, img = _render(scene, tmp_path)
+    ref = _reference(egg_tables, (60, 0), (60, 0)) * 2e-3
+    assert ref.mean() < 1e-5
+    mean, _ = _check_mean(img, ref, floor=1e-10)
+    assert mean.mean() > 0.5 * ref.mean()
+
+
+def test_lobe_count_does_not_bias(egg_tables, tmp_path):
+    means = []
+    for k in (2, 24):
+        scene, _ = _patch(egg_tables, (50, 0), (40, 0), lobes=k, samples=96, res=40)
+        _, img = _render(scene, tmp_path)
+        means.append(img.reshape(-1, 3))
+    ref = _reference(egg_tables, (50, 0), (40, 0))
+    for pix in means:
+        _check_mean(pix, ref)
+
+
+def test_grating_190nm_in_air_is_glossy_only(grating_air_tables, tmp_path):
+    msgs = []
+    scene, mat = _patch(grating_air_tables, (35, 0), (35, 180), samples=32, res=32, report=lambda lvl, m: msgs.append((lvl, m)))
+    assert any(lvl == "WARNING" and "glossy only" in m for lvl, m in msgs)
+    assert _group(mat).inputs["Diffraction"].default_value == 0.0
+    _, img = _render(scene, tmp_path)
+    ref = _reference(grating_air_tables, (35, 0), (35, 180))
+    assert np.allclose(ref, ref[0])  # no colour in the reference either
+    _check_mean(img, ref, systematic=1e-3)
+    # Back-scatter off the highlight: black (no diffraction, no glossy).
+    scene, _ = _patch(grating_air_tables, (60, 0), (60, 0), samples=16, res=16)
+    _, img = _render(scene, tmp_path)
+    assert img.max() < 1e-6
+
+
+def test_unreachable_skip_changes_nothing(tmp_path_factory, tmp_path):
+    """T = 190 nm in water at θo = 20°: no λ reaches the disk; skipping lobe sampling is exact."""
+    d = tmp_path_factory.mktemp("g190w") / "tables"
+    hf = sinusoidal_grating(190e-9, 20e-9, size_px=256)
+    write_tables(build_tables(hf, BuildParams(period_mean_m=190e-9, period_std_m=10e-9, medium_ior=1.33, resolution=256)), d)
+    res = []
+    for skip in (1, 0):
+        scene, mat = _patch(d, (25, 0), (20, 180), samples=16, res=16)
+        scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
+        _, img = _render(scene, tmp_path)
+        res.append(img)
+    assert np.array_equal(res[0], res[1])
+
+
+# --- direct path: NumPy mirror of the OSL formula --------------------------------------------
+
+
+def bilinear(table, s_coord, t_coord):
+    """OIIO "linear" lookup with "clamp" wrap: texel centres at (index + ½)/n, row 0 at t = 0."""
+    n_rows, n_cols = table.shape[:2]
+    x = s_coord * n_cols - 0.5
+    y = t_coord * n_rows - 0.5
+    j0, i0 = int(np.floor(x)), int(np.floor(y))
+    fx, fy = x - j0, y - i0
+
+    def at(i, j):
+        return table[min(max(i, 0), n_rows - 1), min(max(j, 0), n_cols - 1)].astype(np.float64)
+
+    return (1 - fy) * ((1 - fx) * at(i0, j0) + fx * at(i0, j0 + 1)) + fy * ((1 - fx) * at(i0 + 1, j0) + fx * at(i0 + 1, j0 + 1))
+
+
+def direct_mirror(tables, wi, wo, irradiance):
+    """What the shader's direct path computes for one light (bilinear lookup of direct.exr)."""
+    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+    s = wi + wo
+    lval = bilinear(tables.direct, (s[0] + 2.0) / 4.0, (s[1] + 2.0) / 4.0)
+    q2 = s @ s
+    geom = brdf.fresnel_dielectric(math.sqrt(q2) / 2, tables.n1, tables.n2) * q2 * q2 / (4 * max(wi[2], 1e-6) * max(wo[2], 1e-6))
+    spec = brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
+    return (geom * lval + spec) * wi[2] * irradiance
+
+
+@pytest.mark.parametrize("wi_deg,wo_deg", [((60, 0), (60, 0)), ((50, 0), (40, 0)), ((70, 20), (40, -10)), ((35, 0), (35, 180))])
+def test_direct_matches_numpy_mirror(egg_tables, tmp_path, wi_deg, wo_deg):
+    scene, _ = _patch(egg_tables, wi_deg, wo_deg, mode="direct", samples=16, res=32)
+    _, img = _render(scene, tmp_path)
+    pix = img.reshape(-1, 3)
+    ref = direct_mirror(load_tables(egg_tables), brdf.direction(*wi_deg), brdf.direction(*wo_deg), SUN)
+    mean = pix.mean(axis=0)
+    assert np.all(np.abs(mean - ref) <= 0.01 * ref + 1e-9), (mean, ref)
+    assert np.all(pix.std(axis=0) <= 0.01 * mean + 1e-12)  # noise-free at 16 spp
+
+
+def test_direct_point_light_matches_mirror(egg_tables, tmp_path):
+    """Point light: intensity P/(4π) W/sr at distance d (checked against Cycles' own glossy)."""
+    scene = ss.new_scene()
+    ss.configure_render(scene, 4, (8, 8))
+    ob = ss.add_mesh(scene, "plane")
+    ss.add_camera(scene, 60, 0)
+    ss.add_point(scene, ss.direction(60, 0) * 50.0, 1000.0)
+    scm.apply_material(ob, str(egg_tables), mode="direct")
+    _, img = _render(scene, tmp_path)
+    t = load_tables(egg_tables)
+    wi = brdf.direction(60, 0)
+    ref = direct_mirror(t, wi, wi, 1000.0 * scm.POINT_INTENSITY_PER_WATT / 50.0**2)
+    # the patch spans ±0.5 of 50: directions vary by < 1°, the centre pixel is exact up to that
+    c = img[3:5, 3:5].reshape(-1, 3).mean(axis=0)
+    assert np.all(np.abs(c - ref) <= 0.03 * ref), (c, ref)
+
+
+def test_direct_close_to_lobe_reference(egg_tables):
+    """The direct table's Gaussian blur stands in for the lobes' GGX blur: same colour within 15 %."""
+    t = load_tables(egg_tables)
+    for wi_deg, wo_deg in [((60, 0), (60, 0)), ((50, 0), (40, 0))]:
+        wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+        a = direct_mirror(t, wi, wo, 1.0)
+        b = brdf.rendered_rgb_per_sr(t, wi, wo) * wi[2]
+        assert np.all(np.abs(a - b) <= 0.15 * b), (wi_deg, wo_deg, a, b)
+
+
+def test_point_intensity_matches_cycles(egg_tables, tmp_path):
+    """The direct path's point-light calibration equals Cycles' own lighting of the glossy closure."""
+    out = []
+    for mode in ("lobes", "direct"):
+        scene = ss.new_scene()
+        ss.configure_render(scene, 64, (16, 16))
+        ob = ss.add_mesh(scene, "plane")
+        ss.add_camera(scene, 30, 180)
+        ss.add_point(scene, ss.direction(32, 0) * 3.0, 100.0)
+        mat = scm.apply_material(ob, str(egg_tables), mode=mode)
+        _group(mat).inputs["Diffraction"].default_value = 0.0
+        _, img = _render(scene, tmp_path)
+        out.append(img.reshape(-1, 3).mean(axis=0))
+    assert np.allclose(out[0], out[1], rtol=2e-3), out
+
+
+def test_lobes_frame_handedness(tmp_path_factory, tmp_path):
+    """A grating at 30°: its spectrum is not mirror-symmetric in f_y, so a flipped bitangent
+    (or f_y axis) would put the colour at (55°, −30°) instead of (55°, 30°).
+
+    (The alias table's row order is checked by the direct-path test at an off-plane pair,
+    which uses the same texture() convention; for the alias table itself a flipped row
+    order is nearly invisible, because Vose's aliases of empty texels point to heavy texels
+    roughly in proportion to their weight.)"""
+    d = tmp_path_factory.mktemp("g230") / "tables"
+    hf = sinusoidal_grating(230e-9, 20e-9, size_px=512, orientation_deg=30.0)
+    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)
+    ref_on = _reference(d, (55, 30), (55, 30))
+    ref_off = _reference(d, (55, -30), (55, -30))
+    assert ref_on.max() > 20 * ref_off.max()
+    scene, _ = _patch(d, (55, 30), (55, 30), samples=128, res=40)
+    _, img = _render(scene, tmp_path)
+    _check_mean(img, ref_on, systematic=0.03)
