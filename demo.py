@@ -48,8 +48,11 @@ def main(argv: list[str]) -> int:
         print("render: skipped (the Cycles renderer is not available in this build)")
         return 0
     demo_png = out / "demo.png"
+    # First-order diffraction from 10 nm RMS folds under water reflects ~1e-3 of
+    # what a white diffuser would, so the light is strong enough to show it
+    # (the glossy highlight saturates, as in the paper's Fig. 9).
     rc = render_cli.main(
-        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "200",
+        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "400000",
          "--samples", str(args.samples), "--resolution", args.resolution, "--json"]
     )
     if rc == 0:
