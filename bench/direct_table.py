@@ -35,8 +35,9 @@ def disk_directions(n: int = 96) -> np.ndarray:
     return np.stack([xx[m], yy[m], np.sqrt(1 - xx[m] ** 2 - yy[m] ** 2)], axis=-1)
 
 
-def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0)) -> dict[str, float]:
-    lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1, resolution, 0.0)
+def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0), lam_step_nm: float = 1.0) -> dict[str, float]:
+    """ΔE2000 of the L(s) table (``resolution``², λ summed at ``lam_step_nm``) against the 1 nm spectral sum."""
+    lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1, resolution, 0.0, lam_step_nm)
     wo = disk_directions()
     errs = []
     for th in thetas:
@@ -45,19 +46,26 @@ def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0)) -> dict[str,
         tab = brdf.direct_diffraction_rgb_per_sr(tables, wi, wo, lut)
         errs.append(delta_e2000(ref, tab))
     e = np.concatenate(errs)
-    return {"resolution": resolution, "mean_delta_e2000": float(e.mean()), "p99_delta_e2000": float(np.percentile(e, 99))}
+    return {"resolution": resolution, "lam_step_nm": lam_step_nm, "mean_delta_e2000": float(e.mean()), "p99_delta_e2000": float(np.percentile(e, 99))}
 
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser()
     p.add_argument("--out", default=str(ROOT / "bench" / "results"))
     p.add_argument("--resolutions", default="64,128,256,512")
+    p.add_argument("--lam-steps", default="3,10,50", help="spectral steps (nm) of the paper, at resolution 256")
     args = p.parse_args(argv)
     tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
     rows = []
     for r in (int(x) for x in args.resolutions.split(",")):
         t0 = time.perf_counter()
         row = table_error(tables, r)
+        row["seconds"] = time.perf_counter() - t0
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    for step in (float(x) for x in args.lam_steps.split(",") if x):
+        t0 = time.perf_counter()
+        row = table_error(tables, 256, lam_step_nm=step)
         row["seconds"] = time.perf_counter() - t0
         rows.append(row)
         print(json.dumps(row), flush=True)

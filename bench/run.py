@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = Path(args.out) if args.out else ROOT / "bench" / "results" / ("quick" if quick else "")
     out.mkdir(parents=True, exist_ok=True)
     repeats = args.repeats or (1 if quick else 3)
-    res = "16x16" if quick else "96x72"
+    res = "16x16" if quick else "160x120"
     ref_spp, ref_k = (16, 8) if quick else (512, 32)
     spp_sweep = [4, 8] if quick else [4, 8, 16, 32, 64, 128]
     k_sweep = [2, 4] if quick else [2, 4, 8, 16, 32]
@@ -141,9 +141,17 @@ def main(argv: list[str] | None = None) -> dict:
         assert rgb is not None
         return rgb, statistics.median(times), info
 
+    bias_rows: list[dict] = []
     for name, sargs in scenes(main_tables, sky, quick).items():
-        ref_mode = "lobes" if "hdri" in name else "auto"
-        ref, ref_t, _ = timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", ref_mode])
+        # One converged reference per path: the lobes converge to their own
+        # (GGX-blurred) expectation, the direct path to its table's; the gap
+        # between the two converged images is reported separately as bias.
+        refs = {"lobes": timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", "lobes"])[0]}
+        if "hdri" not in name:
+            refs["auto"] = timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", "auto"])[0]
+            bias = delta_e2000(refs["auto"], refs["lobes"])
+            bias_rows.append({"scene": name, "mean_delta_e2000_lobes_vs_direct": float(np.mean(bias)),
+                              "relative_rmse_lobes_vs_direct": relative_rmse(refs["auto"], refs["lobes"])})
         base_cache: dict[int, float] = {}
 
         def baseline(spp: int) -> float:
@@ -154,6 +162,7 @@ def main(argv: list[str] | None = None) -> dict:
 
         def record(knob: str, value: object, extra: list[str], spp: int, scene_args: list[str] | None = None) -> None:
             rgb, t, info = timed(scene_args or sargs, ["--samples", str(spp), *extra])
+            ref = refs["lobes" if "lobes" in extra[extra.index("--mode") + 1] else "auto"]
             de = delta_e2000(ref, rgb)
             rows.append(
                 {
@@ -187,7 +196,8 @@ def main(argv: list[str] | None = None) -> dict:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    summary = {"machine": machine(), "quick": quick, "repeats": repeats, "resolution": res, "reference": {"samples": ref_spp, "lobes": ref_k}, "pareto": pareto(rows)}
+    summary = {"machine": machine(), "quick": quick, "repeats": repeats, "resolution": res,
+               "reference": {"samples": ref_spp, "lobes": ref_k}, "pareto": pareto(rows), "path_bias": bias_rows}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     plot(rows, out)
     print(json.dumps(summary["pareto"]), flush=True)

@@ -36,7 +36,7 @@ def test_precompute_bench_quick(tmp_path):
 
 
 def test_direct_table_bench_quick(tmp_path):
-    r = subprocess.run([sys.executable, str(ROOT / "bench" / "direct_table.py"), "--resolutions", "64", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "direct_table.py"), "--resolutions", "64", "--lam-steps", "50", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     rows = json.loads((tmp_path / "direct_table.json").read_text())["rows"]
     assert rows[0]["resolution"] == 64 and rows[0]["mean_delta_e2000"] >= 0
