@@ -111,7 +111,9 @@ def add_camera(scene: bpy.types.Scene, theta_deg: float, phi_deg: float, mesh: s
     if mesh == "plane":
         cam.type = "ORTHO"
         cam.ortho_scale = 1.0
-        dist = 10.0
+        # The film is 1 × 1 about the view axis: at grazing θ its lower edge dips below the
+        # plane (height dist·cosθ − ½·sinθ) unless the camera is far enough away.
+        dist = max(10.0, math.tan(math.radians(min(theta_deg, 89.9))))
     else:
         cam.lens = 50.0
         dist = 6.0 if mesh == "sphere" else 7.0

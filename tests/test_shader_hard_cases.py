@@ -1,0 +1,461 @@
+"""Hard cases of the OSL shader (issue 6, shader part): each a named test.
+
+Closure weights straddling Cycles' silent 1e-5 drop, K at and above the
+closure limit, lobes sampled next to the horizon, bands reaching the table
+edge, meshes without UVs and with degenerate tangents, 1 spp, grazing and
+backfacing views, n1 = n2, and a fuzzed direct-mode sweep against the NumPy
+mirror of the shader.  Renders are tiny (16×16 … 32×32, few samples) on the
+flat patch of tests/test_shader.py: every pixel sees one (ωi, ωo) pair, so
+the image mean estimates ρ·E·cosθi and its standard error comes from the
+pixel spread.  tests/README.md lists what each used to do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+bpy = pytest.importorskip("bpy")
+
+from structcolor.addon import material as scm  # noqa: E402
+from structcolor.addon import render_cli  # noqa: E402
+from structcolor.addon import scene_setup as ss  # noqa: E402
+from structcolor.addon.render_cli import _read_exr_rgb, render_scene  # noqa: E402
+from structcolor.precompute import brdf  # noqa: E402
+from structcolor.precompute.colour_tables import rgb_weights  # noqa: E402
+from structcolor.precompute.errors import UserError  # noqa: E402
+from structcolor.precompute.params import BuildParams  # noqa: E402
+from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
+from structcolor.precompute.tables import build_tables, load_tables, write_tables  # noqa: E402
+
+SUN = 3.0
+#: Systematic allowance of the lobe path (relative; as tests/test_shader.py) besides 5 standard errors.
+SYSTEMATIC = 0.02
+#: Cycles drops a closure whose mean RGB weight is below this, silently.
+CYCLES_DROP = 1e-5
+FUZZ = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+# --- fixtures and helpers ------------------------------------------------------------------------
+
+
+def _small_egg():
+    return egg_sac_like(size_px=512, extent_m=24e-6)
+
+
+def _write(tmp_path_factory, name, hf, **kw):
+    d = tmp_path_factory.mktemp(name) / "tables"
+    base = dict(period_mean_m=230e-9, period_std_m=72e-9, resolution=64, direct_resolution=32)
+    base.update(kw)
+    write_tables(build_tables(hf, BuildParams(**base)), d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def egg(tmp_path_factory):
+    return _write(tmp_path_factory, "egg", _small_egg())
+
+
+@pytest.fixture(scope="module")
+def weak(tmp_path_factory):
+    """A weak scan (heights × ¼, ≈ 1.3 nm band RMS) in physical units: lobe weights straddle 1e-5."""
+    hf = _small_egg()
+    hf = dataclasses.replace(hf, heights_m=hf.heights_m * 0.25)
+    return _write(tmp_path_factory, "weak", hf, units="physical")
+
+
+@pytest.fixture(scope="module")
+def wide(tmp_path_factory):
+    """σ > μ: the band reaches f_max, the outermost texels of the table carry power."""
+    return _write(tmp_path_factory, "wide", _small_egg(), period_mean_m=200e-9, period_std_m=250e-9)
+
+
+@pytest.fixture(scope="module")
+def same_ior(tmp_path_factory):
+    """n1 = n2 = 1.56: no interface, so no diffraction; R0 = 0 Schlick glossy only."""
+    return _write(tmp_path_factory, "sameior", _small_egg(), medium_ior=1.56, material_ior=1.56)
+
+
+def _patch(tables_dir, wi_deg, wo_deg, *, mode="lobes", samples=32, res=16, lobes=8, sun=SUN, mesh="plane", with_uv=True):
+    scene = ss.new_scene()
+    ss.configure_render(scene, samples, (res, res))
+    ob = ss.add_mesh(scene, mesh, with_uv=with_uv)
+    ss.add_camera(scene, *wo_deg, mesh)
+    ss.add_sun(scene, *wi_deg, sun)
+    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes)
+    _set_direct_resolution(mat, tables_dir)
+    return scene, mat, ob
+
+
+def _set_direct_resolution(mat, tables_dir):
+    """The shader clamps direct-table lookups to texel centres; it needs the table's size
+    (apply_material should set it from the manifest; set here until it does)."""
+    import json
+
+    n = json.loads((tables_dir / "manifest.json").read_text())["direct"]["resolution"]
+    sn = scm.script_node(mat)
+    if sn.inputs["DirectResolution"].default_value != n:
+        sn.inputs["DirectResolution"].default_value = n
+
+
+def _group(mat):
+    return next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+
+
+def _render(scene, tmp_path, name="r.exr"):
+    out = tmp_path / name
+    stats = render_scene(scene, str(out))
+    return stats, _read_exr_rgb(str(out))
+
+
+def _finite(stats, img):
+    assert stats["nan_count"] == 0 and stats["inf_count"] == 0, stats
+    assert np.all(np.isfinite(img))
+    assert img.min() >= 0.0, img.min()
+
+
+def _reference(tables_dir, wi_deg, wo_deg, sun=SUN):
+    t = load_tables(tables_dir)
+    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+    return brdf.rendered_rgb_per_sr(t, wi, wo) * sun * max(wi[2], 0.0)
+
+
+def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-9):
+    """Mean within 5 standard errors (from the pixel spread: the sample count) + a systematic term."""
+    pix = img.reshape(-1, 3)
+    mean = pix.mean(axis=0)
+    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
+    tol = 5.0 * se + systematic * np.abs(ref) + floor
+    assert np.all(np.abs(mean - ref) <= tol), f"mean {mean} ref {ref} tol {tol} (se {se})"
+    return mean, se
+
+
+def bilinear(table, s_coord, t_coord):
+    """OIIO "linear" lookup with "clamp" wrap: texel centres at (index + ½)/n, row 0 at t = 0."""
+    n_rows, n_cols = table.shape[:2]
+    x = s_coord * n_cols - 0.5
+    y = t_coord * n_rows - 0.5
+    j0, i0 = int(np.floor(x)), int(np.floor(y))
+    fx, fy = x - j0, y - i0
+
+    def at(i, j):
+        return table[min(max(i, 0), n_rows - 1), min(max(j, 0), n_cols - 1)].astype(np.float64)
+
+    return (1 - fy) * ((1 - fx) * at(i0, j0) + fx * at(i0, j0 + 1)) + fy * ((1 - fx) * at(i0 + 1, j0) + fx * at(i0 + 1, j0 + 1))
+
+
+def direct_mirror(tables, wi, wo, irradiance):
+    """The direct path for one sun: (g·L(s) [bilinear, clamped] + specular) · E · cosθi; 0 below the surface."""
+    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+    if wi[2] <= 0 or wo[2] <= 0:
+        return np.zeros(3)
+    s = wi + wo
+    lval = bilinear(tables.direct, (s[0] + 2.0) / 4.0, (s[1] + 2.0) / 4.0)
+    geom = brdf.direct_geometry(wi, wo, tables.n1, tables.n2)
+    spec = brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
+    return (geom * lval + spec) * wi[2] * irradiance
+
+
+def lobe_weights(tables, wo, lobes=8, lam_step_nm=5.0):
+    """Mean RGB weight of every lobe the shader can sample at ωo, with its probability.
+
+    Mirrors the shader: lobe_scale = 4π²·PsdScale·ΣT·Δf²·400/K, w = rgb(λ)·lobe_scale·(n1/λ)²·g(ωi_k, ωo);
+    texel probability T/ΣT, λ uniform.  Returns (weights, probabilities) of the non-evanescent lobes.
+    """
+    fxy, _psd, _cell = tables.nonzero_texels()
+    n = tables.resolution
+    df = 2.0 * tables.f_max_per_m / n
+    spec = tables.spectrum
+    p_tex = spec[spec > 0] / spec.sum()
+    scale = 4 * math.pi**2 * tables._scale(None) * spec.sum() * df * df * 400.0 / lobes
+    lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
+    rgb = rgb_weights(lam)
+    ws, ps = [], []
+    for li, lam_nm in enumerate(lam):
+        shift = lam_nm * 1e-9 / tables.n1
+        xy = -wo[:2] - shift * fxy
+        r2 = np.sum(xy * xy, axis=1)
+        ok = r2 < 1.0
+        wi_k = np.concatenate([xy[ok], np.sqrt(1.0 - r2[ok])[:, None]], axis=1)
+        g = brdf.direct_geometry(wi_k, wo, tables.n1, tables.n2)
+        kk = tables.n1 / (lam_nm * 1e-9)
+        ws.append(rgb[li].mean() * scale * kk * kk * g)
+        ps.append(p_tex[ok] / len(lam))
+    return np.concatenate(ws), np.concatenate(ps)
+
+
+# --- closure weights at Cycles' 1e-5 cutoff ------------------------------------------------------
+
+
+def test_weights_straddling_drop_threshold_keep_energy(weak, tmp_path):
+    """A weak scan in physical units: about half the lobe energy is in lobes below 1e-5.
+
+    Without the shader's Russian roulette those lobes would vanish silently; with it
+    the mean still matches brdf.rendered_rgb_per_sr within 5 standard errors."""
+    t = load_tables(weak)
+    assert t.units == "physical"
+    wi_deg, wo_deg = (60, 0), (60, 0)
+    w, p = lobe_weights(t, brdf.direction(*wo_deg))
+    energy = w * p
+    below = energy[w < CYCLES_DROP].sum() / energy.sum()
+    assert 0.2 < below < 0.9, below  # the weights really straddle the cutoff
+    scene, _, _ = _patch(weak, wi_deg, wo_deg, samples=256, res=32)
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    ref = _reference(weak, wi_deg, wo_deg)
+    mean, _ = _check_mean(img, ref, floor=1e-12)
+    # losing the sub-threshold lobes would lose ≥ 20 % of the energy: well outside the tolerance
+    assert np.all(mean > (1.0 - 0.5 * below) * ref), (mean, ref)
+
+
+# --- K at the closure limit ----------------------------------------------------------------------
+
+
+def test_lobes_at_and_above_closure_limit_are_clamped(egg, tmp_path):
+    """Lobes = 48 (the shader's maximum: 48 + glossy (2) ≤ 64), 63 and 100 set directly on the
+    node: clamped to 48 (identical images), nothing dropped (mean = K = 8 within noise)."""
+    wi_deg, wo_deg = (50, 0), (40, 0)
+    imgs = {}
+    for k in (8, 48, 63, 100):
+        scene, mat, _ = _patch(egg, wi_deg, wo_deg, samples=64, res=24)
+        _group(mat).inputs["Lobes"].default_value = k
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        imgs[k] = img
+    assert np.array_equal(imgs[48], imgs[63]) and np.array_equal(imgs[48], imgs[100])
+    ref = _reference(egg, wi_deg, wo_deg)
+    for k in (8, 48):
+        _check_mean(imgs[k], ref)
+    with pytest.raises(UserError, match="48"):
+        scene, _, ob = _patch(egg, wi_deg, wo_deg, samples=1, res=4)
+        scm.apply_material(ob, str(egg), lobes=63)
+
+
+def test_glossy_survives_max_lobes(egg, tmp_path):
+    """At the mirror direction with 48 lobes and a diffuse base: the glossy closure is not the one dropped."""
+    wi_deg, wo_deg = (35, 0), (35, 180)
+    scene, _, _ = _patch(egg, wi_deg, wo_deg, samples=64, res=24, lobes=48)
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    _check_mean(img, _reference(egg, wi_deg, wo_deg))
+
+
+# --- lobes next to the horizon -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "wi_deg,wo_deg",
+    [
+        ((60, 0), (89, 0)),
+        ((88, 180), (75, 0)),
+        pytest.param(
+            (80, 90), (85, 0),
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="lobe path ≈ 30 % darker than brdf.rendered_rgb_per_sr in G/B when both ωi and ωo "
+                "are grazing and off-plane (finite, ≥ 0; suspected Cycles' tilted-normal GGX terms)",
+            ),
+        ),
+    ],
+)
+def test_lobes_near_horizon_no_negative_or_nan(egg, tmp_path, wi_deg, wo_deg):
+    """Grazing ωo: the sampled ωi land next to (and beyond: evanescent) the horizon."""
+    scene, _, _ = _patch(egg, wi_deg, wo_deg, samples=64, res=16, lobes=16)
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)  # this part holds for every case, the xfail one included
+    _check_mean(img, _reference(egg, wi_deg, wo_deg), systematic=0.05)
+
+
+def test_sphere_lobes_below_geometric_surface_finite(egg, tmp_path):
+    """Smooth-shaded sphere: at the silhouette the shading normal and the geometry disagree;
+    half-vectors/lobes below the true surface must not produce negative or NaN pixels."""
+    for mode in ("lobes", "direct"):
+        scene, _, _ = _patch(egg, (70, 30), (0, 0), mode=mode, samples=8, res=24, mesh="sphere", lobes=16)
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        assert img.max() > 0
+
+
+# --- texture coordinates at the table edge -------------------------------------------------------
+
+
+def test_band_to_table_edge_renders_finite_without_wrap(wide, tmp_path):
+    t = load_tables(wide)
+    s = t.spectrum
+    edge = np.concatenate([s[0], s[-1], s[:, 0], s[:, -1]])
+    assert edge.max() > 0.05 * s.max()  # the band really reaches f_max
+    for wi_deg, wo_deg in [((60, 0), (60, 0)), ((75, 0), (75, 0))]:
+        scene, _, _ = _patch(wide, wi_deg, wo_deg, samples=64, res=24)
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        _check_mean(img, _reference(wide, wi_deg, wo_deg))
+
+
+@pytest.mark.parametrize("wi_deg,wo_deg", [((88, 0), (88, 0)), ((88, 90), (88, 90)), ((85, 180), (86, 180))])
+def test_direct_table_edge_is_clamped_not_wrapped(wide, tmp_path, wi_deg, wo_deg):
+    """Retro-grazing puts s = (ωi + ωo)_xy next to ±2, the edge of the direct table: the lookup
+    clamps (the mirror) instead of wrapping to the opposite edge (s = ∓2, a different colour)."""
+    t = load_tables(wide)
+    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+    scene, _, _ = _patch(wide, wi_deg, wo_deg, mode="direct", samples=4, res=16)
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    ref = direct_mirror(t, wi, wo, SUN)
+    mean = img.reshape(-1, 3).mean(axis=0)
+    assert np.all(np.abs(mean - ref) <= 0.01 * ref + 1e-9), (mean, ref)
+    # a wrapped lookup would read the opposite edge
+    wrapped = t.direct[::-1, ::-1]
+    alt = direct_mirror(dataclasses.replace(t, direct=wrapped), wi, wo, SUN)
+    if np.any(np.abs(alt - ref) > 0.05 * ref + 1e-9):
+        assert not np.all(np.abs(mean - alt) <= 0.01 * alt + 1e-9)
+
+
+# --- meshes without UVs, degenerate tangents -----------------------------------------------------
+
+
+def test_mesh_without_uv_user_error(egg):
+    scene = ss.new_scene()
+    ob = ss.add_mesh(scene, "plane", with_uv=False)
+    with pytest.raises(UserError, match="no UV map"):
+        scm.apply_material(ob, str(egg))
+
+
+def test_render_cli_mesh_without_uv_exit_2_one_line(egg, tmp_path, monkeypatch, capsys):
+    real = ss.add_mesh
+    monkeypatch.setattr(ss, "add_mesh", lambda scene, kind="plane", with_uv=True: real(scene, kind, with_uv=False))
+    rc = render_cli.main([str(egg), "-o", str(tmp_path / "x.png"), "--samples", "1", "--resolution", "4x4"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("structcolor render:")]
+    assert len(lines) == 1 and "no UV map" in lines[0] and "Traceback" not in err, err
+    assert not (tmp_path / "x.png").exists()
+
+
+def _zero_uvs(ob):
+    for loop in ob.data.uv_layers[0].data:
+        loop.uv = (0.0, 0.0)
+
+
+def _collinear_uvs(ob):
+    for i, loop in enumerate(ob.data.uv_layers[0].data):
+        loop.uv = (0.25 * i, 0.0)
+
+
+@pytest.mark.parametrize("spoil", [_zero_uvs, _collinear_uvs], ids=["all-zero", "collinear"])
+@pytest.mark.parametrize("mode", ["lobes", "direct"])
+def test_degenerate_tangent_falls_back_finite(egg, tmp_path, spoil, mode):
+    """UVs all zero / collapsed onto a line: the Tangent node gives no usable axis; the shader falls
+    back to dPdu (then to any axis ⟂ N) — finite, and on the patch the same colour as proper UVs."""
+    wi_deg, wo_deg = (60, 0), (60, 0)
+    scene, _, ob = _patch(egg, wi_deg, wo_deg, mode=mode, samples=32, res=16)
+    spoil(ob)
+    ob.data.update()
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    assert img.mean() > 0
+    ref = _reference(egg, wi_deg, wo_deg) if mode == "lobes" else direct_mirror(
+        load_tables(egg), brdf.direction(*wi_deg), brdf.direction(*wo_deg), SUN)
+    # the egg spectrum is nearly isotropic about its axis: any tangent gives about this colour
+    _check_mean(img, ref, systematic=0.15)
+
+
+def test_nan_tangent_input_falls_back_finite(egg, tmp_path):
+    """A NaN vector linked into Tangent (user node setups): the frame must fall back, not go NaN."""
+    scene, mat, _ = _patch(egg, (60, 0), (60, 0), samples=16, res=16)
+    nt = mat.node_tree
+    comb = nt.nodes.new("ShaderNodeCombineXYZ")
+    comb.inputs["X"].default_value = float("nan")
+    nt.links.new(comb.outputs[0], _group(mat).inputs["Tangent"])
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    assert img.mean() > 0
+
+
+# --- 1 spp ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["lobes", "direct"])
+def test_one_spp_finite_and_deterministic(egg, tmp_path, mode):
+    imgs = []
+    for i in range(2):
+        scene, _, _ = _patch(egg, (60, 0), (60, 0), mode=mode, samples=1, res=16)
+        stats, img = _render(scene, tmp_path, f"r{i}.exr")
+        _finite(stats, img)
+        imgs.append(img)
+    assert np.array_equal(imgs[0], imgs[1])
+    assert imgs[0].mean() > 0
+
+
+# --- grazing, backfacing, below the horizon ------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["lobes", "direct"])
+@pytest.mark.parametrize(
+    "wi_deg,wo_deg,zero",
+    [
+        ((60, 0), (89, 0), False),  # grazing camera
+        ((89, 0), (60, 0), False),  # grazing sun
+        ((89, 0), (89, 180), False),  # both grazing, mirror
+        ((60, 0), (120, 0), True),  # camera below the plane: the lit side faces away
+        ((120, 0), (60, 0), True),  # sun below the plane: the seen side is unlit
+        ((90.5, 0), (60, 180), True),  # sun just below the horizon
+    ],
+)
+def test_grazing_and_backfacing(egg, tmp_path, mode, wi_deg, wo_deg, zero):
+    scene, _, _ = _patch(egg, wi_deg, wo_deg, mode=mode, samples=32, res=16)
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    if zero:
+        assert img.max() == 0.0, img.max()
+    elif mode == "direct":
+        t = load_tables(egg)
+        ref = direct_mirror(t, brdf.direction(*wi_deg), brdf.direction(*wo_deg), SUN)
+        mean = img.reshape(-1, 3).mean(axis=0)
+        assert np.all(np.abs(mean - ref) <= 0.01 * ref + 1e-9), (mean, ref)
+    else:
+        _check_mean(img, _reference(egg, wi_deg, wo_deg), systematic=0.05)
+
+
+# --- n1 = n2 -------------------------------------------------------------------------------------
+
+
+def test_equal_indices_no_diffraction_glossy_intact(same_ior, tmp_path):
+    t = load_tables(same_ior)
+    assert t.n1 == t.n2 and t.r0 == 0.0
+    # the direct table is zero (F = 0) and so is the reference's diffraction
+    assert np.all(brdf.rendered_diffraction_rgb_per_sr(t, brdf.direction(60, 0), brdf.direction(60, 0)) == 0)
+    for mode in ("lobes", "direct"):
+        # back-scatter: diffraction only (no glossy there) → exactly black
+        scene, _, _ = _patch(same_ior, (60, 0), (60, 0), mode=mode, samples=32, res=16)
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        assert img.max() == 0.0, (mode, img.max())
+        # mirror: Schlick glossy with R0 = 0 (≈ 0.03 at 60°), unchanged
+        scene, _, _ = _patch(same_ior, (60, 0), (60, 180), mode=mode, samples=64, res=24)
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        ref = _reference(same_ior, (60, 0), (60, 180))
+        assert ref.min() > 1e-3 and np.allclose(ref, ref[0])
+        _check_mean(img, ref, systematic=0.01 if mode == "direct" else SYSTEMATIC)
+
+
+# --- fuzzed direct-mode sweep --------------------------------------------------------------------
+
+angles = st.tuples(st.floats(0.0, 85.0), st.floats(0.0, 360.0))
+
+
+@FUZZ
+@given(sun=st.tuples(st.floats(0.0, 95.0), st.floats(0.0, 360.0)), cam=angles)
+def test_fuzzed_direct_matches_numpy(egg, tmp_path, sun, cam):
+    scene, _, _ = _patch(egg, sun, cam, mode="direct", samples=2, res=16)
+    stats, img = _render(scene, tmp_path)
+    assert stats["nan_count"] == 0 and stats["inf_count"] == 0
+    t = load_tables(egg)
+    ref = direct_mirror(t, brdf.direction(*sun), brdf.direction(*cam), SUN)
+    mean = img.reshape(-1, 3).mean(axis=0)
+    assert np.all(np.abs(mean - ref) <= 0.01 * ref + 1e-7), (sun, cam, mean, ref)
