@@ -9,7 +9,7 @@ last.
 
 from __future__ import annotations
 
-from . import operators, panels, presets, previews, properties  # noqa: F401  (presets: imported for users)
+from . import operators, panels, portable, presets, previews, properties  # noqa: F401  (presets: imported for users)
 
 classes: tuple = operators.classes + panels.classes
 
@@ -39,6 +39,7 @@ def register() -> None:
     for cls in classes:
         bpy.utils.register_class(cls)
     _material_handlers(True)
+    portable.register_handlers()
     _registered = True
 
 
@@ -53,6 +54,7 @@ def unregister() -> None:
     if job is not None:
         job.cancel()
         operators._active_job = None
+    portable.unregister_handlers()
     _material_handlers(False)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

@@ -237,6 +237,7 @@ def apply_material(
     sh = manifest["shading"]
     _set_input(sn, "FMax", grid["f_max_per_m"])
     _set_input(sn, "Resolution", grid["resolution"])
+    _set_input(sn, "DirectResolution", manifest["direct"]["resolution"])
     _set_input(sn, "PsdScale", norm["psd_scale_m4"][norm.get("units_used", "relative")])
     _set_input(sn, "SpectrumSum", norm["spectrum_sum"])
     f_lo, f_hi = _band_extent(d, manifest)
@@ -281,6 +282,9 @@ def apply_material(
     mat.cycles.emission_sampling = "NONE"
     mat[_PROP] = mode
     mat["structcolor_tables"] = str(d)
+    from .portable import on_apply  # the tables travel with the .blend (issue 7)
+
+    on_apply(mat, d, manifest)
     if obj.data.materials:
         obj.data.materials[0] = mat
     else:
@@ -420,6 +424,7 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
 _syncing = False
 
 
+@bpy.app.handlers.persistent  # keep syncing lights after the user opens another file
 def _handler(scene: bpy.types.Scene, *_args: object) -> None:
     global _syncing
     if _syncing:

@@ -20,7 +20,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
 from ..precompute.errors import UserError
-from . import jobs, previews
+from . import jobs, portable, previews
 from .properties import build_params, scan_spec
 
 __all__ = ["classes", "load_scan_into", "MATERIAL_MARKER"]
@@ -524,4 +524,4 @@ classes = (
     STRUCTCOLOR_OT_preset_load,
     STRUCTCOLOR_OT_preset_save,
     STRUCTCOLOR_OT_use_sample,
-)
+) + portable.classes  # pack / unpack / relocate tables (issue 7)

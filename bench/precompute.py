@@ -69,7 +69,7 @@ def scan(n: int) -> object:
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser()
-    p.add_argument("--sizes", default="512,1024,2048,3000")
+    p.add_argument("--sizes", default="512,1024,2048,3000,4096")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", default=str(ROOT / "bench" / "results"))
     args = p.parse_args(argv)
@@ -105,7 +105,35 @@ def main(argv: list[str] | None = None) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "precompute.json").write_text(json.dumps(result, indent=2))
+    plot(rows, out / "precompute_scaling.png")
     return result
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    """Time and memory ratios against scan size."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [r["size"] for r in rows]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3.2))
+    a.plot(n, [r["spectrum_time_ratio"] for r in rows], "o-", label="spectrum pipeline")
+    a.plot(n, [r["tables_time_ratio"] for r in rows], "s-", label="all tables")
+    a.axhline(8, color="grey", ls="--", lw=0.6)
+    a.set_xlabel("scan side (pixels)")
+    a.set_ylabel("time / one rfft2")
+    a.set_yscale("log")
+    a.legend(fontsize=7)
+    b.plot(n, [r["spectrum_memory_ratio_to_input"] for r in rows], "o-", label="spectrum pipeline")
+    b.plot(n, [r["tables_memory_ratio_to_input"] for r in rows], "s-", label="all tables")
+    b.axhline(8, color="grey", ls="--", lw=0.6)
+    b.set_xlabel("scan side (pixels)")
+    b.set_ylabel("peak traced memory / input")
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

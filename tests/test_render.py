@@ -170,3 +170,19 @@ def test_default_scan_renders(tmp_path, capsys, monkeypatch):
     assert manifest["shading"]["n1"] == pytest.approx(1.33)
     assert manifest["band"]["period_mean_m"] == pytest.approx(230e-9)
     assert res["mean_rgb"][2] > 0
+
+
+def test_light_sync_handlers_survive_opening_a_file():
+    """Light sync keeps working after the user opens another file (persistent handlers)."""
+    import bpy
+
+    from structcolor.addon import material
+
+    material.register_handlers()
+    try:
+        bpy.ops.wm.read_homefile(use_factory_startup=True)
+        assert material._handler in bpy.app.handlers.render_pre
+        assert material._handler in bpy.app.handlers.frame_change_pre
+    finally:
+        material.unregister_handlers()
+    assert material._handler not in bpy.app.handlers.render_pre

@@ -1,0 +1,280 @@
+"""Portable .blend files (issue 7): the tables travel with the file; farm nodes render it without the add-on.
+
+A "farm node" is a fresh Python process that imports only ``bpy`` (not the
+add-on, not this repository), has its own empty Blender user folders, and
+opens the .blend with scripts allowed (``use_scripts=True``, what
+``blender -b file.blend -y`` does), so the ``structcolor_resolve.py`` text
+module inside the file is the only structcolor code that runs there.
+
+Images are compared as float32 EXR pixel arrays.  Direct mode has no
+stochastic light sampling and the seed is fixed (not animated), so the same
+scene renders bit-identically in any process: the tolerance is 1e-6 absolute
+(float rounding only, e.g. another CPU kernel), against pixel values up to ~0.08.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from structcolor.addon import material as scm  # noqa: E402
+from structcolor.addon import portable  # noqa: E402
+from structcolor.addon import render_cli  # noqa: E402
+from structcolor.addon import scene_setup as ss  # noqa: E402
+from structcolor.precompute.params import BuildParams  # noqa: E402
+from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
+from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
+
+TOL = 1e-6
+
+WORKER = r'''
+import json, sys
+import bpy
+
+args = json.loads(sys.argv[1])
+bpy.ops.wm.open_mainfile(filepath=args["blend"], use_scripts=args["autoexec"])
+scene = bpy.context.scene
+paths = {}
+for m in bpy.data.materials:
+    if m.node_tree is None:
+        continue
+    for n in m.node_tree.nodes:
+        if n.type == "GROUP" and n.node_tree is not None and "structcolor_osl" in n.node_tree.nodes:
+            paths[m.name] = n.node_tree.nodes["structcolor_osl"].inputs["AliasTable"].default_value
+st = scene.render.image_settings
+st.file_format, st.color_depth, st.exr_codec = "OPEN_EXR", "32", "ZIP"
+if args.get("still"):
+    scene.render.filepath = args["still"]
+    bpy.ops.render.render(write_still=True)
+if args.get("frames"):
+    scene.frame_start, scene.frame_end = args["frames"]
+    scene.render.filepath = args["anim_dir"] + "/frame_####"
+    bpy.ops.render.render(animation=True)
+print("RESULT " + json.dumps({"paths": paths, "modules": sorted(m for m in sys.modules if "structcolor" in m)}))
+'''
+
+
+@pytest.fixture(scope="session")
+def built_tables(tmp_path_factory) -> Path:
+    """Small egg-sac tables (64² spectrum, 64² direct table): built once, copied per test."""
+    d = tmp_path_factory.mktemp("portable_src") / "tables"
+    hf = egg_sac_like(size_px=256, extent_m=20e-6)
+    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=64,
+                                              direct_resolution=64)), d)
+    return d
+
+
+@pytest.fixture
+def cache(built_tables, tmp_path) -> Path:
+    """A private copy of the tables standing in for the add-on's cache folder (deleted by the tests)."""
+    d = tmp_path / "cache" / "tables"
+    shutil.copytree(built_tables, d)
+    return d
+
+
+@pytest.fixture
+def handlers():
+    portable.register_handlers()
+    for cls in portable.classes:
+        bpy.utils.register_class(cls)
+    yield
+    for cls in reversed(portable.classes):
+        bpy.utils.unregister_class(cls)
+    portable.unregister_handlers()
+
+
+def _scene(tables: Path, turntable: bool = False):
+    scene = ss.new_scene()
+    ss.configure_render(scene, 16, (32, 32) if not turntable else (24, 24), seed=7)
+    kind = "sphere" if turntable else "tube"
+    ob = ss.add_mesh(scene, kind)
+    ss.add_camera(scene, 50, 0, kind)
+    ss.add_sun(scene, 50, 0, 3.0)
+    mat = scm.apply_material(ob, str(tables), mode="direct")
+    if turntable:  # a sphere with its pole tilted 60°, one turn in 8 frames: 45° a frame about the vertical axis
+        scene.frame_start, scene.frame_end = 1, 8
+        ob.rotation_euler.x = math.radians(60)
+        for f, z in ((1, 0.0), (9, 2 * math.pi)):
+            ob.rotation_euler.z = z
+            ob.keyframe_insert("rotation_euler", index=2, frame=f)
+        fc = ob.animation_data.action
+        for curve in _fcurves(fc):
+            for kp in curve.keyframe_points:
+                kp.interpolation = "LINEAR"
+    return scene, mat
+
+
+def _fcurves(action):
+    if hasattr(action, "fcurves"):
+        return list(action.fcurves)
+    out = []  # layered actions (Blender 4.4+)
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                out += list(bag.fcurves)
+    return out
+
+
+def _farm(tmp_path: Path, blend: Path, *, autoexec: bool = True, **kw) -> tuple[dict, str]:
+    """Render ``blend`` in a fresh process that has never seen the add-on (a farm node)."""
+    node = tmp_path / f"node{len(list(tmp_path.glob('node*')))}"
+    env = dict(os.environ)
+    for var in ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES"):
+        env[var] = str(node / var.lower())
+    env.pop("PYTHONPATH", None)
+    env.pop("STRUCTCOLOR_USER_DIR", None)
+    env[portable.ENV_UNPACK_DIR] = str(tmp_path / "unpacked")
+    env["TMPDIR"] = str(node / "tmp")
+    (node / "tmp").mkdir(parents=True)
+    script = node / "worker.py"
+    script.write_text(WORKER)
+    args = {"blend": str(blend), "autoexec": autoexec, **kw}
+    p = subprocess.run([sys.executable, str(script), json.dumps(args)], cwd=node, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-3000:]
+    line = next(ln for ln in p.stdout.splitlines() if ln.startswith("RESULT "))
+    return json.loads(line[7:]), p.stderr + p.stdout
+
+
+def _img(path) -> np.ndarray:
+    return render_cli._read_exr_rgb(str(path))
+
+
+def _coloured(img: np.ndarray) -> None:
+    lit = img.reshape(-1, 3)
+    lit = lit[lit.sum(axis=1) > 1e-3]
+    assert lit.shape[0] > 50
+    assert np.median((lit.max(axis=1) - lit.min(axis=1)) / lit.max(axis=1)) > 0.3
+
+
+def _save(path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+
+def test_folder_next_to_blend_renders_the_same_on_a_farm_node(cache, tmp_path, handlers):
+    scene, mat = _scene(cache)
+    key16 = mat[portable.PROP_KEY][:16]
+    a = tmp_path / "A" / "scene.blend"
+    _save(a)
+    shipped = a.parent / portable.FOLDER / key16
+    assert (shipped / "manifest.json").is_file() and (shipped / "direct.exr").is_file()
+    assert mat[portable.PROP_REL] == f"//{portable.FOLDER}/{key16}"
+    assert bpy.data.texts[portable.TEXT_NAME].use_module
+    img1 = _img(render_cli.render_scene(scene, str(tmp_path / "img1.exr"))["output"])
+    _coloured(img1)
+    # Another machine: the .blend and its folder elsewhere; the cache and the original place gone.
+    b = tmp_path / "B"
+    shutil.copytree(a.parent, b)
+    shutil.rmtree(cache.parent)
+    a.parent.rename(tmp_path / "A_gone")
+    res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"))
+    assert res["modules"] == []  # the add-on never ran there
+    assert res["paths"][mat.name] == str(b / portable.FOLDER / key16 / "alias.exr")
+    assert "WARNING" not in log
+    img2 = _img(tmp_path / "img2.exr")
+    print("max |img2 - img1|", float(np.abs(img2 - img1).max()), "of max", float(img1.max()))
+    assert np.abs(img2 - img1).max() <= TOL
+
+
+def test_packed_tables_render_the_same_on_a_farm_node(cache, tmp_path, handlers):
+    scene, mat = _scene(cache)
+    key16 = mat[portable.PROP_KEY][:16]
+    assert bpy.ops.structcolor.pack_tables() == {"FINISHED"}
+    a = tmp_path / "A" / "scene.blend"
+    _save(a)
+    assert not (a.parent / portable.FOLDER).exists()  # packed: nothing next to the file
+    assert {i.name for i in bpy.data.images if i.packed_file} >= {f"{portable.IMG_PREFIX}{key16}/alias.exr"}
+    img1 = _img(render_cli.render_scene(scene, str(tmp_path / "img1.exr"))["output"])
+    b = tmp_path / "B"
+    b.mkdir()
+    shutil.copy2(a, b / "scene.blend")
+    # Unpack in this session: a folder next to the .blend, the packed copies dropped.
+    assert bpy.ops.structcolor.unpack_tables() == {"FINISHED"}
+    assert (a.parent / portable.FOLDER / key16 / "alias.exr").is_file()
+    assert not [i for i in bpy.data.images if i.name.startswith(portable.IMG_PREFIX)]
+    assert not mat[portable.PROP_PACK]
+    shutil.rmtree(cache.parent)
+    shutil.rmtree(a.parent)
+    res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"))
+    assert res["modules"] == []
+    assert res["paths"][mat.name] == str(tmp_path / "unpacked" / key16 / "alias.exr")
+    assert "WARNING" not in log
+    img2 = _img(tmp_path / "img2.exr")
+    print("max |img2 - img1|", float(np.abs(img2 - img1).max()), "of max", float(img1.max()))
+    assert np.abs(img2 - img1).max() <= TOL
+
+
+def test_missing_tables_warn_with_the_rebuild_command(built_tables, cache, tmp_path, handlers):
+    scene, mat = _scene(cache)
+    key16 = mat[portable.PROP_KEY][:16]
+    a = tmp_path / "A" / "scene.blend"
+    _save(a)
+    b = tmp_path / "B"
+    b.mkdir()
+    shutil.copy2(a, b / "scene.blend")  # the .blend without its folder
+    shutil.rmtree(cache.parent)
+    shutil.rmtree(a.parent)
+    messages: list[str] = []
+    assert portable.resolve_all(report=messages.append) == {mat.name: None}  # in-process: captured, no raise
+    assert len(messages) == 1
+    res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"))
+    for text in (messages[0], log):
+        assert f"structcolor: WARNING: material '{mat.name}': diffraction tables {key16} not found" in text
+        assert "structcolor build" in text and "--period-mean 230nm --period-std 72nm" in text
+        assert "sha256 " in text and "--medium 1.33" in text
+    assert np.isfinite(_img(tmp_path / "img2.exr")).all()  # renders (without diffraction), no crash
+    # The fix the warning names: rebuilt tables, then relocate_tables(directory=...) points the material there.
+    rebuilt = tmp_path / "rebuilt"
+    shutil.copytree(built_tables, rebuilt / key16)
+    assert bpy.ops.structcolor.relocate_tables(directory=str(rebuilt)) == {"FINISHED"}
+    assert scm.script_node(mat).inputs["DirectTable"].default_value == str(rebuilt / key16 / "direct.exr")
+
+
+def test_without_autoexec_the_text_does_not_run(cache, tmp_path, handlers):
+    """Documents why farms need -y: without it Blender skips the resolver and the paths stay as saved."""
+    scene, mat = _scene(cache)
+    a = tmp_path / "A" / "scene.blend"
+    _save(a)
+    b = tmp_path / "B"
+    shutil.copytree(a.parent, b)
+    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False)
+    assert f"skipping '{portable.TEXT_NAME}'" in log
+    assert res["paths"][mat.name].startswith(str(a.parent))  # not re-pointed at B
+    # With the add-on installed its load_post handler resolves the tables, scripts allowed or not.
+    name = mat.name
+    del mat, scene  # freed by the load
+    bpy.ops.wm.open_mainfile(filepath=str(b / "scene.blend"), use_scripts=False)
+    assert scm.script_node(bpy.data.materials[name]).inputs["AliasTable"].default_value.startswith(str(b))
+
+
+def test_turntable_split_over_two_nodes_equals_one_node(cache, tmp_path, handlers):
+    scene, mat = _scene(cache, turntable=True)
+    a = tmp_path / "A" / "turntable.blend"
+    _save(a)
+    b = tmp_path / "B"
+    shutil.copytree(a.parent, b)
+    shutil.rmtree(cache.parent)
+    blend = b / "turntable.blend"
+    _farm(tmp_path, blend, frames=[1, 8], anim_dir=str(tmp_path / "one"))
+    _farm(tmp_path, blend, frames=[1, 4], anim_dir=str(tmp_path / "split"))
+    _farm(tmp_path, blend, frames=[5, 8], anim_dir=str(tmp_path / "split"))
+    one = [_img(tmp_path / "one" / f"frame_{f:04d}.exr") for f in range(1, 9)]
+    split = [_img(tmp_path / "split" / f"frame_{f:04d}.exr") for f in range(1, 9)]
+    diffs = [float(np.abs(x - y).max()) for x, y in zip(one, split)]
+    print("max |split - one| per frame", diffs)
+    assert max(diffs) <= TOL, diffs
+    steps = [float(np.abs(one[i + 1] - one[i]).max()) for i in range(7)]
+    lit = [int((x.sum(axis=-1) > 1e-3).sum()) for x in one]
+    print("frame-to-frame max change", steps, "lit pixels", lit)
+    assert min(steps) > 1e-3 and min(lit) >= 3  # it does turn, and every frame shows colour
