@@ -113,6 +113,27 @@ def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None
     layout.prop(s, "resolution")
     if s.table_dir:
         layout.label(text=f"Tables: {Path(s.table_dir).name}", icon="FILE_CACHE")
+    from . import material
+
+    active = material.resolve_mode(context.scene, s.spectral_mode)
+    layout.label(text=f"Active path: {active} — {_PATH_WHY[active]}", icon="LIGHT")
+
+
+#: Why each light path runs (the scene decides, unless the user forces one).
+_PATH_WHY = {
+    "direct": "only point/spot/sun lights: evaluated exactly, no noise",
+    "lobes": "no point/spot/sun light: sampled lobes for HDRI/area/indirect",
+    "hybrid": "delta lights exactly, the rest through sampled lobes",
+}
+
+
+def draw_farm(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """Tables travel with the .blend: beside it (saved automatically) or packed inside."""
+    col = layout.column(align=True)
+    col.operator("structcolor.pack_tables", icon="PACKAGE")
+    col.operator("structcolor.unpack_tables", icon="UGLYPACKAGE")
+    col.operator("structcolor.relocate_tables", icon="FILE_FOLDER")
+    layout.label(text="Farm nodes: blender -b -y file.blend ...", icon="INFO")
 
 
 def draw_previews(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
@@ -138,6 +159,7 @@ _SECTIONS = (
     ("optics", "Optics", draw_optics, True),
     ("quality", "Quality", draw_quality, True),
     ("previews", "Previews", draw_previews, False),
+    ("farm", "Render Farm", draw_farm, True),
 )
 
 

@@ -289,10 +289,13 @@ class TestPanels:
                 s.source = "FILE"
             log: list = []
             for draw in (panels.draw_main, panels.draw_scan, panels.draw_band, panels.draw_optics,
-                         panels.draw_quality, panels.draw_previews):
+                         panels.draw_quality, panels.draw_previews, panels.draw_farm):
                 draw(_FakeLayout(log), ctx)
             assert ("operator", "structcolor.apply") in log
         assert ("prop", "medium_ior_custom") in log
+        assert ("operator", "structcolor.pack_tables") in log
+        # The panel says which light path is active and why.
+        assert any(entry[0] == "label" and entry[1].startswith("Active path: ") for entry in log), [e for e in log if e[0] == "label"]
 
     def test_panels_in_both_spaces(self, blender) -> None:
         spaces = {(c.bl_space_type, getattr(c, "bl_category", None)) for c in __import__(
