@@ -63,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--material", default="structcolor", choices=["structcolor", "principled-glossy"])
     p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
+    p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
+    p.add_argument("--lobe-roughness", type=float, help="override the diffraction lobes' GGX α (default: the glossy α)")
     p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     return p
@@ -224,6 +226,11 @@ def _run(args: argparse.Namespace) -> int:
 
     scene = ss.new_scene()
     ss.configure_render(scene, args.samples, (w, h), args.seed)
+    if args.denoise:
+        scene.cycles.use_denoising = True
+        scene.cycles.denoiser = "OPENIMAGEDENOISE"
+    if args.lobe_roughness is not None and not (0.0 < args.lobe_roughness <= 1.0):
+        raise UserError(f"lobe-roughness: {args.lobe_roughness} is outside (0, 1]")
     obj = ss.add_mesh(scene, args.mesh)
     cam_ob = ss.add_camera(scene, cam[0], cam[1], args.mesh)
     if sun:
@@ -243,6 +250,10 @@ def _run(args: argparse.Namespace) -> int:
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)
+        if args.lobe_roughness is not None:
+            from .material import script_node
+
+            script_node(mat).inputs["LobeRoughness"].default_value = float(args.lobe_roughness)
     else:
         sh = manifest["shading"]
         ss.principled_glossy(obj, sh["glossy_alpha"], sh["n1"], sh["n2"])

@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> dict:
     k_sweep = [2, 4] if quick else [2, 4, 8, 16, 32]
     table_res = [128] if quick else [128, 256, 512, 1024]
     default_spp, default_k = (4, 4) if quick else (16, 8)
+    lobe_widths = [0.03] if quick else [0.02, 0.04, 0.0631, 0.1]
 
     work = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
     hf = egg_sac_like(size_px=384 if quick else 1536, extent_m=18e-6 if quick else 72e-6)
@@ -185,6 +186,10 @@ def main(argv: list[str] | None = None) -> dict:
         for mode in modes:
             for spp in spp_sweep:
                 record(f"samples[{mode}]", spp, ["--lobes", str(default_k), "--mode", mode], spp)
+        for spp in spp_sweep:
+            record("samples[lobes+OIDN]", spp, ["--lobes", str(default_k), "--mode", "lobes", "--denoise"], spp)
+        for alpha in lobe_widths:
+            record("lobe_roughness", alpha, ["--lobes", str(default_k), "--mode", "lobes", "--lobe-roughness", str(alpha)], default_spp)
         for k in k_sweep:
             record("lobes", k, ["--lobes", str(k), "--mode", "lobes"], default_spp)
         if not name.startswith("sphere"):

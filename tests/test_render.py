@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -186,3 +187,30 @@ def test_light_sync_handlers_survive_opening_a_file():
     finally:
         material.unregister_handlers()
     assert material._handler not in bpy.app.handlers.render_pre
+
+
+def test_denoise_and_lobe_roughness_flags(tmp_path):
+    """--denoise (OpenImageDenoise) brings a noisy lobe render closer to a converged one."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import run as bench_run
+
+    from structcolor.addon import render_cli
+    from structcolor.precompute.metrics import relative_rmse
+
+    sky = bench_run.write_sky(tmp_path / "sky.exr", 64)
+    base = ["--mesh", "sphere", "--hdri", str(sky), "--resolution", "32x32", "--mode", "lobes"]
+
+    def render(*extra: str) -> np.ndarray:
+        out = tmp_path / f"r{len(list(tmp_path.iterdir()))}.exr"
+        assert render_cli.main([*base, *extra, "-o", str(out)]) == 0
+        return render_cli._read_exr_rgb(str(out))
+
+    ref = render("--samples", "256")
+    raw = render("--samples", "4")
+    den = render("--samples", "4", "--denoise")
+    assert relative_rmse(ref, den) < relative_rmse(ref, raw)
+    narrow = render("--samples", "4", "--lobe-roughness", "0.02")
+    assert np.all(np.isfinite(narrow)) and not np.array_equal(narrow, raw)
+    assert render_cli.main([*base, "--samples", "1", "--lobe-roughness", "2", "-o", str(tmp_path / "x.exr")]) == 2
