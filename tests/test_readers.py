@@ -194,11 +194,6 @@ def test_unitless_gwy_needs_pixel_size() -> None:
     assert hf.shape == (128, 128) and hf.pixel_size_m == (1e-9, 1e-9)
 
 
-def test_h5_jpk_not_supported_cleanly() -> None:
-    with pytest.raises(UserError, match=r"^AFMReader__sample_0\.h5-jpk: "):
-        read_scan(_need("AFMReader__sample_0.h5-jpk"))
-
-
 @pytest.mark.parametrize("name", sorted(CASES) + ["gwyfile__test.gwy"])
 def test_truncated_file(name: str, tmp_path: Path) -> None:
     src = _need(name)
@@ -216,3 +211,52 @@ def test_empty_file(suffix: str, tmp_path: Path) -> None:
     p.write_bytes(b"")
     with pytest.raises(UserError, match=r"^empty"):
         read_scan(p)
+
+
+class TestJpkHdf5:
+    """AFMReader__sample_0.h5-jpk: 128 x 128 px over 150 nm (position-pattern.grid.*), 4 frames."""
+
+    FILE = "AFMReader__sample_0.h5-jpk"
+
+    def test_grid_and_units_from_the_header(self, afm_dir):
+        hf = read_scan(afm_dir / self.FILE)
+        assert hf.format == "h5-jpk" and hf.channel == "Height"
+        # Header: grid.ilength = jlength = 128, ulength = vlength = 1.5e-07 m.
+        assert hf.shape == (128, 128)
+        np.testing.assert_allclose(hf.pixel_size_m, (1.5e-7 / 128, 1.5e-7 / 128))
+        rng = np.nanmax(hf.heights_m) - np.nanmin(hf.heights_m)
+        # Z range of the scanner is 1440 nm; glass in liquid: a few nm of relief.
+        assert 1e-9 < rng < 1.44e-6
+
+    def test_net_encoder_is_the_calibration_chain(self, afm_dir):
+        """raw → volts (encoder) → nominal → calibrated equals the header's net-encoder."""
+        import h5py
+
+        with h5py.File(afm_dir / self.FILE, "r") as f:
+            a = f["Measurement_000/Channel_001"].attrs
+            raw = f["Measurement_000/Channel_001/Height"][:, 0].astype(np.float64)
+            volts = raw * a["encoder.scaling.multiplier"] + a["encoder.scaling.offset"]
+            nominal = volts * a["conversion.nominal.scaling.multiplier"] + a["conversion.nominal.scaling.offset"]
+            calibrated = nominal * a["conversion.calibrated.scaling.multiplier"] + a["conversion.calibrated.scaling.offset"]
+        hf = read_scan(afm_dir / self.FILE)
+        np.testing.assert_allclose(hf.heights_m.ravel(), calibrated, rtol=1e-9)
+
+    def test_channels_frames_and_errors(self, afm_dir):
+        names = list_channels(afm_dir / self.FILE)
+        assert "Height (retrace)" in names and "Lock-In Phase" in names
+        f3 = read_scan(afm_dir / self.FILE, channel="Height #3")
+        f1 = read_scan(afm_dir / self.FILE, channel="Height")
+        assert f3.channel == "Height #3" and not np.array_equal(f1.heights_m, f3.heights_m)
+        with pytest.raises(UserError, match="frame #9"):
+            read_scan(afm_dir / self.FILE, channel="Height #9")
+        with pytest.raises(UserError, match="not a height"):
+            read_scan(afm_dir / self.FILE, channel="Lock-In Phase")
+        with pytest.raises(UserError, match="no channel 'Foo'"):
+            read_scan(afm_dir / self.FILE, channel="Foo")
+
+    def test_truncated(self, afm_dir, tmp_path):
+        data = (afm_dir / self.FILE).read_bytes()
+        cut = tmp_path / "cut.h5-jpk"
+        cut.write_bytes(data[: len(data) // 2])
+        with pytest.raises(UserError, match="cut.h5-jpk"):
+            read_scan(cut)

@@ -126,5 +126,5 @@ def list_channels(path: str | os.PathLike) -> list[str]:
 
 
 # Import order is signature priority: specific containers before generic arrays.
-from . import gwy, gsf, ibw, nanoscope, tiff, wsxm, nid, mi, ascii_matrix  # noqa: E402,F401
+from . import gwy, gsf, ibw, nanoscope, tiff, jpk_hdf5, wsxm, nid, mi, ascii_matrix  # noqa: E402,F401
 from . import arrays  # noqa: E402,F401  (registers .npy, text, TIFF arrays; last-resort suffixes)
