@@ -134,9 +134,9 @@ def main(argv: list[str] | None = None) -> dict:
     render = Renderer(work)
     rows: list[dict] = []
 
-    def timed(scene_args: list[str], extra: list[str]) -> tuple[np.ndarray, float, dict]:
+    def timed(scene_args: list[str], extra: list[str], n: int | None = None) -> tuple[np.ndarray, float, dict]:
         times, rgb, info = [], None, {}
-        for _ in range(repeats):
+        for _ in range(repeats if n is None else n):
             rgb, info = render([*scene_args, "--resolution", res, *extra])
             times.append(info["seconds"])
         assert rgb is not None
@@ -147,9 +147,9 @@ def main(argv: list[str] | None = None) -> dict:
         # One converged reference per path: the lobes converge to their own
         # (GGX-blurred) expectation, the direct path to its table's; the gap
         # between the two converged images is reported separately as bias.
-        refs = {"lobes": timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", "lobes"])[0]}
+        refs = {"lobes": timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", "lobes"], 1)[0]}
         if "hdri" not in name:
-            refs["auto"] = timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", "auto"])[0]
+            refs["auto"] = timed(sargs, ["--samples", str(ref_spp), "--lobes", str(ref_k), "--mode", "auto"], 1)[0]
             bias = delta_e2000(refs["auto"], refs["lobes"])
             bias_rows.append({"scene": name, "mean_delta_e2000_lobes_vs_direct": float(np.mean(bias)),
                               "relative_rmse_lobes_vs_direct": relative_rmse(refs["auto"], refs["lobes"])})
