@@ -25,7 +25,7 @@ from structcolor.precompute import brdf  # noqa: E402
 from structcolor.precompute.metrics import delta_e2000  # noqa: E402
 from structcolor.precompute.params import BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
-from structcolor.precompute.tables import build_direct_table, build_tables  # noqa: E402
+from structcolor.precompute.tables import DIRECT_LAM_STEP_NM, build_direct_table, build_tables  # noqa: E402
 
 
 def disk_directions(n: int = 96) -> np.ndarray:
@@ -35,7 +35,7 @@ def disk_directions(n: int = 96) -> np.ndarray:
     return np.stack([xx[m], yy[m], np.sqrt(1 - xx[m] ** 2 - yy[m] ** 2)], axis=-1)
 
 
-def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0), lam_step_nm: float = 1.0) -> dict[str, float]:
+def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0), lam_step_nm: float = DIRECT_LAM_STEP_NM) -> dict[str, float]:
     """ΔE2000 of the L(s) table (``resolution``², λ summed at ``lam_step_nm``) against the 1 nm spectral sum."""
     lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1, resolution, 0.0, lam_step_nm)
     wo = disk_directions()
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser()
     p.add_argument("--out", default=str(ROOT / "bench" / "results"))
     p.add_argument("--resolutions", default="64,128,256,512")
-    p.add_argument("--lam-steps", default="3,10,50", help="spectral steps (nm) of the paper, at resolution 256")
+    p.add_argument("--lam-steps", default="1,3,10,50", help="spectral steps (nm), 1 nm and the paper's, at resolution 256")
     args = p.parse_args(argv)
     tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
     rows = []

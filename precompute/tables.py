@@ -58,7 +58,11 @@ __all__ = [
 
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
-TABLES_FORMAT = 1
+TABLES_FORMAT = 2
+#: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
+#: mean ΔE2000 0.149 (1 nm), 0.153 (3 nm), 0.192 (10 nm) against the 1 nm sum at
+#: 256², so 2 nm halves the build time at no visible cost.
+DIRECT_LAM_STEP_NM = 2.0
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 
@@ -165,22 +169,43 @@ def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     scaled = prob * m
     threshold = np.ones(m)
     alias = np.arange(m, dtype=np.int64)
-    small = list(np.flatnonzero(scaled < 1.0))
-    large = list(np.flatnonzero(scaled >= 1.0))
-    scaled = scaled.copy()
+    # Zero-weight texels (typically half the grid: outside the band) each take
+    # one whole unit of some heavy texel's surplus.  Hand them out in bulk: the
+    # i-th zero goes to the first heavy texel whose cumulative surplus reaches i.
+    zeros = np.flatnonzero(scaled == 0.0)
+    heavy = np.flatnonzero(scaled >= 1.0)
+    if zeros.size and heavy.size:
+        surplus = np.cumsum(scaled[heavy] - 1.0)
+        j = np.searchsorted(surplus, np.arange(1, zeros.size + 1) * (1.0 - 1e-12), side="left")
+        j = np.minimum(j, heavy.size - 1)
+        threshold[zeros] = 0.0
+        alias[zeros] = heavy[j]
+        scaled[heavy] = np.maximum(scaled[heavy] - np.bincount(j, minlength=heavy.size), 0.0)
+        scaled[zeros] = 1.0  # settled: keep them out of the pairing below
+    # Vose's pairing for the rest, on plain Python lists (numpy scalar indexing
+    # in a Python loop is several times slower).
+    sc = scaled.tolist()
+    thr = threshold.tolist()
+    ali = alias.tolist()
+    settled = set(zeros.tolist()) if zeros.size and heavy.size else set()
+    small = [k for k in np.flatnonzero(scaled < 1.0).tolist() if k not in settled]
+    large = np.flatnonzero(scaled >= 1.0).tolist()
+    large = [k for k in large if k not in settled]
     while small and large:
-        s = small.pop()
+        k = small.pop()
         g = large[-1]
-        threshold[s] = scaled[s]
-        alias[s] = g
-        scaled[g] -= 1.0 - scaled[s]
-        if scaled[g] < 1.0:
+        thr[k] = sc[k]
+        ali[k] = g
+        sc[g] -= 1.0 - sc[k]
+        if sc[g] < 1.0:
             large.pop()
             small.append(g)
     # Leftovers are 1 up to rounding.
     for k in small + large:
-        threshold[k] = 1.0
-        alias[k] = k
+        thr[k] = 1.0
+        ali[k] = k
+    threshold = np.asarray(thr)
+    alias = np.asarray(ali, dtype=np.int64)
     # A zero-weight texel with threshold 1 (rounding) must not return itself.
     zero = prob == 0
     if zero.any():
@@ -368,7 +393,8 @@ def build_tables(
     lobe_alpha = blinn_phong_to_beckmann(glossy_exponent)
     blur_s = direct_table_blur_sigma_s(lobe_alpha)
     direct = build_direct_table(
-        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, blur_s
+        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, blur_s,
+        DIRECT_LAM_STEP_NM,
     )
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
@@ -424,7 +450,13 @@ def build_tables(
             "glossy_alpha": lobe_alpha,
             "lobe_alpha": lobe_alpha,
         },
-        "direct": {"resolution": params.direct_resolution, "s_max": 2.0, "blur_sigma_s": blur_s, "units": units},
+        "direct": {
+            "resolution": params.direct_resolution,
+            "s_max": 2.0,
+            "blur_sigma_s": blur_s,
+            "lam_step_nm": DIRECT_LAM_STEP_NM,
+            "units": units,
+        },
         "medium": reach,
         "diffraction_visible": reach["diffraction_visible"],
         "wavelengths_nm": [VISIBLE_NM[0], VISIBLE_NM[1], 1.0],

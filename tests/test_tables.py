@@ -56,6 +56,17 @@ class TestAliasTable:
         assert np.all(np.abs(counts[big] - expected[big]) < 5 * np.sqrt(expected[big]))
         np.testing.assert_allclose(flat[:, 2], p, rtol=1e-6, atol=1e-12)
 
+    def test_outcome_probabilities_are_exact(self, egg_tables):
+        """P(k) = (threshold_k + Σ_{j: alias_j = k} (1 − threshold_j)) / M equals w_k / Σw."""
+        flat = egg_tables.alias.reshape(-1, 3).astype(np.float64)
+        m = flat.shape[0]
+        p = flat[:, 0].copy()
+        np.add.at(p, flat[:, 1].astype(np.int64), 1.0 - flat[:, 0])
+        p /= m
+        w = egg_tables.spectrum.ravel() / egg_tables.spectrum.sum()
+        np.testing.assert_allclose(p, w, atol=1e-7 * w.max() + 1e-12)
+        assert p[w == 0].max() == 0.0
+
     def test_all_zero_weights_give_empty_table(self):
         table = build_alias_table(np.zeros((4, 4)))
         assert np.all(table == 0)
