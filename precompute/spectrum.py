@@ -137,6 +137,7 @@ def compute_spectrum(
     period_mean_m: float,
     period_std_m: float,
     progress: Progress | None = None,
+    exact_window_order: bool = False,
 ) -> SpectrumResult:
     """Run the spectrum pipeline on a scan.
 
@@ -150,6 +151,10 @@ def compute_spectrum(
         μ and σ of the pass band (the caller resolves detected defaults).
     progress
         Called with (fraction, message) between steps; may raise to cancel.
+    exact_window_order
+        Band-pass before the coherence window, as the paper orders the steps
+        (two more full-size FFTs); the default applies the window first, which
+        gives the same tables to within the test's tolerance.
 
     Raises
     ------
@@ -192,33 +197,43 @@ def compute_spectrum(
     h = filled(hf)
     h = h - h.mean()  # a new array: the scan itself is never modified
 
-    report(0.15, "band-pass")
+    report(0.15, "windows")
     # Windows are separable: apply them as row/column vectors (no N² window array).
     pre_y, pre_x = blackman_harris(ny), blackman_harris(nx)
-    h *= pre_y[:, None]
-    h *= pre_x[None, :]
-    spec = np.fft.rfft2(h)
-    del h
+    coh_y, coh_x = coherence_window_1d((ny, nx), hf.pixel_size_m, params.coherence_fwhm_m)
+    window_power = float(np.mean((pre_y * coh_y) ** 2) * np.mean((pre_x * coh_x) ** 2))
     fy = np.fft.fftfreq(ny, dy)
     fx = np.fft.rfftfreq(nx, dx)
-    fr = np.hypot(fy[:, None], fx[None, :])
-    spec *= bandpass_kernel(fr, f_lo, f_hi_eff, params.filter)
-    del fr
-
-    report(0.40, "coherence window")
-    coh_y, coh_x = coherence_window_1d((ny, nx), hf.pixel_size_m, params.coherence_fwhm_m)
-    field = np.fft.irfft2(spec, s=(ny, nx))
-    del spec
-    field *= coh_y[:, None]
-    field *= coh_x[None, :]
-    window_power = float(np.mean((pre_y * coh_y) ** 2) * np.mean((pre_x * coh_x) ** 2))
-
+    if exact_window_order:
+        # The paper's order: band-pass, back to space, coherence window, FFT again.
+        h *= pre_y[:, None]
+        h *= pre_x[None, :]
+        spec = np.fft.rfft2(h)
+        del h
+        spec *= bandpass_kernel(np.hypot(fy[:, None], fx[None, :]), f_lo, f_hi_eff, params.filter)
+        field = np.fft.irfft2(spec, s=(ny, nx))
+        del spec
+        field *= coh_y[:, None]
+        field *= coh_x[None, :]
+        spec = np.fft.rfft2(field)
+        del field
+    else:
+        # Both windows first, one FFT, then the band-pass.  The coherence
+        # window's transform is ~1/fwhm wide (0.015 cycles/µm for 65 µm), far
+        # narrower than the pass band and than the layer blur that follows, so
+        # the order changes only a sliver at the band edges, which the second
+        # band-pass cuts again (tests/test_physics.py holds the two orders
+        # equal); it saves an inverse and a forward FFT of the whole scan.
+        h *= (pre_y * coh_y)[:, None]
+        h *= (pre_x * coh_x)[None, :]
+        spec = np.fft.rfft2(h)
+        del h
     report(0.60, "power spectrum")
-    spec = np.fft.rfft2(field)
-    del field
     # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴.
     power = spec.real**2 + spec.imag**2
     del spec
+    if not exact_window_order:
+        power *= bandpass_kernel(np.hypot(fy[:, None], fx[None, :]), f_lo, f_hi_eff, params.filter) ** 2
     power *= dx * dy / (nx * ny * max(window_power, 1e-300))
 
     report(0.75, "resampling")

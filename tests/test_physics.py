@@ -172,3 +172,22 @@ class TestPaperClaims:
         t225 = grating_tables(225e-9, 10e-9, 1.0, 2048, 8)
         assert t225.manifest["diffraction_visible"] is True
         assert 440.0 < t225.manifest["medium"]["reachable_nm"][1] < 460.0
+
+
+@pytest.mark.parametrize("layers_sigma", [0.41, 0.0])
+def test_window_order_does_not_change_the_spectrum(layers_sigma):
+    """Coherence window before the band-pass (one FFT) equals the paper's order (three FFTs).
+
+    The window's transform (~1/65 µm wide) is far narrower than the band: only
+    texels at the band edges move, so the integral and the L1 difference stay
+    below 0.5 %.
+    """
+    from structcolor.precompute.spectrum import compute_spectrum
+
+    hf = egg_sac_like(size_px=768, extent_m=36e-6)
+    params = BuildParams(layers_sigma_per_um=layers_sigma, resolution=256)
+    fast = compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4
+    exact = compute_spectrum(hf, params, 230e-9, 72e-9, exact_window_order=True).psd_m4
+    assert exact.sum() > 0
+    assert abs(fast.sum() / exact.sum() - 1) < 5e-3
+    assert np.abs(fast - exact).sum() / exact.sum() < 5e-3
