@@ -83,8 +83,8 @@ def main(argv: list[str] | None = None) -> dict:
         tab_t, tab_m = measure(lambda: build_tables(hf, params), args.repeats)
         with tempfile.TemporaryDirectory() as d:
             write_tables(build_tables(hf, params), Path(d) / "t")
-            key = cache_key(hf.content_hash(), params)
-            hit_t, _ = measure(lambda: (cache_key(hf.content_hash(), params), tables_up_to_date(Path(d) / "t", key)), args.repeats)
+            # A cache hit hashes the scan afresh (replace() drops the memoised hash).
+            hit_t, _ = measure(lambda: tables_up_to_date(Path(d) / "t", cache_key(hf.replace().content_hash(), params)), args.repeats)
         row = {
             "size": n,
             "rfft2_s": base_t,

@@ -11,6 +11,7 @@ are only filled for the FFT, by :func:`filled`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 from dataclasses import dataclass, field
 
@@ -81,9 +82,15 @@ class HeightField:
         return int(self.valid.size - np.count_nonzero(self.valid))
 
     def content_hash(self) -> str:
-        """SHA-256 of heights, mask and pixel size: the cache key of the scan."""
+        """SHA-256 of heights, mask and pixel size: the cache key of the scan (computed once)."""
+        return self._content_hash
+
+    @functools.cached_property
+    def _content_hash(self) -> str:
         h = hashlib.sha256()
-        h.update(np.ascontiguousarray(np.where(self.valid, self.heights_m, 0.0)).tobytes())
+        # Hash the array's own buffer (no copy) unless holes must be zeroed first.
+        heights = self.heights_m if self.invalid_count == 0 else np.where(self.valid, self.heights_m, 0.0)
+        h.update(np.ascontiguousarray(heights, dtype=np.float64).data)
         h.update(np.packbits(self.valid).tobytes())
         h.update(np.asarray(self.shape + self.pixel_size_m, dtype=np.float64).tobytes())
         return h.hexdigest()
@@ -160,8 +167,7 @@ def check_plausible_heights(hf: HeightField) -> None:
     An AFM's Z range is at most some tens of µm; a range above 1 mm means the
     values are not metres (nanometres or raw counts stored as metres).
     """
-    v = hf.heights_m[hf.valid]
-    rng = float(v.max() - v.min())
+    rng = float(np.nanmax(hf.heights_m) - np.nanmin(hf.heights_m))  # invalid pixels are NaN
     if rng > MAX_PLAUSIBLE_RANGE_M:
         raise UserError(
             f"{hf.source or hf.format}: height range {rng:.3g} m is implausible for an AFM scan "

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import __version__
 from .brdf import blinn_phong_to_beckmann, r0_from_ior
 from .colour_tables import rgb_weights, wavelengths_nm
-from .detect import detect_period
+from .detect import Periodicity, detect_period
 from .errors import UserError
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
@@ -272,6 +272,9 @@ def build_direct_table(
     order = np.argsort(radius)
     flat, radius = flat[order], radius[order]
     px, py = sx.ravel()[flat], sy.ravel()[flat]
+    spec_flat = np.ascontiguousarray(spectrum, dtype=np.float64).ravel()
+    # Accumulate in radius order (contiguous slices), scatter to the grid once.
+    acc = np.zeros((flat.size, 3))
     for li, lam_nm in enumerate(lam):
         k = n1 / (lam_nm * 1e-9)
         a, b = np.searchsorted(radius, [f_lo / k, f_hi / k])
@@ -280,9 +283,9 @@ def build_direct_table(
         j = np.floor((k * px[a:b] + f_max_per_m) / df).astype(np.int64)
         i = np.floor((k * py[a:b] + f_max_per_m) / df).astype(np.int64)
         ok = (i >= 0) & (i < nt) & (j >= 0) & (j < nt)
-        val = np.zeros(b - a)
-        val[ok] = spectrum[i[ok], j[ok]] * (4.0 * np.pi**2 * k**4 * psd_scale_m4)
-        out[flat[a:b]] += val[:, None] * w[li]
+        val = np.where(ok, spec_flat[np.where(ok, i * nt + j, 0)], 0.0) * (4.0 * np.pi**2 * k**4 * psd_scale_m4)
+        acc[a:b] += val[:, None] * w[li]
+    out[flat] = acc
     out = out.reshape(n, n, 3)
     if blur_sigma_s > 0:
         sigma_px = blur_sigma_s / (4.0 / n)
@@ -369,8 +372,12 @@ def build_tables(
     )
     units, glossy_exponent = params.units, params.glossy_exponent
     check_plausible_heights(hf)
-    report(0.0, "detecting period")
-    period = detect_period(hf)
+    if params.period_mean_m is not None and params.period_std_m is not None:
+        # The band is given: detection would only fill the manifest's "detected" entry.
+        period = Periodicity(float("nan"), float("nan"), 0.0)
+    else:
+        report(0.0, "detecting period")
+        period = detect_period(hf)
     mu = params.period_mean_m if params.period_mean_m is not None else period.period_m
     if mu is None or not math.isfinite(mu):
         raise UserError(f"{hf.source or hf.format}: no periodic structure found; give --period-mean")

@@ -40,3 +40,11 @@ def test_direct_table_bench_quick(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     rows = json.loads((tmp_path / "direct_table.json").read_text())["rows"]
     assert rows[0]["resolution"] == 64 and rows[0]["mean_delta_e2000"] >= 0
+
+
+def test_anchor_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "anchor.py"), "--resolution", "32x24", "--repeats", "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = json.loads((tmp_path / "anchor.json").read_text())["rows"]
+    assert {row["material"] for row in rows} == {"structcolor", "principled-glossy"}
+    assert all(row["shading_evals_per_s"] > 0 for row in rows)
