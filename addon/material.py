@@ -87,14 +87,10 @@ def _shader_text() -> bpy.types.Text:
 
 
 def _read_manifest(table_dir: str) -> tuple[Path, dict]:
+    from ..precompute.tables import read_manifest
+
     d = Path(bpy.path.abspath(str(table_dir))).resolve()
-    mpath = d / "manifest.json"
-    if not mpath.is_file():
-        raise UserError(f"{d}: not a structcolor table folder (no manifest.json); build it with 'structcolor build'")
-    try:
-        manifest = json.loads(mpath.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UserError(f"{mpath}: damaged manifest ({exc}); rebuild the tables") from exc
+    manifest = read_manifest(d)
     for key in ("alias", "rgb_weights", "direct"):
         name = manifest.get("files", {}).get(key)
         if not name or not (d / name).is_file():

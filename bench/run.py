@@ -54,7 +54,7 @@ def machine() -> dict[str, object]:
     return {"machine": platform.machine(), "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
 
 
-def write_sky(path: Path, width: int = 128) -> Path:
+def write_sky(path: Path, width: int = 128, sun_strength: float = 2e4, sky_level: float = 1.0) -> Path:
     """A synthetic equirectangular sky: blue gradient plus a bright sun-like patch (float EXR)."""
     import OpenEXR
 
@@ -62,8 +62,10 @@ def write_sky(path: Path, width: int = 128) -> Path:
     v = (np.arange(h) + 0.5) / h
     u = (np.arange(width) + 0.5) / width
     vv, uu = np.meshgrid(v, u, indexing="ij")
-    sky = np.stack([0.3 + 0.2 * vv, 0.5 + 0.2 * vv, 0.9 + 0.1 * vv], axis=-1) * (vv < 0.55)[..., None]
-    sun = np.exp(-(((uu - 0.25) / 0.03) ** 2 + ((vv - 0.25) / 0.03) ** 2)) * 40.0
+    # A dim sky and a small, very bright sun: diffraction reflects ~1e-3 of what a
+    # white diffuser would, so only a bright source shows its colour (as outdoors).
+    sky = sky_level * np.stack([0.03 + 0.02 * vv, 0.05 + 0.02 * vv, 0.09 + 0.01 * vv], axis=-1) * (vv < 0.55)[..., None]
+    sun = np.exp(-(((uu - 0.25) / 0.02) ** 2 + ((vv - 0.3) / 0.02) ** 2)) * sun_strength
     img = (sky + sun[..., None]).astype(np.float32)
     OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"RGB": img}).write(str(path))
     return path
@@ -165,6 +167,9 @@ def main(argv: list[str] | None = None) -> dict:
             rgb, t, info = timed(scene_args or sargs, ["--samples", str(spp), *extra])
             ref = refs["lobes" if "lobes" in extra[extra.index("--mode") + 1] else "auto"]
             de = delta_e2000(ref, rgb)
+            # Against the converged image of the path the scene picks by default
+            # (auto): what a user compares to; it includes the lobes' blur bias.
+            de_default = delta_e2000(refs.get("auto", refs["lobes"]), rgb)
             rows.append(
                 {
                     "scene": name,
@@ -176,6 +181,7 @@ def main(argv: list[str] | None = None) -> dict:
                     "baseline_seconds": baseline(spp),
                     "time_ratio": t / baseline(spp),
                     "mean_delta_e2000": float(np.mean(de)),
+                    "mean_delta_e2000_vs_default": float(np.mean(de_default)),
                     "relative_rmse": relative_rmse(ref, rgb),
                     "nan_count": info.get("nan_count"),
                 }
@@ -210,16 +216,19 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def pareto(rows: list[dict]) -> dict[str, dict]:
-    """Per scene and error target (ΔE 5, 2, 1): the cheapest setting that meets it."""
+    """Per scene and error target (ΔE 5, 2, 1): the cheapest setting that meets it.
+
+    The error is against the converged image of the scene's default path.
+    """
     out: dict[str, dict] = {}
     for scene in sorted({r["scene"] for r in rows}):
         sr = [r for r in rows if r["scene"] == scene]
         out[scene] = {}
         for target in (5.0, 2.0, 1.0):
-            ok = [r for r in sr if r["mean_delta_e2000"] <= target]
+            ok = [r for r in sr if r["mean_delta_e2000_vs_default"] <= target]
             best = min(ok, key=lambda r: r["seconds"]) if ok else None
             out[scene][f"dE<={target:g}"] = (
-                {k: best[k] for k in ("knob", "value", "samples", "mode", "seconds", "time_ratio", "mean_delta_e2000")} if best else None
+                {k: best[k] for k in ("knob", "value", "samples", "mode", "seconds", "time_ratio", "mean_delta_e2000_vs_default")} if best else None
             )
     return out
 
@@ -234,14 +243,14 @@ def plot(rows: list[dict], out: Path) -> None:
     fig, axes = plt.subplots(1, len(scenes_), figsize=(4.2 * len(scenes_), 3.6), squeeze=False)
     for ax, scene in zip(axes[0], scenes_):
         for knob in sorted({r["knob"] for r in rows if r["scene"] == scene}):
-            pts = sorted((r["time_ratio"], r["mean_delta_e2000"]) for r in rows if r["scene"] == scene and r["knob"] == knob)
+            pts = sorted((r["time_ratio"], max(r["mean_delta_e2000"], 1e-3)) for r in rows if r["scene"] == scene and r["knob"] == knob)
             ax.plot(*zip(*pts), "o-", label=knob, ms=3)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.axhline(2.0, color="grey", lw=0.5, ls="--")
         ax.set_title(scene)
         ax.set_xlabel("time / principled-glossy")
-        ax.set_ylabel("mean ΔE2000 vs converged")
+        ax.set_ylabel("mean ΔE2000 vs converged (own path)")
         ax.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(out / "error_vs_time.png", dpi=110)

@@ -69,6 +69,7 @@ __all__ = [
     "direct_table_lookup",
     "direct_geometry",
     "direct_diffraction_rgb_per_sr",
+    "direct_rgb_per_sr",
     "rendered_diffraction_rgb_per_sr",
     "rendered_rgb_per_sr",
 ]
@@ -246,19 +247,25 @@ def brdf_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: Arra
 
 
 def direct_table_lookup(table: NDArray, s_xy: ArrayLike) -> NDArray[np.float64]:
-    """L(s) from the direct-light table (nearest texel, as the shader's "closest" lookup).
+    """L(s) from the direct-light table, bilinear, as the shader's "linear" lookup.
 
-    ``table`` is ``(n, n, 3)`` over ``s ∈ [−2, 2]²`` (row along s_y); ``s_xy``
-    is ``(..., 2)``.  Outside the grid the value is 0.
+    ``table`` is ``(n, n, 3)`` over ``s ∈ [−2, 2]²`` (row along s_y, texel
+    centres at ``−2 + (index + ½)·4/n``); ``s_xy`` is ``(..., 2)``.  Lookups are
+    clamped to the outermost texel centres, as the shader clamps them (Cycles
+    ignores the texture "wrap" option and fades to black over the last half
+    texel).  Bilinear, not nearest: in-plane directions put s_y = 0 exactly on
+    a texel edge, where a nearest lookup picks a row at random.
     """
     s_xy = np.asarray(s_xy, dtype=np.float64)
-    n = table.shape[0]
-    j = np.floor((s_xy[..., 0] + 2.0) * n / 4.0)
-    i = np.floor((s_xy[..., 1] + 2.0) * n / 4.0)
-    ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
-    ii = np.where(ok, i, 0).astype(np.int64)
-    jj = np.where(ok, j, 0).astype(np.int64)
-    return np.where(ok[..., None], np.asarray(table, dtype=np.float64)[ii, jj], 0.0)
+    lut = np.asarray(table, dtype=np.float64)
+    n = lut.shape[0]
+    x = np.clip((s_xy[..., 0] + 2.0) * n / 4.0 - 0.5, 0.0, n - 1.0)
+    y = np.clip((s_xy[..., 1] + 2.0) * n / 4.0 - 0.5, 0.0, n - 1.0)
+    j0 = np.minimum(np.floor(x).astype(np.int64), n - 2)
+    i0 = np.minimum(np.floor(y).astype(np.int64), n - 2)
+    fx = (x - j0)[..., None]
+    fy = (y - i0)[..., None]
+    return (1 - fy) * ((1 - fx) * lut[i0, j0] + fx * lut[i0, j0 + 1]) + fy * ((1 - fx) * lut[i0 + 1, j0] + fx * lut[i0 + 1, j0 + 1])
 
 
 def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
@@ -278,6 +285,12 @@ def direct_diffraction_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike
     lut = tables.direct if table is None else table
     s, *_ = _split(wi, wo)
     return direct_geometry(wi, wo, tables.n1, tables.n2)[..., None] * direct_table_lookup(lut, s[..., :2])
+
+
+def direct_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.float64]:
+    """What the direct-light path renders per unit irradiance·cos θi: table diffraction + glossy (1/sr, RGB)."""
+    spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
+    return direct_diffraction_rgb_per_sr(tables, wi, wo) + np.asarray(spec)[..., None]
 
 
 def rendered_diffraction_rgb_per_sr(

@@ -51,6 +51,7 @@ __all__ = [
     "build_tables",
     "write_tables",
     "load_tables",
+    "read_manifest",
     "cache_key",
     "UNITS",
     "TABLES_FORMAT",
@@ -549,16 +550,22 @@ def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
     return out
 
 
-def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
-    """Load a table folder written by :func:`write_tables`."""
+def read_manifest(folder: str | os.PathLike) -> dict:
+    """The manifest of a table folder, with one-line errors for a missing or damaged one."""
     d = Path(folder)
     mpath = d / "manifest.json"
     if not mpath.is_file():
         raise UserError(f"{d}: not a structcolor table folder (no manifest.json); build it with 'structcolor build'")
     try:
-        manifest = json.loads(mpath.read_text())
+        return json.loads(mpath.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise UserError(f"{mpath}: damaged manifest ({exc}); rebuild the tables") from exc
+
+
+def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
+    """Load a table folder written by :func:`write_tables`."""
+    d = Path(folder)
+    manifest = read_manifest(d)
     if manifest.get("structcolor_tables") != TABLES_FORMAT:
         raise UserError(f"{d}: tables of format {manifest.get('structcolor_tables')} (this version reads {TABLES_FORMAT}); rebuild them")
     spectrum = read_exr(d / manifest["files"]["spectrum"]).astype(np.float64)

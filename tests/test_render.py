@@ -199,7 +199,8 @@ def test_denoise_and_lobe_roughness_flags(tmp_path):
     from structcolor.addon import render_cli
     from structcolor.precompute.metrics import relative_rmse
 
-    sky = bench_run.write_sky(tmp_path / "sky.exr", 64)
+    # A smooth, moderately bright sky (no firefly-making sun): noise the denoiser can remove.
+    sky = bench_run.write_sky(tmp_path / "sky.exr", 64, sun_strength=0.0, sky_level=10.0)
     base = ["--mesh", "sphere", "--hdri", str(sky), "--resolution", "32x32", "--mode", "lobes"]
 
     def render(*extra: str) -> np.ndarray:

@@ -205,29 +205,10 @@ def test_unreachable_skip_changes_nothing(tmp_path_factory, tmp_path):
 # --- direct path: NumPy mirror of the OSL formula --------------------------------------------
 
 
-def bilinear(table, s_coord, t_coord):
-    """OIIO "linear" lookup with "clamp" wrap: texel centres at (index + ½)/n, row 0 at t = 0."""
-    n_rows, n_cols = table.shape[:2]
-    x = s_coord * n_cols - 0.5
-    y = t_coord * n_rows - 0.5
-    j0, i0 = int(np.floor(x)), int(np.floor(y))
-    fx, fy = x - j0, y - i0
-
-    def at(i, j):
-        return table[min(max(i, 0), n_rows - 1), min(max(j, 0), n_cols - 1)].astype(np.float64)
-
-    return (1 - fy) * ((1 - fx) * at(i0, j0) + fx * at(i0, j0 + 1)) + fy * ((1 - fx) * at(i0 + 1, j0) + fx * at(i0 + 1, j0 + 1))
-
-
 def direct_mirror(tables, wi, wo, irradiance):
-    """What the shader's direct path computes for one light (bilinear lookup of direct.exr)."""
-    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
-    s = wi + wo
-    lval = bilinear(tables.direct, (s[0] + 2.0) / 4.0, (s[1] + 2.0) / 4.0)
-    q2 = s @ s
-    geom = brdf.fresnel_dielectric(math.sqrt(q2) / 2, tables.n1, tables.n2) * q2 * q2 / (4 * max(wi[2], 1e-6) * max(wo[2], 1e-6))
-    spec = brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
-    return (geom * lval + spec) * wi[2] * irradiance
+    """What the shader's direct path computes for one light: the NumPy reference × E cos θi."""
+    wi = np.asarray(wi, float)
+    return brdf.direct_rgb_per_sr(tables, wi, np.asarray(wo, float)) * max(wi[2], 0.0) * irradiance
 
 
 @pytest.mark.parametrize("wi_deg,wo_deg", [((60, 0), (60, 0)), ((50, 0), (40, 0)), ((70, 20), (40, -10)), ((35, 0), (35, 180))])

@@ -135,30 +135,7 @@ def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-9):
     return mean, se
 
 
-def bilinear(table, s_coord, t_coord):
-    """OIIO "linear" lookup with "clamp" wrap: texel centres at (index + ½)/n, row 0 at t = 0."""
-    n_rows, n_cols = table.shape[:2]
-    x = s_coord * n_cols - 0.5
-    y = t_coord * n_rows - 0.5
-    j0, i0 = int(np.floor(x)), int(np.floor(y))
-    fx, fy = x - j0, y - i0
-
-    def at(i, j):
-        return table[min(max(i, 0), n_rows - 1), min(max(j, 0), n_cols - 1)].astype(np.float64)
-
-    return (1 - fy) * ((1 - fx) * at(i0, j0) + fx * at(i0, j0 + 1)) + fy * ((1 - fx) * at(i0 + 1, j0) + fx * at(i0 + 1, j0 + 1))
-
-
-def direct_mirror(tables, wi, wo, irradiance):
-    """The direct path for one sun: (g·L(s) [bilinear, clamped] + specular) · E · cosθi; 0 below the surface."""
-    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
-    if wi[2] <= 0 or wo[2] <= 0:
-        return np.zeros(3)
-    s = wi + wo
-    lval = bilinear(tables.direct, (s[0] + 2.0) / 4.0, (s[1] + 2.0) / 4.0)
-    geom = brdf.direct_geometry(wi, wo, tables.n1, tables.n2)
-    spec = brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
-    return (geom * lval + spec) * wi[2] * irradiance
+from test_shader import direct_mirror  # noqa: E402  (one mirror of the direct path: brdf.direct_rgb_per_sr)
 
 
 def lobe_weights(tables, wo, lobes=8, lam_step_nm=5.0):
