@@ -61,8 +61,9 @@ UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
 TABLES_FORMAT = 2
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
-#: mean ΔE2000 0.149 (1 nm), 0.153 (3 nm), 0.192 (10 nm) against the 1 nm sum at
-#: 256², so 2 nm halves the build time at no visible cost.
+#: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
+#: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
+#: build time at no visible cost.
 DIRECT_LAM_STEP_NM = 2.0
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
