@@ -119,7 +119,7 @@ def _band_extent(d: Path, manifest: dict) -> tuple[float, float]:
 
 def script_node(mat: bpy.types.Material) -> bpy.types.Node | None:
     """The OSL script node of a structcolor material (inside its node group)."""
-    if mat is None or not mat.use_nodes:
+    if mat is None or mat.node_tree is None:
         return None
     for node in mat.node_tree.nodes:
         if node.type == "GROUP" and node.node_tree is not None:
@@ -228,6 +228,7 @@ def apply_material(
     _set_input(sn, "AliasTable", str(d / files["alias"]))
     _set_input(sn, "RgbWeights", str(d / files["rgb_weights"]))
     _set_input(sn, "DirectTable", str(d / files["direct"]))
+    _set_input(sn, "SpectrumTable", str(d / files["spectrum"]))
     grid = manifest["grid"]
     norm = manifest["normalisation"]
     sh = manifest["shading"]
@@ -245,8 +246,7 @@ def apply_material(
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nt = mat.node_tree
+    nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
     nt.nodes.clear()
     out = nt.nodes.new("ShaderNodeOutputMaterial")
     out.location = (300, 0)
@@ -293,7 +293,7 @@ def _world_has_light(scene: bpy.types.Scene) -> bool:
     world = scene.world
     if world is None:
         return False
-    if not world.use_nodes or world.node_tree is None:
+    if world.node_tree is None:
         return any(c > 0 for c in world.color)
     for node in world.node_tree.nodes:
         if node.type == "BACKGROUND":

@@ -36,10 +36,13 @@ def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
         layout.label(text="Renders in Cycles with OSL (Apply switches)", icon="INFO")
     elif not scene.cycles.shading_system:
         layout.label(text="Open Shading Language is off (Apply turns it on)", icon="INFO")
-    if s.scan_loaded and s.tables_ready and not s.diffraction_visible:
+    if s.scan_loaded and s.tables_ready and s.reach_text:
+        # What the medium lets through (precompute.tables.reach_summary), one clause a line.
         box = layout.box()
-        box.label(text="No visible diffraction in this medium:", icon="ERROR")
-        box.label(text="the structure is too fine for visible light here")
+        icon = "INFO" if s.diffraction_visible else "ERROR"
+        for clause in s.reach_text.replace(": ", ";").split(";"):
+            box.label(text=clause.strip(), icon=icon)
+            icon = "NONE"
     if s.status:
         layout.label(text=s.status, icon="NONE")
 

@@ -71,7 +71,7 @@ IMG_PREFIX = "structcolor_table:"
 MANIFEST_PREFIX = "structcolor_manifest:"
 SCRIPT_NODE = "structcolor_osl"
 #: Script node string input → manifest "files" entry.
-INPUTS = {"AliasTable": "alias", "RgbWeights": "rgb_weights", "DirectTable": "direct"}
+INPUTS = {"AliasTable": "alias", "RgbWeights": "rgb_weights", "DirectTable": "direct", "SpectrumTable": "spectrum"}
 
 
 def _log(msg: str) -> None:

@@ -36,8 +36,8 @@ BUILTIN: dict[str, tuple[str, dict[str, object]]] = {
         {**_EGG_SAC, "medium": "WATER"},
     ),
     "Egg Sac in Air": (
-        "The same egg sac in air (n₁ 1.0): in air the ~230 nm folds diffract little or no visible light "
-        "(the panel says when none is visible)",
+        "The same egg sac in air (n₁ 1.0): the ~230 nm folds diffract only λ below ~600 nm, and only from "
+        "oblique light (the panel says what the medium lets through)",
         {**_EGG_SAC, "medium": "AIR"},
     ),
     "Plain Grating": (

@@ -122,12 +122,14 @@ def update_from_scan(hf) -> None:
 
 def update_from_tables(settings, folder) -> None:
     """Spectrum and BRDF-slice previews (and the panel's band facts) from a table folder."""
-    from ..precompute.tables import load_tables
+    from ..precompute.tables import load_tables, reach_summary
 
     tables = load_tables(folder)
     set_image("spectrum", spectrum_rgb(tables.spectrum))
     m = tables.manifest
     settings.diffraction_visible = bool(m.get("diffraction_visible", True))
+    medium = m.get("medium")
+    settings.reach_text = (reach_summary(medium, float(m["shading"]["n1"])) or "") if medium else ""
     band = m.get("band", {})
     if band:
         settings.band_text = (

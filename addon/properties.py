@@ -154,6 +154,8 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     tables_ready: BoolProperty(name="Tables Ready", default=False, options={"HIDDEN"})  # type: ignore[valid-type]
     diffraction_visible: BoolProperty(name="Diffraction Visible", default=True, options={"HIDDEN"})  # type: ignore[valid-type]
     band_text: StringProperty(name="Band", default="", options={"HIDDEN"})  # type: ignore[valid-type]
+    reach_text: StringProperty(name="Reach", default="", options={"HIDDEN"},
+                               description="What the medium limits (empty when every visible λ diffracts)")  # type: ignore[valid-type]
     status: StringProperty(name="Status", default="", options={"HIDDEN"})  # type: ignore[valid-type]
     slice_theta_deg: FloatProperty(name="Slice θᵢ", default=30.0, min=0.0, max=89.0, update=_params_changed,
                                    description="Incidence angle of the BRDF-slice preview, degrees")  # type: ignore[valid-type]

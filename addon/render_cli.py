@@ -64,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--material", default="structcolor", choices=["structcolor", "principled-glossy"])
     p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
+    p.add_argument("--direct-spectral-step", type=float, metavar="NM",
+                   help="direct path reference mode: sum the spectrum every NM nanometres instead of reading L(s)")
     p.add_argument("--lobe-roughness", type=float, help="override the diffraction lobes' GGX α (default: the glossy α)")
     p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -250,10 +252,14 @@ def _run(args: argparse.Namespace) -> int:
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)
-        if args.lobe_roughness is not None:
-            from .material import script_node
+        from .material import script_node
 
+        if args.lobe_roughness is not None:
             script_node(mat).inputs["LobeRoughness"].default_value = float(args.lobe_roughness)
+        if args.direct_spectral_step is not None:
+            if not (0.5 <= args.direct_spectral_step <= 100.0):
+                raise UserError(f"direct-spectral-step: {args.direct_spectral_step} nm is outside 0.5..100")
+            script_node(mat).inputs["DirectSpectralStep"].default_value = float(args.direct_spectral_step)
     else:
         sh = manifest["shading"]
         ss.principled_glossy(obj, sh["glossy_alpha"], sh["n1"], sh["n2"])

@@ -159,7 +159,6 @@ def set_world(scene: bpy.types.Scene, hdri: str | None = None, strength: float =
     if not p.is_file():
         raise UserError(f"hdri: {hdri}: no such file")
     world = bpy.data.worlds.new("world")
-    world.use_nodes = True
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
     env = nt.nodes.new("ShaderNodeTexEnvironment")
@@ -187,7 +186,6 @@ def configure_render(scene: bpy.types.Scene, samples: int, resolution: tuple[int
 def principled_glossy(obj: bpy.types.Object, glossy_alpha: float, n1: float, n2: float) -> bpy.types.Material:
     """Baseline: a black Principled BSDF with the same roughness (α = r²) and relative IOR, no diffraction."""
     mat = bpy.data.materials.new("principled-glossy")
-    mat.use_nodes = True
     bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
     bsdf.inputs["Base Color"].default_value = (0.0, 0.0, 0.0, 1.0)
     bsdf.inputs["Roughness"].default_value = math.sqrt(glossy_alpha)

@@ -350,6 +350,39 @@ def _visible_reach(spec: SpectrumResult, n1: float) -> dict[str, object]:
     }
 
 
+def reach_summary(medium: dict[str, object], n1: float, blue_nm: float = 450.0) -> str | None:
+    """One line on what the medium limits, for a user; ``None`` when every visible λ can diffract.
+
+    Parameters
+    ----------
+    medium
+        The manifest's ``"medium"`` entry (:func:`_visible_reach`).
+    n1
+        Refractive index of the medium.
+    blue_nm
+        Wavelength whose least incidence angle is quoted.
+
+    Notes
+    -----
+    The first order leaves the frequency |f| at sin θo = sin θi − λ|f|/n1, so
+    it exists only for sin θi ≥ λ|f|/n1 − 1: fine structure needs oblique light.
+    """
+    if not medium.get("diffraction_visible"):
+        return "No visible diffraction in this medium: the structure is too fine for visible light here"
+    lam_max = float(medium["reachable_nm"][1])
+    if lam_max >= VISIBLE_NM[1]:
+        return None
+    f_min = float(medium["f_min_power_per_m"])
+    sin_min = blue_nm * 1e-9 * f_min / n1 - 1.0
+    if sin_min <= 0.0:
+        where = ""
+    elif sin_min < 1.0:
+        where = f"; {blue_nm:.0f} nm needs light over {math.degrees(math.asin(sin_min)):.0f}° from the normal"
+    else:
+        where = f"; {blue_nm:.0f} nm never does, shorter only at grazing light"
+    return f"Only λ ≤ {lam_max:.0f} nm diffract in this medium{where}"
+
+
 def build_tables(
     hf: HeightField,
     params: BuildParams,

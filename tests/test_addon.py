@@ -387,6 +387,26 @@ class TestPresets:
         assert bpy.ops.structcolor.preset_load(name="Egg Sac in Air") == {"FINISHED"}
         assert s.medium == "AIR"
 
+    def test_air_preset_says_what_the_medium_limits(self, blender) -> None:
+        """Egg sac in air: the band's long periods still reach blue at oblique light; the panel says so."""
+        from types import SimpleNamespace
+
+        from structcolor.addon import panels
+
+        s = bpy.context.scene.structcolor
+        bpy.ops.structcolor.preset_load(name="Egg Sac in Air")
+        s.resolution = "256"
+        assert bpy.ops.structcolor.precompute() == {"FINISHED"}
+        assert s.diffraction_visible and s.reach_text.startswith("Only λ ≤ "), s.reach_text
+        log: list = []
+        panels.draw_main(_FakeLayout(log), SimpleNamespace(scene=bpy.context.scene, space_data=None))
+        assert ("label", s.reach_text.split(";")[0]) in log
+        # In water every visible wavelength reaches: no notice.
+        bpy.ops.structcolor.preset_load(name="Egg Sac in Water")
+        s.resolution = "256"
+        assert bpy.ops.structcolor.precompute() == {"FINISHED"}
+        assert s.reach_text == ""
+
     def test_egg_sac_preset_keeps_the_users_scan(self, blender, afm_dir: Path) -> None:
         path = afm_dir / CHIP
         if not path.is_file():

@@ -173,6 +173,21 @@ class TestPaperClaims:
         assert t225.manifest["diffraction_visible"] is True
         assert 440.0 < t225.manifest["medium"]["reachable_nm"][1] < 460.0
 
+    def test_reach_summary_quotes_the_limits(self):
+        """The user-facing line: λ_max = 2 n1 T and θi,min = asin(λ/(n1 T) − 1) (51.3° at 450 nm)."""
+        import re
+
+        from structcolor.precompute.tables import reach_summary
+
+        t = grating_tables(190e-9, 10e-9, 1.33, 2048, 8)
+        text = reach_summary(t.manifest["medium"], 1.33)
+        lam_max, theta = (float(v) for v in re.findall(r"(\d+)(?: nm diffract|°)", text))
+        assert 495.0 < lam_max < 515.0 and 48.0 < theta < 54.0, text
+        air = grating_tables(190e-9, 10e-9, 1.0, 2048, 8)
+        assert reach_summary(air.manifest["medium"], 1.0).startswith("No visible diffraction")
+        # A 1 µm grating lets every visible wavelength through at any incidence.
+        assert reach_summary(grating_tables(1e-6, 10e-9, 1.0, 512, 8).manifest["medium"], 1.0) is None
+
 
 @pytest.mark.parametrize("layers_sigma", [0.41, 0.0])
 def test_window_order_does_not_change_the_spectrum(layers_sigma):

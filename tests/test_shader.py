@@ -282,3 +282,26 @@ def test_lobes_frame_handedness(tmp_path_factory, tmp_path):
     scene, _ = _patch(d, (55, 30), (55, 30), samples=128, res=40)
     _, img = _render(scene, tmp_path)
     _check_mean(img, ref_on, systematic=0.03)
+
+
+@pytest.mark.parametrize("wi_deg,wo_deg", [((60, 180), (30, 180)), ((70, 20), (40, -10))])
+def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo_deg):
+    """The direct path's reference mode (a λ loop over spectrum.exr) equals brdf's spectral sum.
+
+    5 nm steps at the step centres, nearest spectrum texel, no lobe blur:
+    brdf.integrate_rgb_diffraction + specular_per_sr, × E cos θi.  Deterministic: 1 %.
+    """
+    from structcolor.addon import render_cli
+
+    out = tmp_path / "d.exr"
+    rc = render_cli.main([str(egg_tables), "-o", str(out), "--mesh", "plane", "--sun", f"{wi_deg[0]},{wi_deg[1]},{SUN}",
+                          "--camera", f"{wo_deg[0]},{wo_deg[1]}", "--samples", "4", "--resolution", "16x16",
+                          "--mode", "direct", "--direct-spectral-step", "5"])
+    assert rc == 0
+    pix = render_cli._read_exr_rgb(str(out)).reshape(-1, 3)
+    t = load_tables(egg_tables)
+    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+    lam = np.arange(380.0 + 2.5, 780.0, 5.0)
+    ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.specular_per_sr(wi, wo, t.glossy_alpha, t.r0)) * wi[2] * SUN
+    assert ref.sum() > 0
+    np.testing.assert_allclose(pix.mean(axis=0), ref, rtol=0.01)
