@@ -2,14 +2,17 @@
 
     .venv/bin/python bench/shader_cost.py [--samples 64] [--resolution 64] [--repeats 3]
 
-Prints JSON: render seconds (best of ``repeats``) per configuration and the
-ratio to the Principled glossy material rendered in the same scene.
+Prints JSON (and writes ``bench/results/shader_cost.json``): render seconds
+(best of ``repeats``) per configuration and the ratio to the Principled glossy
+material rendered in the same scene.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -66,6 +69,7 @@ def main() -> int:
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--resolution", type=int, default=64)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--out", default=str(ROOT / "bench" / "results"), help="results folder ('' prints only)")
     args = p.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
     egg = tmp / "egg"
@@ -121,7 +125,12 @@ def main() -> int:
     for v in res["skip_unreachable"].values():
         v["x_principled"] = v["seconds"] / base
     res["threads"] = bpy.context.scene.render.threads
-    print(json.dumps(res, indent=1))
+    res["machine"] = {"machine": platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()}
+    text = json.dumps(res, indent=1)
+    print(text)
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "shader_cost.json").write_text(text + "\n")
     return 0
 
 

@@ -48,3 +48,13 @@ def test_anchor_bench_quick(tmp_path):
     rows = json.loads((tmp_path / "anchor.json").read_text())["rows"]
     assert {row["material"] for row in rows} == {"structcolor", "principled-glossy"}
     assert all(row["shading_evals_per_s"] > 0 for row in rows)
+
+
+def test_spectral_step_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "spectral_step.py"), "--quick", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = {(row["scene"], row["config"]): row for row in json.loads((tmp_path / "spectral_step.json").read_text())["rows"]}
+    patch = {c: row for (s, c), row in rows.items() if s == "patch_60_30"}
+    assert {"table L(s)", "sum 10 nm", "sum 50 nm", "principled-glossy"} <= set(patch)
+    # A coarser fixed Δλ is further from the 1 nm sum: the reference mode converges.
+    assert patch["sum 50 nm"]["mean_delta_e2000"] > patch["sum 10 nm"]["mean_delta_e2000"] >= 0.0
