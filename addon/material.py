@@ -201,9 +201,14 @@ def apply_material(
     mode: str = "auto",
     base_color: tuple[float, float, float] | None = None,
     base_alpha: float = 0.0,
+    direct_spectral_step: float = 0.0,
     report: Report | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
+
+    ``direct_spectral_step`` (nm): 0 makes the direct path read the table L(s);
+    0.5–100 makes it sum the spectrum at that fixed Δλ instead (the paper's
+    pixel shader: a reference mode, slower).
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -213,6 +218,8 @@ def apply_material(
         raise UserError(f"mode: '{mode}' is not one of {', '.join(MODES)}")
     if not (0 <= int(lobes) <= 48 and 0 <= int(lobes_diffuse) <= 48):
         raise UserError(f"lobes: {lobes}/{lobes_diffuse} outside 0..48 (Cycles keeps at most 64 closures)")
+    if not (direct_spectral_step == 0.0 or 0.5 <= direct_spectral_step <= 100.0):
+        raise UserError(f"direct_spectral_step: {direct_spectral_step} nm is neither 0 (table) nor in 0.5..100")
     if obj is None or obj.type != "MESH":
         raise UserError(f"{getattr(obj, 'name', obj)}: not a mesh object")
     uv = obj.data.uv_layers.active
@@ -229,6 +236,7 @@ def apply_material(
     _set_input(sn, "RgbWeights", str(d / files["rgb_weights"]))
     _set_input(sn, "DirectTable", str(d / files["direct"]))
     _set_input(sn, "SpectrumTable", str(d / files["spectrum"]))
+    _set_input(sn, "DirectSpectralStep", float(direct_spectral_step))
     grid = manifest["grid"]
     norm = manifest["normalisation"]
     sh = manifest["shading"]

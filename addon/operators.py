@@ -174,6 +174,11 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _direct_step(value_nm: float) -> float:
+    """The panel's Direct Δλ as apply_material takes it: below 0.5 nm means the table (0)."""
+    return float(value_nm) if value_nm >= 0.5 else 0.0
+
+
 def _selected_meshes(context: bpy.types.Context) -> list[bpy.types.Object]:
     objs = list(getattr(context, "selected_objects", None) or [])
     active = getattr(context, "active_object", None)
@@ -410,6 +415,7 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
                 lobes=int(settings.lobes),
                 lobes_diffuse=int(settings.lobes_diffuse),
                 mode=settings.spectral_mode,
+                direct_spectral_step=_direct_step(settings.direct_step_nm),
                 report=lambda level, msg: self.report({level}, msg),
             )
             mat[MATERIAL_MARKER] = str(folder)  # also set by apply_material; ours either way

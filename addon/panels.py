@@ -119,6 +119,8 @@ def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None
     from . import material
 
     active = material.resolve_mode(context.scene, s.spectral_mode)
+    if active in ("direct", "hybrid"):
+        layout.prop(s, "direct_step_nm")
     layout.label(text=f"Active path: {active} — {_PATH_WHY[active]}", icon="LIGHT")
 
 

@@ -71,6 +71,7 @@ PRESET_KEYS = (
     "lobes",
     "lobes_diffuse",
     "spectral_mode",
+    "direct_step_nm",
     "resolution",
 )
 

@@ -248,7 +248,11 @@ def _run(args: argparse.Namespace) -> int:
             print(f"structcolor render: {level.lower()}: {msg}", file=sys.stderr)
 
     if args.material == "structcolor":
-        mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode, report=report)
+        step = args.direct_spectral_step
+        if step is not None and not (0.5 <= step <= 100.0):
+            raise UserError(f"--direct-spectral-step: {step:g} nm is outside 0.5..100")
+        mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
+                             direct_spectral_step=step or 0.0, report=report)
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)
@@ -256,10 +260,6 @@ def _run(args: argparse.Namespace) -> int:
 
         if args.lobe_roughness is not None:
             script_node(mat).inputs["LobeRoughness"].default_value = float(args.lobe_roughness)
-        if args.direct_spectral_step is not None:
-            if not (0.5 <= args.direct_spectral_step <= 100.0):
-                raise UserError(f"direct-spectral-step: {args.direct_spectral_step} nm is outside 0.5..100")
-            script_node(mat).inputs["DirectSpectralStep"].default_value = float(args.direct_spectral_step)
     else:
         sh = manifest["shading"]
         ss.principled_glossy(obj, sh["glossy_alpha"], sh["n1"], sh["n2"])

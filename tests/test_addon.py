@@ -164,6 +164,16 @@ class TestApply:
         assert bpy.ops.structcolor.apply() == {"FINISHED"}
         assert os.stat(Path(s.table_dir, "manifest.json")).st_mtime_ns == stamp
         assert [m.name for m in bpy.data.materials if m.name.startswith("structcolor")] == ["structcolor"]
+        # The direct path's Δλ knob reaches the shader: table (0) below 0.5 nm, the fixed step above.
+        from structcolor.addon.material import script_node
+
+        assert script_node(mat).inputs["DirectSpectralStep"].default_value == 0.0
+        s.direct_step_nm = 10.0
+        assert bpy.ops.structcolor.apply() == {"FINISHED"}
+        assert script_node(ob.active_material).inputs["DirectSpectralStep"].default_value == 10.0
+        s.direct_step_nm = 0.2
+        assert bpy.ops.structcolor.apply() == {"FINISHED"}
+        assert script_node(ob.active_material).inputs["DirectSpectralStep"].default_value == 0.0
 
     @needs_material
     def test_existing_foreign_material_is_not_overwritten(self, blender) -> None:
