@@ -193,21 +193,30 @@ def level_plane(hf: HeightField) -> HeightField:
     N×3 design matrix), which keeps a 3000² scan well under a second.
     """
     y, x = _coords(hf.shape)
-    m = hf.valid.astype(np.float64)
-    hm = np.where(hf.valid, hf.heights_m, 0.0)
-    col_n, row_n = m.sum(axis=0), m.sum(axis=1)
+    complete = hf.invalid_count == 0
+    # A complete scan (the common case) needs no masked copies: each full-size
+    # temporary costs as much as a pass of the FFT on a 3000² scan.
+    hm = hf.heights_m if complete else np.where(hf.valid, hf.heights_m, 0.0)
+    if complete:
+        ny, nx = hf.shape
+        col_n, row_n = np.full(nx, float(ny)), np.full(ny, float(nx))
+        sxy = float(y.sum() * x.sum())
+    else:
+        col_n = np.count_nonzero(hf.valid, axis=0).astype(np.float64)
+        row_n = np.count_nonzero(hf.valid, axis=1).astype(np.float64)
+        sxy = float(y @ (hf.valid @ x))
     col_h, row_h = hm.sum(axis=0), hm.sum(axis=1)
     n = col_n.sum()
     sx, sy = x @ col_n, y @ row_n
     sxx, syy = (x * x) @ col_n, (y * y) @ row_n
-    sxy = y @ m @ x
     a = np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]])
     b = np.array([col_h.sum(), x @ col_h, y @ row_h])
     coef = np.linalg.lstsq(a, b, rcond=None)[0]
-    h = hf.heights_m - coef[0]
-    h -= coef[1] * x[None, :]
-    h -= coef[2] * y[:, None]
-    return hf.replace(heights_m=np.where(hf.valid, h, np.nan))
+    h = hf.heights_m - (coef[0] + coef[1] * x)[None, :]
+    h -= (coef[2] * y)[:, None]
+    if not complete:
+        h[~hf.valid] = np.nan
+    return hf.replace(heights_m=h)
 
 
 def remove_line_offsets(hf: HeightField) -> HeightField:

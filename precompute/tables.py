@@ -148,6 +148,58 @@ class Tables:
         return fxy, self.spectrum[i, j] * self._scale(units), self.texel_per_m**2
 
 
+#: Rounds of bulk pairing before the few texels left go through Vose's loop.
+_ALIAS_BULK_ROUNDS = 64
+
+
+def _pair_in_bulk(scaled: NDArray[np.float64], threshold: NDArray[np.float64], alias: NDArray[np.int64]) -> None:
+    """Vose's pairing of light (< 1) and heavy (≥ 1) texels, a round at a time, in place.
+
+    Lay the light texels' deficits (1 − s) end to end against the heavy
+    texels' surpluses (s − 1): each light texel takes its whole deficit from
+    the heavy one whose cumulative surplus covers the end of its deficit.  A
+    heavy texel so loses at most one deficit more than its surplus, never
+    below 0; if it drops under 1 it is light in the next round.  Each texel
+    is settled once, as in Vose's loop, which finishes the rare remainder.
+    """
+    light = np.flatnonzero(scaled < 1.0)
+    heavy = np.flatnonzero(scaled >= 1.0)
+    for _ in range(_ALIAS_BULK_ROUNDS):
+        if light.size == 0 or heavy.size == 0:
+            break
+        surplus = np.cumsum(scaled[heavy] - 1.0)
+        deficit = np.cumsum(1.0 - scaled[light])
+        j = np.searchsorted(surplus, deficit * (1.0 - 1e-12), side="left")
+        ok = j < heavy.size  # beyond the total surplus only by rounding: left for the loop
+        if not ok.any():
+            break
+        k, g = light[ok], heavy[j[ok]]
+        threshold[k] = scaled[k]
+        alias[k] = g
+        taken = np.bincount(j[ok], weights=1.0 - scaled[k], minlength=heavy.size)
+        scaled[heavy] = np.maximum(scaled[heavy] - taken, 0.0)
+        scaled[k] = 1.0  # settled
+        dropped = scaled[heavy] < 1.0
+        light = np.concatenate([light[~ok], heavy[dropped]])
+        heavy = heavy[~dropped]
+    # Vose's loop for what is left (plain Python lists: numpy scalars are slow).
+    sc = scaled.tolist()
+    small, large = light.tolist(), heavy.tolist()
+    while small and large:
+        k = small.pop()
+        g = large[-1]
+        threshold[k] = sc[k]
+        alias[k] = g
+        sc[g] -= 1.0 - sc[k]
+        if sc[g] < 1.0:
+            large.pop()
+            small.append(g)
+    # Leftovers are 1 up to rounding: they keep themselves.
+    for k in small + large:
+        threshold[k] = 1.0
+        alias[k] = k
+
+
 def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     """Walker/Vose alias table for sampling texels in proportion to ``weights``.
 
@@ -171,43 +223,7 @@ def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     scaled = prob * m
     threshold = np.ones(m)
     alias = np.arange(m, dtype=np.int64)
-    # Zero-weight texels (typically half the grid: outside the band) each take
-    # one whole unit of some heavy texel's surplus.  Hand them out in bulk: the
-    # i-th zero goes to the first heavy texel whose cumulative surplus reaches i.
-    zeros = np.flatnonzero(scaled == 0.0)
-    heavy = np.flatnonzero(scaled >= 1.0)
-    if zeros.size and heavy.size:
-        surplus = np.cumsum(scaled[heavy] - 1.0)
-        j = np.searchsorted(surplus, np.arange(1, zeros.size + 1) * (1.0 - 1e-12), side="left")
-        j = np.minimum(j, heavy.size - 1)
-        threshold[zeros] = 0.0
-        alias[zeros] = heavy[j]
-        scaled[heavy] = np.maximum(scaled[heavy] - np.bincount(j, minlength=heavy.size), 0.0)
-        scaled[zeros] = 1.0  # settled: keep them out of the pairing below
-    # Vose's pairing for the rest, on plain Python lists (numpy scalar indexing
-    # in a Python loop is several times slower).
-    sc = scaled.tolist()
-    thr = threshold.tolist()
-    ali = alias.tolist()
-    settled = set(zeros.tolist()) if zeros.size and heavy.size else set()
-    small = [k for k in np.flatnonzero(scaled < 1.0).tolist() if k not in settled]
-    large = np.flatnonzero(scaled >= 1.0).tolist()
-    large = [k for k in large if k not in settled]
-    while small and large:
-        k = small.pop()
-        g = large[-1]
-        thr[k] = sc[k]
-        ali[k] = g
-        sc[g] -= 1.0 - sc[k]
-        if sc[g] < 1.0:
-            large.pop()
-            small.append(g)
-    # Leftovers are 1 up to rounding.
-    for k in small + large:
-        thr[k] = 1.0
-        ali[k] = k
-    threshold = np.asarray(thr)
-    alias = np.asarray(ali, dtype=np.int64)
+    _pair_in_bulk(scaled, threshold, alias)
     # A zero-weight texel with threshold 1 (rounding) must not return itself.
     zero = prob == 0
     if zero.any():

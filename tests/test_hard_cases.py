@@ -346,6 +346,25 @@ class TestScans:
             np.testing.assert_allclose(t.spectrum, base.spectrum, rtol=1e-6, atol=1e-9 * base.spectrum.max())
             assert t.psd_scale_m4["physical"] == pytest.approx(base.psd_scale_m4["physical"], rel=1e-6)
 
+    @pytest.mark.parametrize("holes", [False, True])
+    def test_level_plane_is_the_least_squares_plane(self, holes):
+        """Both paths of level_plane (complete scan, masked scan) against a design-matrix lstsq."""
+        from structcolor.precompute.heightfield import level_plane
+
+        rng = np.random.default_rng(3)
+        h = rng.normal(size=(37, 53)) * 1e-9 + 4e-9 * np.arange(53)[None, :] / 53 - 7e-9 * np.arange(37)[:, None] / 37 + 2e-8
+        if holes:
+            h[rng.random(h.shape) < 0.1] = np.nan
+            h[5] = np.nan  # a dropout line
+        hf = make_heightfield(h, 25e-9)
+        out = level_plane(hf).heights_m
+        v = hf.valid
+        yy, xx = np.nonzero(v)
+        design = np.stack([np.ones(yy.size), xx, yy], axis=1)
+        coef = np.linalg.lstsq(design, h[v], rcond=None)[0]
+        np.testing.assert_allclose(out[v], h[v] - design @ coef, atol=1e-15)
+        assert np.isnan(out[~v]).all() and np.array_equal(np.isnan(out), ~v)
+
     @pytest.mark.parametrize("shape", [(1, 256), (256, 1), (2, 256), (256, 3), (1, 1), (3, 5)])
     @pytest.mark.parametrize("period", [400e-9, None])
     def test_degenerate_thin_scans_error_or_finite(self, shape, period):

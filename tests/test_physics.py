@@ -206,3 +206,16 @@ def test_window_order_does_not_change_the_spectrum(layers_sigma):
     assert exact.sum() > 0
     assert abs(fast.sum() / exact.sum() - 1) < 5e-3
     assert np.abs(fast - exact).sum() / exact.sum() < 5e-3
+
+
+def test_fft_backend_does_not_change_the_spectrum(monkeypatch):
+    """scipy.fft where installed, numpy.fft inside Blender: the same spectrum to rounding."""
+    from structcolor.precompute import spectrum
+
+    hf = egg_sac_like(size_px=384, extent_m=18e-6)
+    params = BuildParams(resolution=128)
+    with_default = spectrum.compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4
+    monkeypatch.setattr(spectrum, "_fft", np.fft)
+    with_numpy = spectrum.compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4
+    assert with_numpy.sum() > 0
+    np.testing.assert_allclose(with_default, with_numpy, rtol=1e-9, atol=1e-12 * with_numpy.max())
