@@ -214,7 +214,8 @@ def _ensure_render(scene: bpy.types.Scene, setup: bool, report) -> bool:
         report({"INFO"}, "switched the render engine to Cycles with Open Shading Language on")
     if scene.cycles.device == "GPU":
         report({"WARNING"}, "OSL shaders render on the CPU or OptiX only: with CUDA/HIP/Metal set Render "
-               "Properties ▸ Device to CPU")
+               "Properties ▸ Device to CPU; on OptiX trace() does not work, so the direct path's lights "
+               "cast no shadows onto the material")
     return True
 
 
