@@ -2,9 +2,9 @@
 
 Our figure on this machine's CPU at the same resolution: the flat patch fills
 an orthographic 800×600 view (every pixel one shading evaluation per sample),
-one sun, direct path (the paper's per-light evaluation; its spectral integral
-is one table lookup, so the spectral step costs nothing at render time), 1 and
-4 samples per pixel; reported as shading evaluations per second and frames per
+one sun, direct path (the paper's per-light evaluation) with its spectral
+integral read from the table L(s) and, as the paper does it, summed in the
+shader at Δλ = 50 nm; 1 and 4 samples per pixel; reported as shading evaluations per second and frames per
 second, beside a Principled glossy material in the same run.  Cycles' render
 call includes scene sync and kernel set-up, so the figure is a lower bound on
 the shading rate.  Usage: ``.venv/bin/python bench/anchor.py [--out bench/results]``.
@@ -53,9 +53,13 @@ def main(argv: list[str] | None = None) -> dict:
     with tempfile.TemporaryDirectory() as d:
         base = ["--mesh", "plane", "--sun", "60,180,3", "--camera", "30,180", "--resolution", args.resolution, "-o", str(Path(d) / "a.exr")]
         for spp in (1, 4):
-            for material, mode in (("structcolor", "direct"), ("principled-glossy", "auto")):
-                t = render_seconds(render_cli, [*base, "--samples", str(spp), "--material", material, "--mode", mode], args.repeats)
-                rows.append({"material": material, "mode": mode, "samples": spp, "seconds": t,
+            # The table, the paper's own 50 nm loop in the shader, and the baseline.
+            for material, mode, step in (("structcolor", "direct", None), ("structcolor", "direct", 50.0),
+                                         ("principled-glossy", "auto", None)):
+                extra = [] if step is None else ["--direct-spectral-step", f"{step:g}"]
+                t = render_seconds(render_cli, [*base, "--samples", str(spp), "--material", material, "--mode", mode, *extra],
+                                   args.repeats)
+                rows.append({"material": material, "mode": mode, "spectral_step_nm": step, "samples": spp, "seconds": t,
                              "fps": 1.0 / t, "shading_evals_per_s": w * h * spp / t})
                 print(json.dumps(rows[-1]), flush=True)
     result = {"machine": {"cores": os.cpu_count(), "machine": platform.machine()}, "resolution": args.resolution,
