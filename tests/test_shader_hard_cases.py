@@ -226,26 +226,39 @@ def test_glossy_survives_max_lobes(egg, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "wi_deg,wo_deg",
+    "wi_deg,wo_deg,seeds",
     [
-        ((60, 0), (89, 0)),
-        ((88, 180), (75, 0)),
-        pytest.param(
-            (80, 90), (85, 0),
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="lobe path ≈ 30 % darker than brdf.rendered_rgb_per_sr in G/B when both ωi and ωo "
-                "are grazing and off-plane (finite, ≥ 0; suspected Cycles' tilted-normal GGX terms)",
-            ),
-        ),
+        ((60, 0), (89, 0), 1),
+        ((88, 180), (75, 0), 1),
+        # Both grazing and off-plane: few, strong lobes reach ωi, so the per-pixel values are
+        # heavy-tailed and one render's pixel spread understates its error (one 64 spp render
+        # came out 30 % low in G/B, and this case was a strict xfail).  Independent seeds give an
+        # honest standard error: 8 seeds × 512 spp measured [1.038, 1.006, 0.960] ± [0.016, 0.022,
+        # 0.033] × reference, so the tolerance 4 SE + 5 % (≤ 0.18) would catch the old 30 %.
+        ((80, 90), (85, 0), 8),
     ],
 )
-def test_lobes_near_horizon_no_negative_or_nan(egg, tmp_path, wi_deg, wo_deg):
+def test_lobes_near_horizon_no_negative_or_nan(egg, tmp_path, wi_deg, wo_deg, seeds):
     """Grazing ωo: the sampled ωi land next to (and beyond: evanescent) the horizon."""
-    scene, _, _ = _patch(egg, wi_deg, wo_deg, samples=64, res=16, lobes=16)
-    stats, img = _render(scene, tmp_path)
-    _finite(stats, img)  # this part holds for every case, the xfail one included
-    _check_mean(img, _reference(egg, wi_deg, wo_deg), systematic=0.05)
+    ref = _reference(egg, wi_deg, wo_deg)
+    if seeds == 1:
+        scene, _, _ = _patch(egg, wi_deg, wo_deg, samples=64, res=16, lobes=16)
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        _check_mean(img, ref, systematic=0.05)
+        return
+    means = []
+    for seed in range(seeds):
+        scene, mat, _ = _patch(egg, wi_deg, wo_deg, samples=512, res=16, lobes=16)
+        scene.cycles.seed = seed
+        _group(mat).inputs["Seed"].default_value = float(seed)
+        stats, img = _render(scene, tmp_path)
+        _finite(stats, img)
+        means.append(img.reshape(-1, 3).mean(axis=0))
+    means = np.asarray(means)
+    se = means.std(axis=0, ddof=1) / math.sqrt(seeds)
+    ratio, rel_se = means.mean(axis=0) / ref, se / ref
+    assert np.all(np.abs(ratio - 1.0) <= 4.0 * rel_se + 0.05), (ratio, rel_se)
 
 
 def test_sphere_lobes_below_geometric_surface_finite(egg, tmp_path):
