@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
     p.add_argument("--direct-spectral-step", type=float, metavar="NM",
-                   help="direct path reference mode: sum the spectrum every NM nanometres instead of reading L(s)")
+                   help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
     p.add_argument("--lobe-roughness", type=float, help="override the diffraction lobes' GGX α (default: the glossy α)")
     p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -249,8 +249,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.material == "structcolor":
         step = args.direct_spectral_step
-        if step is not None and not (0.5 <= step <= 100.0):
-            raise UserError(f"--direct-spectral-step: {step:g} nm is outside 0.5..100")
+        if step is not None and step != 0.0 and not (0.5 <= step <= 100.0):
+            raise UserError(f"--direct-spectral-step: {step:g} nm is neither 0 (the table) nor in 0.5..100")
         mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
                              direct_spectral_step=step or 0.0, report=report)
         for node in mat.node_tree.nodes:

@@ -255,7 +255,10 @@ def build_direct_table(
     blur_sigma_s: float = 0.0,
     lam_step_nm: float = 1.0,
 ) -> NDArray[np.float32]:
-    """L(s) = Σ_λ 4π²(n1/λ)⁴ PSD(n1 s/λ) w(λ) Δλ over the disk |s| ≤ 2 (RGB, 1/sr per unit g).
+    """L(s) = Σ_λ 4π²(n1/λ)⁴ PSD(−n1 s/λ) w(λ) Δλ over the disk |s| ≤ 2 (RGB, 1/sr per unit g).
+
+    The probed frequency is ``f = −n1 s/λ`` (:func:`.brdf.probed_frequency_per_m`),
+    as in the lobe path, whose lobe of frequency f sits at s = −λ f/n1.
 
     With it the direct-light path needs one lookup per light:
     ``RGB = F(θh) q⁴/(4 cos θi cos θo) · L(s)``, ``s = (wi + wo)_xy``.
@@ -298,8 +301,8 @@ def build_direct_table(
         a, b = np.searchsorted(radius, [f_lo / k, f_hi / k])
         if a >= b:
             continue
-        j = np.floor((k * px[a:b] + f_max_per_m) / df).astype(np.int64)
-        i = np.floor((k * py[a:b] + f_max_per_m) / df).astype(np.int64)
+        j = np.floor((f_max_per_m - k * px[a:b]) / df).astype(np.int64)
+        i = np.floor((f_max_per_m - k * py[a:b]) / df).astype(np.int64)
         ok = (i >= 0) & (i < nt) & (j >= 0) & (j < nt)
         val = np.where(ok, spec_flat[np.where(ok, i * nt + j, 0)], 0.0) * (4.0 * np.pi**2 * k**4 * psd_scale_m4)
         acc[a:b] += val[:, None] * w[li]
@@ -383,19 +386,27 @@ def reach_summary(medium: dict[str, object], n1: float, blue_nm: float = 450.0) 
     The first order leaves the frequency |f| at sin θo = sin θi − λ|f|/n1, so
     it exists only for sin θi ≥ λ|f|/n1 − 1: fine structure needs oblique light.
     """
+    if medium.get("f_min_power_per_m") is None:
+        return "No visible diffraction: the scan has no power in the band"
     if not medium.get("diffraction_visible"):
         return "No visible diffraction in this medium: the structure is too fine for visible light here"
     lam_max = float(medium["reachable_nm"][1])
     if lam_max >= VISIBLE_NM[1]:
         return None
     f_min = float(medium["f_min_power_per_m"])
-    sin_min = blue_nm * 1e-9 * f_min / n1 - 1.0
-    if sin_min <= 0.0:
+
+    def sin_min(lam_nm: float) -> float:
+        return lam_nm * 1e-9 * f_min / n1 - 1.0
+
+    # Quote the given blue, or violet (400 nm) when even that blue cannot diffract.
+    lam_q = blue_nm if sin_min(blue_nm) < 1.0 else 400.0
+    sq = sin_min(lam_q)
+    if sq <= 0.0:
         where = ""
-    elif sin_min < 1.0:
-        where = f"; {blue_nm:.0f} nm needs light over {math.degrees(math.asin(sin_min)):.0f}° from the normal"
+    elif sq < 1.0:
+        where = f"; {lam_q:.0f} nm needs light over {math.degrees(math.asin(sq)):.0f}° from the normal"
     else:
-        where = f"; {blue_nm:.0f} nm never does, shorter only at grazing light"
+        where = "; only at grazing light"
     return f"Only λ ≤ {lam_max:.0f} nm diffract in this medium{where}"
 
 

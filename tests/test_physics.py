@@ -212,6 +212,8 @@ def test_fft_backend_does_not_change_the_spectrum(monkeypatch):
     """scipy.fft where installed, numpy.fft inside Blender: the same spectrum to rounding."""
     from structcolor.precompute import spectrum
 
+    pytest.importorskip("scipy")
+    assert spectrum._fft is not np.fft  # the default backend here is scipy's
     hf = egg_sac_like(size_px=384, extent_m=18e-6)
     params = BuildParams(resolution=128)
     with_default = spectrum.compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4

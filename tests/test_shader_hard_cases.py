@@ -258,6 +258,8 @@ def test_lobes_near_horizon_no_negative_or_nan(egg, tmp_path, wi_deg, wo_deg, se
     means = np.asarray(means)
     se = means.std(axis=0, ddof=1) / math.sqrt(seeds)
     ratio, rel_se = means.mean(axis=0) / ref, se / ref
+    # The check must have power: a seed spread this small keeps the tolerance under 25 %.
+    assert np.all(rel_se < 0.05), rel_se
     assert np.all(np.abs(ratio - 1.0) <= 4.0 * rel_se + 0.05), (ratio, rel_se)
 
 

@@ -212,3 +212,27 @@ def test_direct_table_matches_spectral_sum(egg_tables):
 
     err = table_error(egg_tables, 256, thetas=(60.0,))
     assert err["mean_delta_e2000"] <= 0.5, err
+
+
+def test_direct_table_probes_minus_n1_s_over_lambda():
+    """L(s) reads PSD(−n1 s/λ), as brdf.probed_frequency_per_m and the lobes (s = −λ f/n1).
+
+    One bright texel at f = (+fx, +fy) off the axes: its colour must land at s_x, s_y < 0 only.
+    A real scan's spectrum is point-symmetric, so only an asymmetric one tells the signs apart.
+    """
+    from structcolor.precompute.tables import build_direct_table
+
+    n, f_max = 64, 6e6
+    spec = np.zeros((n, n))
+    c = -f_max + (np.arange(n) + 0.5) * 2 * f_max / n
+    i, j = int(np.argmin(np.abs(c - 2.5e6))), int(np.argmin(np.abs(c - 1.5e6)))  # f_y ≈ 2.5, f_x ≈ 1.5 /µm
+    spec[i, j] = 1.0
+    lut = build_direct_table(spec, f_max, 1.0, 1.0, resolution=64).sum(axis=-1)
+    s = -2.0 + (np.arange(64) + 0.5) * 4.0 / 64
+    sy, sx = np.meshgrid(s, s, indexing="ij")
+    assert lut.sum() > 0
+    assert lut[(sx > 0) | (sy > 0)].sum() == 0.0
+    # And the NumPy reference probes that texel there (λ = 550 nm: s = −λ f; retro pair wi = wo = s/2).
+    half = -550e-9 * np.array([c[j], c[i]]) / 2
+    w = np.array([half[0], half[1], np.sqrt(1 - half @ half)])
+    assert brdf.probed_frequency_per_m(w, w, [550.0], 1.0)[0] == pytest.approx([c[j], c[i]])
