@@ -41,6 +41,16 @@ SHADER_PATH = Path(__file__).resolve().parent.parent / "osl" / "structcolor.osl"
 TEXT_NAME = "structcolor.osl"
 SCRIPT_NODE = "structcolor_osl"
 MODES = ("auto", "lobes", "direct", "hybrid")
+#: Fixed Δλ of the direct path's spectral-sum reference mode (nm); 0 means the table L(s).
+DIRECT_STEP_RANGE_NM = (0.5, 100.0)
+
+
+def check_direct_spectral_step(step_nm: float, name: str = "direct_spectral_step") -> float:
+    """``step_nm`` if it is 0 (the table) or in :data:`DIRECT_STEP_RANGE_NM`, else a UserError naming ``name``."""
+    lo, hi = DIRECT_STEP_RANGE_NM
+    if not (step_nm == 0.0 or lo <= step_nm <= hi):
+        raise UserError(f"{name}: {step_nm:g} nm is neither 0 (the table) nor in {lo:g}..{hi:g}")
+    return float(step_nm)
 _MODE_INDEX = {"lobes": 0, "direct": 1, "hybrid": 2}
 MAX_DIRECT_LIGHTS = 8
 #: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
@@ -218,8 +228,7 @@ def apply_material(
         raise UserError(f"mode: '{mode}' is not one of {', '.join(MODES)}")
     if not (0 <= int(lobes) <= 48 and 0 <= int(lobes_diffuse) <= 48):
         raise UserError(f"lobes: {lobes}/{lobes_diffuse} outside 0..48 (Cycles keeps at most 64 closures)")
-    if not (direct_spectral_step == 0.0 or 0.5 <= direct_spectral_step <= 100.0):
-        raise UserError(f"direct_spectral_step: {direct_spectral_step} nm is neither 0 (table) nor in 0.5..100")
+    direct_spectral_step = check_direct_spectral_step(direct_spectral_step)
     if obj is None or obj.type != "MESH":
         raise UserError(f"{getattr(obj, 'name', obj)}: not a mesh object")
     uv = obj.data.uv_layers.active
@@ -236,7 +245,7 @@ def apply_material(
     _set_input(sn, "RgbWeights", str(d / files["rgb_weights"]))
     _set_input(sn, "DirectTable", str(d / files["direct"]))
     _set_input(sn, "SpectrumTable", str(d / files["spectrum"]))
-    _set_input(sn, "DirectSpectralStep", float(direct_spectral_step))
+    _set_input(sn, "DirectSpectralStep", direct_spectral_step)
     grid = manifest["grid"]
     norm = manifest["normalisation"]
     sh = manifest["shading"]

@@ -175,8 +175,10 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
 
 
 def _direct_step(value_nm: float) -> float:
-    """The panel's Direct Δλ as apply_material takes it: below 0.5 nm means the table (0)."""
-    return float(value_nm) if value_nm >= 0.5 else 0.0
+    """The panel's Direct Δλ as apply_material takes it: below the range's minimum means the table (0)."""
+    from .material import DIRECT_STEP_RANGE_NM
+
+    return float(value_nm) if value_nm >= DIRECT_STEP_RANGE_NM[0] else 0.0
 
 
 def _selected_meshes(context: bpy.types.Context) -> list[bpy.types.Object]:

@@ -248,17 +248,17 @@ def _run(args: argparse.Namespace) -> int:
             print(f"structcolor render: {level.lower()}: {msg}", file=sys.stderr)
 
     if args.material == "structcolor":
-        step = args.direct_spectral_step
-        if step is not None and step != 0.0 and not (0.5 <= step <= 100.0):
-            raise UserError(f"--direct-spectral-step: {step:g} nm is neither 0 (the table) nor in 0.5..100")
+        from .material import check_direct_spectral_step
+
+        step = check_direct_spectral_step(args.direct_spectral_step or 0.0, "--direct-spectral-step")
         mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
-                             direct_spectral_step=step or 0.0, report=report)
+                             direct_spectral_step=step, report=report)
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)
-        from .material import script_node
-
         if args.lobe_roughness is not None:
+            from .material import script_node
+
             script_node(mat).inputs["LobeRoughness"].default_value = float(args.lobe_roughness)
     else:
         sh = manifest["shading"]

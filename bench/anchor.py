@@ -4,8 +4,9 @@ Our figure on this machine's CPU at the same resolution: the flat patch fills
 an orthographic 800×600 view (every pixel one shading evaluation per sample),
 one sun, direct path (the paper's per-light evaluation) with its spectral
 integral read from the table L(s) and, as the paper does it, summed in the
-shader at Δλ = 50 nm; 1 and 4 samples per pixel; reported as shading evaluations per second and frames per
-second, beside a Principled glossy material in the same run.  Cycles' render
+shader at Δλ = 50 nm; 1 and 4 samples per pixel; reported as shading
+evaluations per second and frames per second, beside a Principled glossy
+material in the same run.  Cycles' render
 call includes scene sync and kernel set-up, so the figure is a lower bound on
 the shading rate.  Usage: ``.venv/bin/python bench/anchor.py [--out bench/results]``.
 """

@@ -83,18 +83,16 @@ def main() -> int:
     res: dict[str, object] = {"samples": args.samples, "resolution": args.resolution, "repeats": args.repeats, "patch": {}, "sphere": {}, "skip_unreachable": {}}
 
     # 1. Flat patch, back-scatter (coloured), sun.
-    configs = [("principled-glossy", None, None), ("lobes K=8", "lobes", 8), ("lobes K=4", "lobes", 4),
-               ("lobes K=16", "lobes", 16), ("lobes K=32", "lobes", 32), ("direct", "direct", 8)]
+    configs = [("principled-glossy", None, None, 0.0), ("lobes K=8", "lobes", 8, 0.0), ("lobes K=4", "lobes", 4, 0.0),
+               ("lobes K=16", "lobes", 16, 0.0), ("lobes K=32", "lobes", 32, 0.0), ("direct", "direct", 8, 0.0)]
     # The direct path's spectral-sum reference mode at the paper's steps (issue 9: the table replaces it).
-    configs += [(f"direct spectral {step:g} nm", "direct", -step) for step in (5.0, 10.0, 50.0)]
-    for name, mode, k in configs:
+    configs += [(f"direct spectral {step:g} nm", "direct", 8, step) for step in (5.0, 10.0, 50.0)]
+    for name, mode, k, step in configs:
         scene, ob = _patch_scene(args, (60, 0), (60, 0))
         if mode is None:
             ss.principled_glossy(ob, sh["glossy_alpha"], sh["n1"], sh["n2"])
         else:
-            mat = scm.apply_material(ob, str(egg), mode=mode, lobes=max(k, 1))
-            if k < 0:
-                scm.script_node(mat).inputs["DirectSpectralStep"].default_value = -k
+            scm.apply_material(ob, str(egg), mode=mode, lobes=k, direct_spectral_step=step)
         res["patch"][name] = {"seconds": _time(scene, out, args.repeats)[0]}
     base = res["patch"]["principled-glossy"]["seconds"]
     for v in res["patch"].values():

@@ -21,14 +21,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import UserError
+from .filters import band_limits, bandpass_kernel, blackman_harris, coherence_window_1d, gaussian_blur
+from .heightfield import HeightField, filled, level_plane, remove_line_offsets
+from .params import VISIBLE_NM, BuildParams
 
 try:  # scipy's pocketfft transforms both axes in one pass: ~1.3x numpy.fft on a 3000² scan.
     from scipy import fft as _fft
 except ImportError:  # Blender ships no scipy: numpy's pocketfft gives the same numbers
     _fft = np.fft  # type: ignore[assignment]
-from .filters import band_limits, bandpass_kernel, blackman_harris, coherence_window_1d, gaussian_blur
-from .heightfield import HeightField, filled, level_plane, remove_line_offsets
-from .params import VISIBLE_NM, BuildParams
 
 __all__ = ["SpectrumResult", "compute_spectrum", "reach_max_per_m", "table_axis"]
 
