@@ -25,7 +25,7 @@ from .filters import band_limits, bandpass_kernel, blackman_harris, coherence_wi
 from .heightfield import HeightField, filled, level_plane, remove_line_offsets
 from .params import VISIBLE_NM, BuildParams
 
-try:  # scipy's pocketfft transforms both axes in one pass: ~1.3x numpy.fft on a 3000² scan.
+try:  # scipy's pocketfft transforms both axes in one pass: faster than numpy.fft on large scans.
     from scipy import fft as _fft
 except ImportError:  # Blender ships no scipy: numpy's pocketfft gives the same numbers
     _fft = np.fft  # type: ignore[assignment]

@@ -58,3 +58,16 @@ def test_spectral_step_bench_quick(tmp_path):
     assert {"table L(s)", "sum 10 nm", "sum 50 nm", "principled-glossy"} <= set(patch)
     # A coarser fixed Δλ is further from the 1 nm sum: the reference mode converges.
     assert patch["sum 50 nm"]["mean_delta_e2000"] > patch["sum 10 nm"]["mean_delta_e2000"] >= 0.0
+
+
+def test_lobe_cost_bench_variants_still_apply():
+    """Each variant is a textual edit of the shipped shader: it must still find its text and compile."""
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "lobe_cost.py"), "--pairs", "1", "--samples", "2", "--resolution", "8"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = {}
+    for line in r.stdout.splitlines():
+        if line.startswith("{"):
+            rows.update(json.loads(line))
+    assert set(rows) == {"shipped", "unshared", "extra-read", "no-closures"}
+    assert all(v["ratio"] > 0 for v in rows.values())
