@@ -48,6 +48,15 @@ def _angles(text: str, name: str) -> tuple[float, float]:
 
 
 def _wavelengths(text: str) -> list[float]:
+    """START:STOP:STEP, a comma list or one wavelength, in nm within 380..780."""
+    if ":" not in text:
+        try:
+            vals = [float(p) for p in text.split(",")]
+        except ValueError:
+            raise UserError(f"--wavelengths: '{text}' is not START:STOP:STEP or a comma list in nm") from None
+        if not vals or not all(math.isfinite(v) and 380.0 <= v <= 780.0 for v in vals):
+            raise UserError(f"--wavelengths: '{text}' must lie within 380..780 nm")
+        return vals
     try:
         lo, hi, step = (float(p) for p in text.split(":"))
     except ValueError:
@@ -146,6 +155,10 @@ def build_params_from_args(args: argparse.Namespace):
         kw["remove_lines"] = True
     if getattr(args, "no_level", False):
         kw["level"] = False
+    if getattr(args, "model", None):
+        kw["model"] = args.model
+    if getattr(args, "units", None):
+        kw["units"] = args.units
     return BuildParams(**kw)
 
 
@@ -162,6 +175,14 @@ def _add_build_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resolution", type=int, help="spectrum table texels per side (512)")
     p.add_argument("--remove-lines", action="store_true", help="subtract each scan line's median")
     p.add_argument("--no-level", action="store_true", help="skip the plane levelling")
+    _add_model_units(p)
+
+
+def _add_model_units(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", choices=("rayleigh-rice", "paper"),
+                   help="diffraction model: rayleigh-rice (default, small-perturbation) or paper (Kirchhoff/Stam, Schlick)")
+    p.add_argument("--units", choices=("physical", "relative"),
+                   help="PSD scale: physical (the measured heights) or relative (the paper's band RMS; default)")
 
 
 def load_scan_or_default(file: str | None, channel: str | None = None, pixel_size: str | None = None):
@@ -222,9 +243,9 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     wi = brdf.direction(*_angles(args.wi, "--wi"))
     wo = brdf.direction(*_angles(args.wo, "--wo"))
     lam = np.asarray(_wavelengths(args.wavelengths))
-    tables = load_tables(args.dir)
+    tables = load_tables(args.dir, units=args.units).with_model(args.model)
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam)
-    spec = float(brdf.specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0))
+    spec = float(brdf.glossy_per_sr(tables, wi, wo))
     rgb = integrate_rgb(diff, lam) + spec
     rendered = brdf.rendered_rgb_per_sr(tables, wi, wo)
     _emit(
@@ -234,7 +255,37 @@ def cmd_brdf(args: argparse.Namespace) -> int:
             "specular_per_sr": [spec] * len(lam),
             "rgb_per_sr": rgb.tolist(),
             "rgb_rendered_per_sr": np.asarray(rendered).tolist(),
+            "rgb_material_per_sr": np.asarray(brdf.material_rgb_per_sr(tables, wi, wo)).tolist(),
             "units": tables.units,
+            "model": tables.model,
+        },
+        args.json,
+    )
+    return 0
+
+
+# --- efficiency -------------------------------------------------------------------------------------
+def cmd_efficiency(args: argparse.Namespace) -> int:
+    """Diffracted fraction ∫ ρ_d cos θo dωo per wavelength (a grating's first-order efficiency)."""
+    import numpy as np
+
+    from .precompute import brdf
+    from .precompute.tables import load_tables
+
+    theta, phi = _angles(args.wi, "--wi")
+    if not 0.0 <= theta < 90.0:
+        raise UserError(f"--wi: θ = {theta:g}° must be in [0, 90)")
+    wi = brdf.direction(theta, phi)
+    lam = np.asarray(_wavelengths(args.wavelengths))
+    tables = load_tables(args.dir, units=args.units).with_model(args.model)
+    eff = brdf.diffraction_efficiency(tables, wi, lam)
+    _emit(
+        {
+            "wavelength_nm": lam.tolist(),
+            "diffracted_fraction": eff.tolist(),
+            "wi_deg": [theta, phi],
+            "units": tables.units,
+            "model": tables.model,
         },
         args.json,
     )
@@ -292,8 +343,17 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--wi", required=True, help="θ,φ of the light (degrees)")
     p.add_argument("--wo", required=True, help="θ,φ of the viewer (degrees)")
     p.add_argument("--wavelengths", default="380:780:5", help="START:STOP:STEP in nm")
+    _add_model_units(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_brdf)
+
+    p = sub.add_parser("efficiency", help="diffracted fraction per wavelength (hemispherical integral of the BRDF x cos θo)")
+    p.add_argument("dir")
+    p.add_argument("--wi", required=True, help="θ,φ of the light (degrees)")
+    p.add_argument("--wavelengths", default="380:780:10", help="START:STOP:STEP in nm, or a comma list")
+    _add_model_units(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_efficiency)
 
     p = sub.add_parser("slice", help="write a BRDF-slice disk image")
     p.add_argument("dir")

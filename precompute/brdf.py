@@ -5,27 +5,47 @@ Local frame: X = tangent (the scan's X axis), Y = bitangent, Z = normal.
 ``z > 0``; ``(u, v, w) = −(wi + wo)``.  A medium of index n1 shortens λ to
 λ/n1, so the spatial frequency probed is ``f = n1 (u, v) / λ``.
 
-First-order diffraction (Stam 1999, Kirchhoff, with the geometry factor the
-DESIGN.md study validated against RCWA)::
+Two diffraction models, both written ``ρ_d = 4π² (n1/λ)⁴ · g(wi, wo) · PSD(f)``
+so that the angular factor ``g`` is λ-free (the direct-light table L(s)
+holds everything else, :func:`direct_geometry` gives ``g``):
 
-    ρ_d(wi, wo, λ) = 4π² (n1/λ)⁴ · F(θh) · q⁴ / (4 cos θi cos θo) · PSD(f)
+``rayleigh-rice`` (default)
+    Small-perturbation theory (Rayleigh–Rice, in Church & Takacs' / Stover's
+    form)::
 
-with ``q² = u² + v² + w² = |wi + wo|²`` (``1 + wi·wo = q²/2``), ``F`` the exact
-unpolarised dielectric reflectance n1→n2 at the half-vector angle
-(``cos θh = q/2``; Fresnel at θi would break reciprocity), and ``PSD`` in m⁴
-(``∫ PSD d²f`` = height variance).  At normal incidence this integrates to
-Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``.  The PSD is piecewise constant per
-table texel, exactly as the shader samples it.
+        ρ_d = 16π²/λ'⁴ · cos θi cos θo · Q(wi, wo; ε) · PSD(f),   λ' = λ/n1,  ε = (n2/n1)²
+
+    ``g = 4 cos θi cos θo Q``, Q the unpolarised polarisation factor
+    (½ Σ over ss, sp, ps, pp) of the interface n1→n2, in and out of the plane
+    of incidence (:func:`rayleigh_rice_q`).  Reciprocal, bounded at grazing
+    angles, equal to the Fresnel reflectance at specular (its small-slope
+    limit), exactly 0 for n1 = n2.  DESIGN.md §1 (measured 2026-12-16): within
+    1–7 % of RCWA on shallow gratings in the paper's regime, where the
+    Kirchhoff factor is 1.2–5.2× (and up to 2766× at grazing retro-reflection)
+    too bright; ``bench/rcwa.py`` holds it there.
+    Glossy highlight with the exact dielectric Fresnel reflectance.
+
+``paper``
+    The paper's scalar (Kirchhoff / Stam 1999) formula::
+
+        ρ_d = 4π² (n1/λ)⁴ · F_Schlick(θh) · q⁴ / (4 cos θi cos θo) · PSD(f)
+
+    ``q² = |wi + wo|²``, Schlick's Fresnel with ``R0 = ((n1−n2)/(n1+n2))²`` at the
+    half-vector angle ``cos θh = q/2``; glossy with Schlick too.  Kept to
+    reproduce the paper's figures side by side.
+
+``PSD`` in m⁴ (``∫ PSD d²f`` = height variance) is the table's spectrum, which
+already carries the paper's incoherent-scattering blur ``G * D_m`` (applied
+once, in frequency space: ``spectrum.scattering_blur``).  At normal incidence
+both models integrate to Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``.
 
 Glossy highlight: Cycles' Beckmann microfacet lobe (α from the paper's
-Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with Schlick Fresnel
-``R0 = ((n1−n2)/(n1+n2))²`` at ``wo·h`` and the height-correlated Smith
-shadowing Cycles uses.
+Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with the model's Fresnel at
+``wo·h`` and the height-correlated Smith shadowing Cycles uses.
 
-Rendered expectation: the shader replaces each sampled diffraction direction
-by a narrow GGX lobe (the paper's incoherent-scattering blur, Step 4); what
-it renders on average is ρ_d blurred by that lobe,
-:func:`rendered_diffraction_rgb_per_sr`.
+:func:`material_rgb_per_sr` is the one BRDF both shading paths estimate:
+the direct-light path (``g · L(s)``, :func:`direct_rgb_per_sr`) and the
+near-delta diffraction lobes (:func:`rendered_rgb_per_sr`).
 
 All functions broadcast over leading axes; cosines are clamped so grazing
 directions give finite values.
@@ -36,6 +56,8 @@ Stam, J. (1999). Diffraction shaders. SIGGRAPH.
 Dhillon, D. S. et al. (2014). Interactive diffraction from biological nanostructures. CGF.
 Walter, B. et al. (2007). Microfacet models for refraction through rough surfaces. EGSR.
 Bennett, H. E., Porteus, J. O. (1961). Relation between surface roughness and specular reflectance. JOSA.
+Church, E. L., Takacs, P. Z. (1986). Surface scattering. In Handbook of Optics.
+Stover, J. C. (2012). Optical Scattering: Measurement and Analysis, 3rd ed., ch. 5. SPIE.
 """
 
 from __future__ import annotations
@@ -45,21 +67,28 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .colour_tables import integrate_rgb, rgb_weights
+from .colour_tables import integrate_rgb, rgb_weights, wavelengths_nm
+from .errors import UserError
+from .params import MODELS as _MODELS
 
 if TYPE_CHECKING:
     from .tables import Tables
 
 __all__ = [
+    "MODELS",
+    "DEFAULT_MODEL",
+    "check_model",
     "direction",
     "r0_from_ior",
     "fresnel_dielectric",
     "fresnel_schlick",
+    "rayleigh_rice_q",
     "blinn_phong_to_beckmann",
     "diffraction_factor",
     "probed_frequency_per_m",
     "diffraction_per_sr",
     "specular_per_sr",
+    "glossy_per_sr",
     "beckmann_D",
     "ggx_D",
     "smith_G",
@@ -72,10 +101,23 @@ __all__ = [
     "direct_rgb_per_sr",
     "rendered_diffraction_rgb_per_sr",
     "rendered_rgb_per_sr",
+    "material_rgb_per_sr",
+    "diffraction_efficiency",
 ]
+
+#: Diffraction models: small-perturbation (Rayleigh–Rice, default) and the paper's Kirchhoff/Stam formula.
+MODELS = _MODELS
+DEFAULT_MODEL = MODELS[0]
 
 #: Smallest cosine used in divisions (grazing directions stay finite).
 COS_EPS = 1e-6
+
+
+def check_model(model: str) -> str:
+    """``model`` if it is one of :data:`MODELS`, else a one-line UserError naming it."""
+    if model not in MODELS:
+        raise UserError(f"model: '{model}' is not one of {', '.join(MODELS)}")
+    return model
 
 
 def direction(theta_deg: ArrayLike, phi_deg: ArrayLike) -> NDArray[np.float64]:
@@ -141,27 +183,72 @@ def probed_frequency_per_m(wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: 
     return -s[..., None, :2] * (n1 / lam_m)[..., :, None]
 
 
-def diffraction_factor(wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
-    """Everything in ρ_d but the PSD: ``4π²(n1/λ)⁴ F(θh) q⁴/(4 cos θi cos θo)`` (1/m⁴ sr).
+def rayleigh_rice_q(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
+    """Unpolarised Rayleigh–Rice polarisation factor Q of the interface n1→n2.
 
-    Shape ``(..., L)``; zero for directions below the surface.  The geometry
-    factor is written with ``q⁴`` (bounded by 16) so that no cancelling large
-    terms appear near grazing angles.
+    ``Q = ½ (Q_ss + Q_sp + Q_ps + Q_pp)`` (Stover, *Optical Scattering*, eq. 5.14
+    with ε = (n2/n1)² relative to the medium; first letter the incident, second
+    the scattered polarisation), with φ the azimuth of ``wo`` from the specular
+    direction of ``wi``.  At specular it is the unpolarised Fresnel reflectance;
+    n1 = n2 gives 0 exactly; ε < 1 (n2 < n1) takes the complex square roots.
     """
+    wi = np.asarray(wi, dtype=np.float64)
+    wo = np.asarray(wo, dtype=np.float64)
+    eps = (n2 / n1) ** 2
+    ci = np.clip(wi[..., 2], 0.0, 1.0)
+    co = np.clip(wo[..., 2], 0.0, 1.0)
+    bi = np.sqrt(eps - (1.0 - ci * ci) + 0j)
+    bo = np.sqrt(eps - (1.0 - co * co) + 0j)
+    # sin θi sin θo cos φ and sin φ, φ = 0 at the specular direction (wo_xy = −wi_xy).
+    c = -(wi[..., 0] * wo[..., 0] + wi[..., 1] * wo[..., 1])
+    d = wi[..., 0] * wo[..., 1] - wi[..., 1] * wo[..., 0]
+    ss = np.sqrt(c * c + d * d)  # sin θi sin θo
+    tiny = ss < 1e-12  # normal incidence or exit: φ is arbitrary and the unpolarised sum does not depend on it
+    cos_p = np.where(tiny, 1.0, c / np.where(tiny, 1.0, ss))
+    sin_p = np.where(tiny, 0.0, d / np.where(tiny, 1.0, ss))
+    e1 = eps - 1.0
+    dsi, dso = ci + bi, co + bo
+    dpi, dpo = eps * ci + bi, eps * co + bo
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q_ss = np.abs(e1 * cos_p / (dsi * dso)) ** 2
+        q_sp = np.abs(e1 * bo * sin_p / (dsi * dpo)) ** 2
+        q_ps = np.abs(e1 * bi * sin_p / (dpi * dso)) ** 2
+        q_pp = np.abs(e1 * (bo * bi * cos_p - eps * ss) / (dpi * dpo)) ** 2
+    q = 0.5 * (q_ss + q_sp + q_ps + q_pp)
+    return np.where(np.isfinite(q), q, 0.0)
+
+
+def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float, model: str = DEFAULT_MODEL) -> NDArray[np.float64]:
+    """The λ-free angular factor g of ρ_d = 4π²(n1/λ)⁴ g PSD (0 below the surface).
+
+    ``rayleigh-rice``: ``4 cos θi cos θo Q``; ``paper``: ``F_Schlick(q/2) q⁴ / (4 cos θi cos θo)``,
+    written with ``q⁴`` (bounded by 16) so that no cancelling large terms appear
+    near grazing angles.
+    """
+    check_model(model)
     s, q2, cos_i, cos_o, above = _split(wi, wo)
+    if model == "rayleigh-rice":
+        g = 4.0 * cos_i * cos_o * rayleigh_rice_q(wi, wo, n1, n2)
+    else:
+        fres = fresnel_schlick(np.sqrt(q2) / 2.0, r0_from_ior(n1, n2))
+        g = fres * q2 * q2 / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
+    return np.where(above, g, 0.0)
+
+
+def diffraction_factor(
+    wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float, n2: float, model: str = DEFAULT_MODEL
+) -> NDArray[np.float64]:
+    """Everything in ρ_d but the PSD: ``4π²(n1/λ)⁴ g(wi, wo)`` (1/m⁴ sr), shape ``(..., L)``."""
     lam_m = np.asarray(lam_nm, dtype=np.float64) * 1e-9
-    cos_h = np.sqrt(q2) / 2.0
-    fres = fresnel_dielectric(cos_h, n1, n2)
-    geom = q2 * q2 / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
     pref = 4.0 * np.pi**2 * (n1 / lam_m) ** 4
-    return np.where(above, fres * geom, 0.0)[..., None] * pref
+    return direct_geometry(wi, wo, n1, n2, model)[..., None] * pref
 
 
 def diffraction_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
     """First-order diffraction BRDF ρ_d (1/sr), shape ``(..., L)``."""
     f = probed_frequency_per_m(wi, wo, lam_nm, tables.n1)
     psd = tables.psd_m4(f[..., 0], f[..., 1], units=units)
-    return diffraction_factor(wi, wo, lam_nm, tables.n1, tables.n2) * psd
+    return diffraction_factor(wi, wo, lam_nm, tables.n1, tables.n2, tables.model) * psd
 
 
 def beckmann_D(cos_m: ArrayLike, alpha: float) -> NDArray[np.float64]:
@@ -217,21 +304,35 @@ def microfacet_eval(wi: ArrayLike, wo: ArrayLike, normal: ArrayLike, alpha: floa
     return np.where((cni > 0) & (cno > 0) & (cnh > 0), val, 0.0)
 
 
-def specular_per_sr(wi: ArrayLike, wo: ArrayLike, alpha: float, r0: float) -> NDArray[np.float64]:
-    """Glossy highlight BRDF: Beckmann D · Smith G · Schlick F(wo·h) / (4 cos θi cos θo)."""
+def specular_per_sr(
+    wi: ArrayLike, wo: ArrayLike, alpha: float, n1: float, n2: float, model: str = DEFAULT_MODEL
+) -> NDArray[np.float64]:
+    """Glossy highlight BRDF: Beckmann D · Smith G · F(wo·h) / (4 cos θi cos θo).
+
+    F is the exact dielectric reflectance n1→n2 (``rayleigh-rice``; Cycles'
+    ``dielectric_bsdf``, so n1 = n2 reflects nothing) or Schlick's (``paper``;
+    Cycles' ``generalized_schlick_bsdf``).
+    """
+    check_model(model)
     wi = np.asarray(wi, dtype=np.float64)
     wo = np.asarray(wo, dtype=np.float64)
     s, q2, cos_i, cos_o, above = _split(wi, wo)
     q = np.sqrt(np.maximum(q2, 1e-300))
     cos_h = s[..., 2] / q
     cos_oh = q / 2.0
+    fres = fresnel_dielectric(cos_oh, n1, n2) if model == "rayleigh-rice" else fresnel_schlick(cos_oh, r0_from_ior(n1, n2))
     val = (
         beckmann_D(cos_h, alpha)
         * smith_G(cos_i, cos_o, alpha, "beckmann")
-        * fresnel_schlick(cos_oh, r0)
+        * fres
         / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
     )
     return np.where(above, val, 0.0)
+
+
+def glossy_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.float64]:
+    """The tables' glossy highlight (their roughness, indices and model), 1/sr."""
+    return specular_per_sr(wi, wo, tables.glossy_alpha, tables.n1, tables.n2, tables.model)
 
 
 def integrate_rgb_diffraction(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
@@ -242,8 +343,7 @@ def integrate_rgb_diffraction(tables: "Tables", wi: ArrayLike, wo: ArrayLike, la
 def brdf_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
     """Total BRDF (diffraction + glossy) against a white D65 light, linear Rec.709 (1/sr)."""
     diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units)
-    spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
-    return diff + np.asarray(spec)[..., None]
+    return diff + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
 
 
 def direct_table_lookup(table: NDArray, s_xy: ArrayLike) -> NDArray[np.float64]:
@@ -268,14 +368,6 @@ def direct_table_lookup(table: NDArray, s_xy: ArrayLike) -> NDArray[np.float64]:
     return (1 - fy) * ((1 - fx) * lut[i0, j0] + fx * lut[i0, j0 + 1]) + fy * ((1 - fx) * lut[i0 + 1, j0] + fx * lut[i0 + 1, j0 + 1])
 
 
-def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float) -> NDArray[np.float64]:
-    """The λ-free factor of ρ_d: ``F(θh) q⁴ / (4 cos θi cos θo)`` (0 below the surface)."""
-    s, q2, cos_i, cos_o, above = _split(wi, wo)
-    fres = fresnel_dielectric(np.sqrt(q2) / 2.0, n1, n2)
-    geom = q2 * q2 / (4.0 * np.maximum(cos_i, COS_EPS) * np.maximum(cos_o, COS_EPS))
-    return np.where(above, fres * geom, 0.0)
-
-
 def direct_diffraction_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, table: NDArray | None = None) -> NDArray[np.float64]:
     """Diffraction colour the direct-light path renders: ``g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``.
 
@@ -284,13 +376,12 @@ def direct_diffraction_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike
     """
     lut = tables.direct if table is None else table
     s, *_ = _split(wi, wo)
-    return direct_geometry(wi, wo, tables.n1, tables.n2)[..., None] * direct_table_lookup(lut, s[..., :2])
+    return direct_geometry(wi, wo, tables.n1, tables.n2, tables.model)[..., None] * direct_table_lookup(lut, s[..., :2])
 
 
 def direct_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.float64]:
     """What the direct-light path renders per unit irradiance·cos θi: table diffraction + glossy (1/sr, RGB)."""
-    spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
-    return direct_diffraction_rgb_per_sr(tables, wi, wo) + np.asarray(spec)[..., None]
+    return direct_diffraction_rgb_per_sr(tables, wi, wo) + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -333,7 +424,7 @@ def rendered_diffraction_rgb_per_sr(
             continue
         xy_k = xy[near]
         wi_k = np.concatenate([xy_k, np.sqrt(1.0 - r2[near])[:, None]], axis=1)
-        rho = diffraction_factor(wi_k, wo, [lam_nm], n1, tables.n2)[:, 0] * psd[near]
+        rho = diffraction_factor(wi_k, wo, [lam_nm], n1, tables.n2, tables.model)[:, 0] * psd[near]
         energy = rho * scale * scale * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
         h = wi_k + wo
         h /= np.linalg.norm(h, axis=1, keepdims=True)
@@ -344,5 +435,47 @@ def rendered_diffraction_rgb_per_sr(
 
 def rendered_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_step_nm: float = 5.0, units: str | None = None) -> NDArray[np.float64]:
     """Expected value of the whole material for one direction pair (lobes + glossy)."""
-    spec = specular_per_sr(wi, wo, tables.glossy_alpha, tables.r0)
+    spec = glossy_per_sr(tables, wi, wo)
     return rendered_diffraction_rgb_per_sr(tables, wi, wo, lam_step_nm, units=units) + np.asarray(spec)[..., None]
+
+
+def material_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+    """The material's BRDF against a white D65 light (1/sr, linear Rec.709): what both shading paths estimate.
+
+    Diffraction summed over the visible range at 1 nm (the CIE tables' step)
+    on the tables' spectrum, which carries the incoherent-scattering blur,
+    plus the glossy highlight.  The direct-light path approximates it by its
+    table L(s) (bilinear, :data:`.tables.DIRECT_LAM_STEP_NM`), the lobes by
+    near-delta GGX lobes about sampled directions; tests of both compare with
+    this function.
+    """
+    return brdf_rgb_per_sr(tables, wi, wo, wavelengths_nm(1.0), units)
+
+
+def diffraction_efficiency(
+    tables: "Tables", wi: ArrayLike, lam_nm: ArrayLike, units: str | None = None
+) -> NDArray[np.float64]:
+    """Diffracted fraction ``∫ ρ_d cos θo dωo`` over the hemisphere, per wavelength (shape ``(L,)``).
+
+    The first-order efficiency of a grating (all orders the spectrum holds).
+    Exact for the piecewise-constant spectrum: ``cos θo dωo = (λ/n1)² d²f``,
+    so it sums ρ_d over the texels with power whose exit direction propagates
+    (|wo_xy| < 1), at the texel centres.
+    """
+    wi = np.asarray(wi, dtype=np.float64).reshape(3)
+    lam = np.atleast_1d(np.asarray(lam_nm, dtype=np.float64))
+    fxy, psd, cell = tables.nonzero_texels(units)
+    out = np.zeros(lam.size)
+    if wi[2] <= 0 or fxy.shape[0] == 0:
+        return out
+    for li, lam_nm_i in enumerate(lam):
+        scale = lam_nm_i * 1e-9 / tables.n1
+        xy = -wi[:2] - scale * fxy  # wo_xy for frequency f: −(wi + wo)_xy = λ f / n1
+        r2 = np.sum(xy * xy, axis=1)
+        ok = r2 < 1.0
+        if not ok.any():
+            continue
+        wo = np.concatenate([xy[ok], np.sqrt(1.0 - r2[ok])[:, None]], axis=1)
+        rho = diffraction_factor(wi, wo, [lam_nm_i], tables.n1, tables.n2, tables.model)[:, 0] * psd[ok]
+        out[li] = float(np.sum(rho) * scale * scale * cell)
+    return out

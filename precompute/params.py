@@ -9,12 +9,16 @@ from dataclasses import dataclass
 from .errors import UserError
 from .filters import FILTER_TYPES
 
-__all__ = ["BuildParams", "MEDIA", "parse_medium", "VISIBLE_NM"]
+__all__ = ["BuildParams", "MEDIA", "MODELS", "parse_medium", "VISIBLE_NM", "SCATTER_BLUR_REF_NM"]
 
 #: Refractive indices of the named surrounding media.
 MEDIA: dict[str, float] = {"air": 1.0, "water": 1.33}
 #: The visible range integrated over (nm), CIE 1931 tables at 1 nm.
 VISIBLE_NM: tuple[float, float] = (380.0, 780.0)
+#: Diffraction models (precompute/brdf.py): small-perturbation Rayleigh–Rice (default), the paper's Kirchhoff/Stam.
+MODELS: tuple[str, ...] = ("rayleigh-rice", "paper")
+#: Wavelength at which the scattering blur's angular width is converted to frequency (mid-visible).
+SCATTER_BLUR_REF_NM = 550.0
 
 
 def parse_medium(text: str | float) -> float:
@@ -64,8 +68,16 @@ class BuildParams:
         ``relative`` | ``physical``: the normalisation the direct-light table
         is written in (both scales are always in the manifest).
     glossy_exponent
-        The paper's Blinn–Phong exponent; sets the glossy and lobe roughness
-        and so the blur folded into the direct-light table.
+        The paper's Blinn–Phong exponent; sets the glossy roughness α and, by
+        default, the incoherent-scattering blur.
+    scatter_blur
+        Incoherent-scattering blur of the spectrum (the paper's ``G * D_m``) as
+        an angular width: σ in s = (ωi + ωo)_xy at :data:`SCATTER_BLUR_REF_NM`,
+        applied once in frequency space (σ_f = n1 σ / λ_ref); ``None`` = the
+        glossy α; 0 = off.
+    model
+        Diffraction model the tables are shaded with: ``rayleigh-rice``
+        (default) or ``paper`` (Kirchhoff/Stam factor, Schlick Fresnel).
     """
 
     period_mean_m: float | None = None
@@ -82,6 +94,8 @@ class BuildParams:
     direct_resolution: int = 256
     units: str = "relative"
     glossy_exponent: float = 500.0
+    scatter_blur: float | None = None
+    model: str = "rayleigh-rice"
 
     def __post_init__(self) -> None:
         if self.filter not in FILTER_TYPES:
@@ -105,8 +119,24 @@ class BuildParams:
             raise UserError(f"units: '{self.units}' is not relative or physical")
         if not (math.isfinite(self.glossy_exponent) and self.glossy_exponent >= 0):
             raise UserError(f"glossy-exponent: must be a finite number >= 0, got {self.glossy_exponent}")
+        if self.scatter_blur is not None and not (math.isfinite(self.scatter_blur) and 0.0 <= self.scatter_blur <= 1.0):
+            raise UserError(f"scatter-blur: must be in [0, 1] (σ in s units), got {self.scatter_blur}")
+        if self.model not in MODELS:
+            raise UserError(f"model: '{self.model}' is not one of {', '.join(MODELS)}")
         if not (math.isfinite(self.reference_rms_m) and self.reference_rms_m > 0):
             raise UserError(f"reference-rms: must be a positive length, got {self.reference_rms_m}")
+
+    @property
+    def scatter_blur_s(self) -> float:
+        """σ of the incoherent-scattering blur in s units: ``scatter_blur``, or the glossy Beckmann α."""
+        if self.scatter_blur is not None:
+            return float(self.scatter_blur)
+        return math.sqrt(2.0 / (self.glossy_exponent + 2.0))
+
+    @property
+    def scatter_blur_per_m(self) -> float:
+        """The same blur in frequency space (cycles/m): ``σ_f = n1 σ_s / λ_ref`` (s = −λ f / n1)."""
+        return self.medium_ior * self.scatter_blur_s / (SCATTER_BLUR_REF_NM * 1e-9)
 
     def to_json(self) -> dict[str, object]:
         """Plain dict for the manifest (``inf`` written as ``null``)."""

@@ -2,7 +2,8 @@
 
 Steps (DESIGN.md §1, Dhillon 2021): level and fill, Blackman–Harris
 pre-window, band-pass around μ±σ, coherence window, power spectrum, layer
-blur σ_m, band-pass again.  The result is a power spectral density in m⁴ (so
+blur σ_m, band-pass again, then the incoherent-scattering blur (the paper's
+``G * D_m``, once, in frequency space).  The result is a power spectral density in m⁴ (so
 that ``∫ PSD d²f`` is the height variance in m²) on the *table grid*: the
 square ``|f_x|, |f_y| ≤ f_max`` that covers everything a visible wavelength can
 reach in the medium, ``resolution`` texels per side, texel centres at
@@ -50,7 +51,8 @@ class SpectrumResult:
     period_mean_m, period_std_m
         μ and σ used.
     band_variance_m2
-        ``∫ PSD d²f`` over the final table (m²).
+        ``∫ PSD d²f`` of the band-passed spectrum (m²), before the scattering blur
+        (which keeps it up to what leaves the grid).
     native_df_per_m
         ``(dfy, dfx)``: frequency step of the scan's FFT.
     """
@@ -84,56 +86,64 @@ def table_axis(resolution: int, f_max_per_m: float) -> NDArray[np.float64]:
     return -f_max_per_m + (np.arange(resolution) + 0.5) * df
 
 
+def _overlap_matrix(centres: NDArray[np.float64], width: float, resolution: int, f_max: float) -> NDArray[np.float64]:
+    """``W[k, j]``: length of FFT bin j (``centres[j] ± width/2``) inside table texel k (cycles/m)."""
+    edges = -f_max + np.arange(resolution + 1) * (2.0 * f_max / resolution)
+    lo = np.maximum(edges[:-1, None], centres[None, :] - 0.5 * width)
+    hi = np.minimum(edges[1:, None], centres[None, :] + 0.5 * width)
+    return np.maximum(hi - lo, 0.0)
+
+
 def _resample_to_table(
     power: NDArray[np.float64],
     fy: NDArray[np.float64],
     fx: NDArray[np.float64],
     resolution: int,
     f_max: float,
+    nx: int | None = None,
 ) -> NDArray[np.float64]:
-    """Average a half-plane PSD (rfft2 layout) onto the full-plane table grid.
+    """Area-weighted resampling of a half-plane PSD (rfft2 layout) onto the full-plane table grid.
 
-    Texels coarser than the FFT step get the mean of the FFT bins they hold
-    (energy kept); texels finer than it, which would hold none, take the
-    value of the nearest bin (the PSD is piecewise constant at FFT resolution).
-    The half-plane is mirrored through the origin (PSD(−f) = PSD(f)).
+    The PSD is piecewise constant over its FFT bins; each table texel gets
+    the bins' mean weighted by the area they share with it, whether texels
+    are coarser or finer than the bins.  Power is so conserved exactly
+    (``Σ table · Δt² = Σ bins · Δb²`` for bins inside the grid): copying the
+    nearest bin instead lost 6.4 % of a grating's power (DESIGN.md §1).
+    Separable: ``T = W_y P W_xᵀ / Δt²`` with 1-D overlap lengths.  The
+    half-plane is mirrored through the origin (PSD(−f) = PSD(f)); the f_x = 0
+    column and, for even ``nx``, the Nyquist column are their own mirrors.
     """
-    df = 2.0 * f_max / resolution
-    iy = np.flatnonzero(np.abs(fy) < f_max)
-    ix = np.flatnonzero(fx < f_max)
-    sub = power[np.ix_(iy, ix)]
-    fyy = fy[iy][:, None]
-    fxx = fx[ix][None, :]
-    sums = np.zeros(resolution * resolution)
-    counts = np.zeros(resolution * resolution)
-    for sign in (1.0, -1.0):
-        keep = np.ones(sub.shape, dtype=bool) if sign > 0 else (np.broadcast_to(fxx, sub.shape) > 0)
-        ty = np.floor((sign * fyy + f_max) / df).astype(np.int64)
-        tx = np.floor((sign * fxx + f_max) / df).astype(np.int64)
-        ty = np.broadcast_to(ty, sub.shape)[keep]
-        tx = np.broadcast_to(tx, sub.shape)[keep]
-        ok = (ty >= 0) & (ty < resolution) & (tx >= 0) & (tx < resolution)
-        flat = ty[ok] * resolution + tx[ok]
-        sums += np.bincount(flat, weights=sub[keep][ok], minlength=resolution * resolution)
-        counts += np.bincount(flat, minlength=resolution * resolution)
-    table = np.divide(sums, counts, out=np.zeros_like(sums), where=counts > 0).reshape(resolution, resolution)
-    if np.all(counts > 0):
+    dfy = abs(fy[1] - fy[0]) if len(fy) > 1 else 2.0 * f_max
+    dfx = abs(fx[1] - fx[0]) if len(fx) > 1 else 2.0 * f_max
+    iy = np.flatnonzero(np.abs(fy) < f_max + 0.5 * dfy)
+    ix = np.flatnonzero(fx < f_max + 0.5 * dfx)
+    dt = 2.0 * f_max / resolution
+    table = np.zeros((resolution, resolution))
+    if iy.size == 0 or ix.size == 0:
         return table
-    # Finer than the FFT: nearest FFT bin for every texel centre.
-    c = table_axis(resolution, f_max)
-    cyy, cxx = np.meshgrid(c, c, indexing="ij")
-    flip = cxx < 0
-    qy = np.where(flip, -cyy, cyy)
-    qx = np.abs(cxx)
-    dfy = fy[1] - fy[0] if len(fy) > 1 else 1.0
-    dfx = fx[1] - fx[0] if len(fx) > 1 else 1.0
-    jy = np.rint(qy / dfy).astype(np.int64) % len(fy)
-    jx = np.clip(np.rint(qx / dfx).astype(np.int64), 0, len(fx) - 1)
-    nearest = power[jy, jx]
-    # Outside the FFT's frequency range (beyond Nyquist) there is no power.
-    beyond = (np.abs(qy) > np.abs(fy).max() + dfy / 2) | (qx > fx.max() + dfx / 2)
-    nearest[beyond] = 0.0
-    return np.where(counts.reshape(resolution, resolution) > 0, table, nearest)
+    sub = power[np.ix_(iy, ix)]
+    wy = _overlap_matrix(fy[iy], dfy, resolution, f_max)
+    wx = _overlap_matrix(fx[ix], dfx, resolution, f_max)
+    table += (wy @ sub) @ wx.T
+    mirror = fx[ix] > 0
+    if nx is not None and nx % 2 == 0:
+        mirror &= ix != len(fx) - 1
+    if mirror.any():
+        wy_m = _overlap_matrix(-fy[iy], dfy, resolution, f_max)
+        wx_m = _overlap_matrix(-fx[ix][mirror], dfx, resolution, f_max)
+        table += (wy_m @ sub[:, mirror]) @ wx_m.T
+    table /= dt * dt
+    return np.maximum(table, 0.0)
+
+
+def scattering_blur(psd: NDArray[np.float64], texel_per_m: float, sigma_per_m: float) -> NDArray[np.float64]:
+    """The paper's incoherent-scattering blur ``G * D_m``: a Gaussian of σ ``sigma_per_m`` in frequency space.
+
+    Applied once to the spectrum, so the alias table (lobes) and L(s) (direct
+    light) are built from the same blurred spectrum and both shading paths
+    estimate one BRDF.  Power is kept inside the grid (zero padding outside).
+    """
+    return gaussian_blur(psd, sigma_per_m / texel_per_m) if sigma_per_m > 0 else psd
 
 
 def compute_spectrum(
@@ -193,6 +203,9 @@ def compute_spectrum(
     f_max = min(reach_max_per_m(params.medium_ior), 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
     f_max = max(f_max, 1.05 * f_lo)
     f_hi_eff = min(f_hi, f_max)
+    # Room for the scattering blur's tails (3σ) inside what visible light can reach.
+    sigma_scatter = params.scatter_blur_per_m
+    f_max = max(f_max, min(reach_max_per_m(params.medium_ior), f_hi_eff + 3.0 * sigma_scatter))
 
     report(0.05, "levelling")
     scan = hf.heights_m
@@ -248,7 +261,7 @@ def compute_spectrum(
     power *= dx * dy / (nx * ny * max(window_power, 1e-300))
 
     report(0.75, "resampling")
-    psd = _resample_to_table(power, fy, fx, params.resolution, f_max)
+    psd = _resample_to_table(power, fy, fx, params.resolution, f_max, nx)
     del power
     df_t = 2.0 * f_max / params.resolution
 
@@ -259,6 +272,9 @@ def compute_spectrum(
     fr_t = np.hypot(c[:, None], c[None, :])
     psd *= bandpass_kernel(fr_t, f_lo, f_hi_eff, params.filter)
     psd = np.where(np.isfinite(psd) & (psd > 0), psd, 0.0)
+    band_variance = float(psd.sum() * df_t * df_t)
+    report(0.9, "scattering blur")
+    psd = scattering_blur(psd, df_t, sigma_scatter)
     report(0.95, "spectrum done")
     return SpectrumResult(
         psd_m4=psd,
@@ -266,6 +282,6 @@ def compute_spectrum(
         band_per_m=(float(f_lo), float(f_hi_eff)),
         period_mean_m=float(period_mean_m),
         period_std_m=float(period_std_m),
-        band_variance_m2=float(psd.sum() * df_t * df_t),
+        band_variance_m2=band_variance,
         native_df_per_m=(1.0 / (ny * dy), 1.0 / (nx * dx)),
     )

@@ -35,13 +35,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
-from .brdf import blinn_phong_to_beckmann, r0_from_ior
+from .brdf import DEFAULT_MODEL, blinn_phong_to_beckmann, check_model, r0_from_ior
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
 from .errors import UserError
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
-from .params import VISIBLE_NM, BuildParams
+from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
 from .spectrum import SpectrumResult, compute_spectrum, table_axis
 
 __all__ = [
@@ -59,7 +59,7 @@ __all__ = [
 
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
-TABLES_FORMAT = 2
+TABLES_FORMAT = 3
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
 #: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
@@ -67,6 +67,11 @@ TABLES_FORMAT = 2
 DIRECT_LAM_STEP_NM = 2.0
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
+#: GGX roughness of each diffraction lobe: near-delta, because the spectrum already
+#: carries the incoherent-scattering blur (spectrum.scattering_blur).  Wider lobes
+#: blur a second time, anisotropically and with heavy tails, which is what made the
+#: lobes and the direct table disagree (DESIGN.md §1, measured 2026-12-16).
+LOBE_ALPHA = 0.01
 
 Progress = Callable[[float, str], None]
 
@@ -97,6 +102,7 @@ class Tables:
     units: str = "relative"
     glossy_exponent: float = DEFAULT_GLOSSY_EXPONENT
     manifest: dict = field(default_factory=dict)
+    model: str = DEFAULT_MODEL
     alias: NDArray[np.float32] | None = None
     direct: NDArray[np.float32] | None = None
 
@@ -118,8 +124,16 @@ class Tables:
 
     @property
     def lobe_alpha(self) -> float:
-        """Roughness of the diffraction lobes: tied to the glossy roughness."""
-        return self.glossy_alpha
+        """Roughness of the diffraction lobes (near-delta, :data:`LOBE_ALPHA`)."""
+        return float(self.manifest.get("shading", {}).get("lobe_alpha", LOBE_ALPHA))
+
+    def with_model(self, model: str | None) -> "Tables":
+        """The same tables shaded with another diffraction model (``None``: unchanged)."""
+        if model is None or model == self.model:
+            return self
+        import dataclasses
+
+        return dataclasses.replace(self, model=check_model(model))
 
     def _scale(self, units: str | None) -> float:
         u = units or self.units
@@ -236,16 +250,6 @@ def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     return out.reshape(n_rows, n_cols, 3).astype(np.float32)
 
 
-def direct_table_blur_sigma_s(lobe_alpha: float) -> float:
-    """Width (in s) of the incoherent-scattering blur folded into L(s).
-
-    A GGX lobe of roughness α about the half vector spreads the reflected
-    direction by about 2α in the projected disk near normal view; its
-    Gaussian equivalent (same second moment within the core) is ~α.
-    """
-    return float(lobe_alpha)
-
-
 def build_direct_table(
     spectrum: NDArray[np.float64],
     f_max_per_m: float,
@@ -261,15 +265,17 @@ def build_direct_table(
     as in the lobe path, whose lobe of frequency f sits at s = −λ f/n1.
 
     With it the direct-light path needs one lookup per light:
-    ``RGB = F(θh) q⁴/(4 cos θi cos θo) · L(s)``, ``s = (wi + wo)_xy``.
+    ``RGB = g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``, g the model's λ-free
+    angular factor (:func:`.brdf.direct_geometry`); L(s) itself does not
+    depend on the model.
     Grid: ``resolution²`` texels over ``s ∈ [−2, 2]²``, centres at
     ``−2 + (j+½)·4/resolution``; outside the disk the value is 0.
 
     Parameters
     ----------
     blur_sigma_s
-        Gaussian blur (in s units) standing for the lobes' incoherent
-        scattering; 0 = none.
+        Gaussian blur in s units (0 = none, the default: the spectrum already
+        carries the incoherent-scattering blur, in frequency space).
     """
     n = int(resolution)
     c = -2.0 + (np.arange(n) + 0.5) * 4.0 / n
@@ -416,12 +422,13 @@ def build_tables(
     progress: Progress | None = None,
     units: str | None = None,
     glossy_exponent: float | None = None,
+    model: str | None = None,
 ) -> Tables:
     """Compute all tables of a scan in memory (nothing written).
 
-    ``units`` and ``glossy_exponent`` override ``params.units`` and
-    ``params.glossy_exponent`` (the overridden values are what the manifest
-    and its cache key record).
+    ``units``, ``glossy_exponent`` and ``model`` override ``params.units``,
+    ``params.glossy_exponent`` and ``params.model`` (the overridden values are
+    what the manifest and its cache key record).
 
     The period defaults to the detected one when ``params.period_mean_m`` is
     ``None`` (and σ to 30 % of it when ``period_std_m`` is ``None``).
@@ -431,8 +438,9 @@ def build_tables(
     params = params.replace(
         units=params.units if units is None else units,
         glossy_exponent=params.glossy_exponent if glossy_exponent is None else float(glossy_exponent),
+        model=params.model if model is None else model,
     )
-    units, glossy_exponent = params.units, params.glossy_exponent
+    units, glossy_exponent, model = params.units, params.glossy_exponent, params.model
     check_plausible_heights(hf)
     if params.period_mean_m is not None and params.period_std_m is not None:
         # The band is given: detection would only fill the manifest's "detected" entry.
@@ -459,10 +467,9 @@ def build_tables(
     report(0.8, "alias table")
     alias = build_alias_table(spectrum)
     report(0.9, "direct-light table")
-    lobe_alpha = blinn_phong_to_beckmann(glossy_exponent)
-    blur_s = direct_table_blur_sigma_s(lobe_alpha)
+    glossy_alpha = blinn_phong_to_beckmann(glossy_exponent)
     direct = build_direct_table(
-        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, blur_s,
+        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, 0.0,
         DIRECT_LAM_STEP_NM,
     )
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
@@ -516,13 +523,18 @@ def build_tables(
             "n2": params.material_ior,
             "r0": r0_from_ior(params.medium_ior, params.material_ior),
             "glossy_exponent": glossy_exponent,
-            "glossy_alpha": lobe_alpha,
-            "lobe_alpha": lobe_alpha,
+            "glossy_alpha": glossy_alpha,
+            "lobe_alpha": LOBE_ALPHA,
+            "model": model,
+            "glossy_fresnel": "exact dielectric" if model == "rayleigh-rice" else "schlick",
+            "scatter_blur_s": params.scatter_blur_s,
+            "scatter_blur_per_m": params.scatter_blur_per_m,
+            "scatter_blur_ref_nm": SCATTER_BLUR_REF_NM,
         },
         "direct": {
             "resolution": params.direct_resolution,
             "s_max": 2.0,
-            "blur_sigma_s": blur_s,
+            "blur_sigma_s": 0.0,
             "lam_step_nm": DIRECT_LAM_STEP_NM,
             "units": units,
         },
@@ -550,6 +562,7 @@ def build_tables(
         manifest=manifest,
         alias=alias,
         direct=direct,
+        model=model,
     )
 
 
@@ -645,6 +658,7 @@ def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
         manifest=manifest,
         alias=alias,
         direct=direct,
+        model=sh.get("model", DEFAULT_MODEL),
     )
 
 

@@ -18,8 +18,8 @@ from structcolor.precompute.params import BuildParams
 from structcolor.precompute.synthetic import egg_sac_like, random_rough, sinusoidal_grating
 from structcolor.precompute.tables import build_tables
 
-# Spectra of ideal gratings: no layer blur, no coherence window.
-SHARP = dict(layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"), resolution=1024)
+# Spectra of ideal gratings: no layer blur, no coherence window, no incoherent-scattering blur.
+SHARP = dict(layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"), resolution=1024, scatter_blur=0.0)
 
 
 @functools.lru_cache(maxsize=None)
@@ -121,8 +121,9 @@ def test_bennett_porteus_total_integrated_scatter():
     np.testing.assert_allclose(np.sqrt(sigma2), 2e-9, rtol=0.15)
 
 
-def test_reciprocity_on_egg_sac_tables():
-    tables = build_tables(egg_sac_like(size_px=512, extent_m=24e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+@pytest.mark.parametrize("model", brdf.MODELS)
+def test_reciprocity_on_egg_sac_tables(model):
+    tables = build_tables(egg_sac_like(size_px=512, extent_m=24e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9), model=model)
     rng = np.random.default_rng(3)
     th = rng.uniform(0, 85, size=(200, 2))
     ph = rng.uniform(-180, 180, size=(200, 2))
@@ -130,10 +131,57 @@ def test_reciprocity_on_egg_sac_tables():
     b = brdf.direction(th[:, 1], ph[:, 1])
     lam = np.arange(380.0, 781.0, 20.0)
     np.testing.assert_allclose(brdf.diffraction_per_sr(tables, a, b, lam), brdf.diffraction_per_sr(tables, b, a, lam), rtol=1e-12)
-    np.testing.assert_allclose(
-        brdf.specular_per_sr(a, b, tables.glossy_alpha, tables.r0), brdf.specular_per_sr(b, a, tables.glossy_alpha, tables.r0), rtol=1e-12
-    )
+    np.testing.assert_allclose(brdf.glossy_per_sr(tables, a, b), brdf.glossy_per_sr(tables, b, a), rtol=1e-12)
     assert np.any(brdf.diffraction_per_sr(tables, a, b, lam) > 0)
+
+
+class TestRayleighRiceFactor:
+    """Q against the Fresnel equations and the small-perturbation limits (Stover ch. 5)."""
+
+    @pytest.mark.parametrize("n1, n2", [(1.33, 1.56), (1.0, 1.56), (1.56, 1.33), (1.0, 3.5)])
+    @pytest.mark.parametrize("theta", [0.0, 20.0, 45.0, 70.0, 85.0, 89.9])
+    def test_specular_q_is_the_fresnel_reflectance(self, n1, n2, theta):
+        """At specular Q = (r_s² + r_p²)/2 with r_s, r_p written out here (TIR included: Q = 1)."""
+        wi, wo = brdf.direction(theta, 180.0), brdf.direction(theta, 0.0)
+        c = np.cos(np.radians(theta))
+        st2 = (n1 / n2) ** 2 * (1 - c * c)
+        if st2 >= 1:
+            expected = 1.0
+        else:
+            ct = np.sqrt(1 - st2)
+            rs = (n1 * c - n2 * ct) / (n1 * c + n2 * ct)
+            rp = (n1 * ct - n2 * c) / (n1 * ct + n2 * c)
+            expected = 0.5 * (rs * rs + rp * rp)
+        np.testing.assert_allclose(brdf.rayleigh_rice_q(wi, wo, n1, n2), expected, rtol=1e-9, atol=1e-15)
+
+    def test_equal_indices_scatter_nothing(self):
+        a, b = brdf.direction([10, 60, 89.9], [0, 50, 170]), brdf.direction([80, 30, 89.9], [90, -40, 10])
+        assert np.all(brdf.rayleigh_rice_q(a, b, 1.4, 1.4) == 0.0)
+        assert np.all(brdf.direct_geometry(a, b, 1.4, 1.4, "rayleigh-rice") == 0.0)
+
+    def test_normal_incidence_matches_kirchhoff_and_is_azimuth_free(self):
+        """Near normal incidence and exit both models give 16π²(n1/λ)⁴ R PSD (the scalar limit)."""
+        wi = brdf.direction(0.0, 0.0)
+        wo = brdf.direction(1e-3, [0.0, 45.0, 90.0, 200.0])
+        rr = brdf.direct_geometry(wi, wo, 1.33, 1.56, "rayleigh-rice")
+        r = brdf.r0_from_ior(1.33, 1.56)
+        np.testing.assert_allclose(rr, 4 * r, rtol=1e-6)
+        # Kirchhoff with the exact Fresnel would be F q⁴/(4 ci co) -> 4R; Schlick at θh = 0 is R0 = R too.
+        np.testing.assert_allclose(brdf.direct_geometry(wi, wo, 1.33, 1.56, "paper"), 4 * r, rtol=1e-5)
+        wo2 = brdf.direction(50.0, [0.0, 45.0, 90.0, 200.0])
+        q = brdf.rayleigh_rice_q(wi, wo2, 1.33, 1.56)
+        np.testing.assert_allclose(q, q[0], rtol=1e-12)
+
+    @pytest.mark.parametrize("theta, kirchhoff_over_rcwa", [(45.0, 1.13), (60.0, 1.53), (75.0, 4.8), (85.0, 108.0), (88.0, 2766.0)])
+    def test_grazing_retro_reflection_stays_bounded(self, theta, kirchhoff_over_rcwa):
+        """At exact retro-reflection Rayleigh–Rice's g = 4 ci co Q falls to 0 at grazing (Q ≤ 2), while the
+        Kirchhoff factor grows as 1/cos²: their ratio is what DESIGN.md §1 measured for Kirchhoff/RCWA
+        with grcwa (1.13, 1.53, 4.8, 108, 2766 at 45–88°, water over 1.56)."""
+        w = brdf.direction(theta, 0.0)
+        g_rr = float(brdf.direct_geometry(w, w, 1.33, 1.56, "rayleigh-rice"))
+        g_k = float(brdf.direct_geometry(w, w, 1.33, 1.56, "paper"))
+        assert 0.0 < g_rr <= 8.0 * np.cos(np.radians(theta)) ** 2
+        np.testing.assert_allclose(g_k / g_rr, kirchhoff_over_rcwa, rtol=0.07)
 
 
 class TestPaperClaims:
