@@ -69,7 +69,10 @@ _GROUP_INPUTS = (
     ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None, "Diffuse base colour"),
     ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0, "0 structural colour only, 1 base colour only"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Seed of the lobe sampling"),
+    ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick)"),
 )
+#: Shader's Model input per diffraction model name (precompute.brdf.MODELS).
+MODEL_INDEX = {"rayleigh-rice": 0, "paper": 1}
 
 
 def _report(report: Report | None, level: str, msg: str) -> None:
@@ -213,12 +216,16 @@ def apply_material(
     base_alpha: float = 0.0,
     direct_spectral_step: float = 0.0,
     report: Report | None = None,
+    model: str | None = None,
+    units: str | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
     ``direct_spectral_step`` (nm): 0 makes the direct path read the table L(s);
     0.5–100 makes it sum the spectrum at that fixed Δλ instead (the paper's
-    pixel shader: a reference mode, slower).
+    pixel shader: a reference mode, slower).  ``model`` (``rayleigh-rice`` |
+    ``paper``) and ``units`` (``physical`` | ``relative``) override what the
+    manifest records (L(s), written in the manifest's units, is rescaled).
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -252,7 +259,15 @@ def apply_material(
     _set_input(sn, "FMax", grid["f_max_per_m"])
     _set_input(sn, "Resolution", grid["resolution"])
     _set_input(sn, "DirectResolution", manifest["direct"]["resolution"])
-    _set_input(sn, "PsdScale", norm["psd_scale_m4"][norm.get("units_used", "relative")])
+    if model is not None and model not in MODEL_INDEX:
+        raise UserError(f"model: '{model}' is not one of {', '.join(MODEL_INDEX)}")
+    if units is not None and units not in norm["psd_scale_m4"]:
+        raise UserError(f"units: '{units}' is not one of {', '.join(norm['psd_scale_m4'])}")
+    used = norm.get("units_used", "relative")
+    scale = norm["psd_scale_m4"][units or used]
+    _set_input(sn, "PsdScale", scale)
+    written = norm["psd_scale_m4"][manifest["direct"].get("units", used)]
+    _set_input(sn, "DirectScale", scale / written if written > 0 else 0.0)
     _set_input(sn, "SpectrumSum", norm["spectrum_sum"])
     f_lo, f_hi = _band_extent(d, manifest)
     _set_input(sn, "BandLow", f_lo)
@@ -261,6 +276,7 @@ def apply_material(
     _set_input(sn, "MaterialIOR", sh["n2"])
     _set_input(sn, "GlossyRoughness", sh["glossy_alpha"])
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
+    model_index = MODEL_INDEX[model or sh.get("model", "rayleigh-rice")]
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
@@ -282,6 +298,7 @@ def apply_material(
         c = tuple(base_color)[:3]
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
     gnode.inputs["Base Alpha"].default_value = float(base_alpha)
+    gnode.inputs["Model"].default_value = model_index
     if not manifest.get("diffraction_visible", True):
         gnode.inputs["Diffraction"].default_value = 0.0
         n1 = sh["n1"]

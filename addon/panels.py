@@ -103,6 +103,7 @@ def draw_optics(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     if s.medium == "CUSTOM":
         layout.prop(s, "medium_ior_custom")
     layout.prop(s, "material_ior")
+    layout.prop(s, "model")
     layout.prop(s, "glossy_exponent")
 
 

@@ -29,6 +29,10 @@ FILTERS = (
     ("gaussian", "Gaussian", "Gaussian band-pass centred on 1/μ"),
     ("butterworth", "Butterworth", "Smooth 4th-order band-pass"),
 )
+MODELS = (
+    ("rayleigh-rice", "Rayleigh–Rice", "Small-perturbation theory, exact Fresnel glossy: matches RCWA within 1–7 % on shallow gratings (default)"),
+    ("paper", "Paper (Kirchhoff)", "The paper's Kirchhoff/Stam factor and Schlick Fresnel, to reproduce its figures (too bright at grazing)"),
+)
 MEDIUMS = (
     ("AIR", "Air", f"Surrounding medium air, n₁ = {MEDIA['air']:g}"),
     ("WATER", "Water", f"Surrounding medium water, n₁ = {MEDIA['water']:g}"),
@@ -133,6 +137,8 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     material_ior: FloatProperty(name="Material IOR", default=1.56, min=1.0, max=4.0, precision=3,
                                 update=_params_changed,
                                 description="Refractive index n₂ of the surface material (chitin ≈ 1.56)")  # type: ignore[valid-type]
+    model: EnumProperty(name="Model", items=MODELS, default="rayleigh-rice", update=_params_changed,
+                        description="Diffraction model the tables are shaded with")  # type: ignore[valid-type]
     glossy_exponent: FloatProperty(name="Glossy Exponent", default=500.0, min=1.0, soft_max=5000.0,
                                    update=_params_changed,
                                    description="Blinn–Phong exponent of the specular and diffraction lobes (paper: 500)")  # type: ignore[valid-type]
@@ -225,6 +231,7 @@ def build_params(settings: StructcolorSettings) -> BuildParams:
         medium_ior=medium_ior(settings),
         material_ior=float(settings.material_ior),
         resolution=int(settings.resolution),
+        model=str(settings.model),
     )
 
 

@@ -66,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
     p.add_argument("--direct-spectral-step", type=float, metavar="NM",
                    help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
-    p.add_argument("--lobe-roughness", type=float, help="override the diffraction lobes' GGX α (default: the glossy α)")
+    p.add_argument("--lobe-roughness", type=float, help="override the diffraction lobes' GGX α (default: near-delta, 0.01)")
+    p.add_argument("--model", choices=("rayleigh-rice", "paper"), help="diffraction model (default: the tables' own, rayleigh-rice)")
+    p.add_argument("--units", choices=("physical", "relative"), help="PSD scale (default: the tables' own)")
     p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     return p
@@ -252,7 +254,7 @@ def _run(args: argparse.Namespace) -> int:
 
         step = check_direct_spectral_step(args.direct_spectral_step or 0.0, "--direct-spectral-step")
         mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
-                             direct_spectral_step=step, report=report)
+                             direct_spectral_step=step, report=report, model=args.model, units=args.units)
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)
@@ -267,7 +269,9 @@ def _run(args: argparse.Namespace) -> int:
 
     info = sync_lights(scene)
     result = render_scene(scene, args.output)
-    result.update({"tables": str(table_dir), "material": args.material, "mode": info.get("mode"), "messages": messages})
+    result.update({"tables": str(table_dir), "material": args.material, "mode": info.get("mode"), "messages": messages,
+                   "model": args.model or manifest["shading"].get("model", "rayleigh-rice"),
+                   "units": args.units or manifest["normalisation"].get("units_used", "relative")})
     if args.json:
         print(json.dumps(result))
     else:

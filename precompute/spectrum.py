@@ -55,6 +55,9 @@ class SpectrumResult:
         (which keeps it up to what leaves the grid).
     native_df_per_m
         ``(dfy, dfx)``: frequency step of the scan's FFT.
+    band_psd_m4
+        The PSD before the scattering blur (what the structure itself holds:
+        the reach of its first order is judged on it).
     """
 
     psd_m4: NDArray[np.float64]
@@ -64,6 +67,7 @@ class SpectrumResult:
     period_std_m: float
     band_variance_m2: float
     native_df_per_m: tuple[float, float]
+    band_psd_m4: NDArray[np.float64] | None = None
 
     @property
     def resolution(self) -> int:
@@ -274,6 +278,7 @@ def compute_spectrum(
     psd = np.where(np.isfinite(psd) & (psd > 0), psd, 0.0)
     band_variance = float(psd.sum() * df_t * df_t)
     report(0.9, "scattering blur")
+    band_psd = psd
     psd = scattering_blur(psd, df_t, sigma_scatter)
     report(0.95, "spectrum done")
     return SpectrumResult(
@@ -284,4 +289,5 @@ def compute_spectrum(
         period_std_m=float(period_std_m),
         band_variance_m2=band_variance,
         native_df_per_m=(1.0 / (ny * dy), 1.0 / (nx * dx)),
+        band_psd_m4=band_psd,
     )

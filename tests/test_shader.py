@@ -2,11 +2,13 @@
 
 Flat patch, orthographic camera, delta sun: every pixel sees one (ωi, ωo)
 pair, so the image mean estimates E[radiance] = ρ(ωi, ωo) · E_sun · cos θi.
+Both shading paths are held to the one BRDF, ``brdf.material_rgb_per_sr``.
 Tolerances of the lobe path come from the render itself: the per-pixel
 standard deviation gives the standard error of the mean (pixels are
 independent: Cycles importance-samples the pixel filter), and the mean must
-lie within 5 standard errors plus a stated systematic term (the reference
-integrates λ at 5 nm and texels at their midpoints; the shader jitters both).
+lie within 5 standard errors plus a stated systematic term (the near-delta
+lobes' own GGX blur, α = 0.01).  The direct path is deterministic: its table
+L(s) (bilinear, 2 nm) against the 1 nm sum.
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ from structcolor.precompute.tables import build_tables, load_tables, write_table
 
 OSL = Path(scm.SHADER_PATH)
 #: Systematic allowance of the lobe path (relative), besides 5 standard errors.
-SYSTEMATIC = 0.02
+SYSTEMATIC = 0.03
+#: Allowance of the direct path's table L(s) (bilinear over s, 2 nm) against the 1 nm sum.
+DIRECT_TABLE_TOL = 0.02
 SUN = 3.0
 
 
@@ -72,10 +76,11 @@ def _render(scene, tmp_path, name="r.exr"):
     return stats, _read_exr_rgb(str(out))
 
 
-def _reference(tables_dir, wi_deg, wo_deg, sun=SUN):
-    t = load_tables(tables_dir)
+def _reference(tables_dir, wi_deg, wo_deg, sun=SUN, model=None):
+    """What both paths must render: the material's BRDF × E_sun cos θi."""
+    t = load_tables(tables_dir).with_model(model)
     wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
-    return brdf.rendered_rgb_per_sr(t, wi, wo) * sun * wi[2]
+    return brdf.material_rgb_per_sr(t, wi, wo) * sun * max(wi[2], 0.0)
 
 
 def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-7):
@@ -123,14 +128,14 @@ def test_shader_compiles_with_labelled_sockets(egg_tables):
     assert scene.cycles.shading_system and scene.render.engine == "CYCLES"
 
 
-# --- lobe path: mean colour against brdf.rendered_rgb_per_sr ---------------------------------
+# --- lobe path: mean colour against brdf.material_rgb_per_sr ---------------------------------
 
 PAIRS = [
     ((60, 0), (60, 0)),  # back-scatter, strongly coloured
     ((50, 0), (40, 0)),  # blue
     ((70, 20), (40, -10)),  # off-plane
     ((82, 0), (20, 0)),  # near-grazing incidence
-    ((35, 0), (35, 180)),  # mirror direction: the glossy highlight (generalized_schlick_bsdf)
+    ((35, 0), (35, 180)),  # mirror direction: the glossy highlight (dielectric_bsdf, exact Fresnel)
 ]
 
 
@@ -202,23 +207,23 @@ def test_unreachable_skip_changes_nothing(tmp_path_factory, tmp_path):
     assert np.array_equal(res[0], res[1])
 
 
-# --- direct path: NumPy mirror of the OSL formula --------------------------------------------
+# --- direct path: against the same BRDF ------------------------------------------------------
 
 
 def direct_mirror(tables, wi, wo, irradiance):
-    """What the shader's direct path computes for one light: the NumPy reference × E cos θi."""
+    """The material's BRDF × E cos θi for one light (what the direct path must render)."""
     wi = np.asarray(wi, float)
-    return brdf.direct_rgb_per_sr(tables, wi, np.asarray(wo, float)) * max(wi[2], 0.0) * irradiance
+    return brdf.material_rgb_per_sr(tables, wi, np.asarray(wo, float)) * max(wi[2], 0.0) * irradiance
 
 
 @pytest.mark.parametrize("wi_deg,wo_deg", [((60, 0), (60, 0)), ((50, 0), (40, 0)), ((70, 20), (40, -10)), ((35, 0), (35, 180))])
-def test_direct_matches_numpy_mirror(egg_tables, tmp_path, wi_deg, wo_deg):
+def test_direct_matches_material(egg_tables, tmp_path, wi_deg, wo_deg):
     scene, _ = _patch(egg_tables, wi_deg, wo_deg, mode="direct", samples=16, res=32)
     _, img = _render(scene, tmp_path)
     pix = img.reshape(-1, 3)
     ref = direct_mirror(load_tables(egg_tables), brdf.direction(*wi_deg), brdf.direction(*wo_deg), SUN)
     mean = pix.mean(axis=0)
-    assert np.all(np.abs(mean - ref) <= 0.01 * ref + 1e-9), (mean, ref)
+    assert np.all(np.abs(mean - ref) <= DIRECT_TABLE_TOL * ref + 1e-9), (mean, ref)
     assert np.all(pix.std(axis=0) <= 0.01 * mean + 1e-12)  # noise-free at 16 spp
 
 
@@ -239,14 +244,22 @@ def test_direct_point_light_matches_mirror(egg_tables, tmp_path):
     assert np.all(np.abs(c - ref) <= 0.03 * ref), (c, ref)
 
 
-def test_direct_close_to_lobe_reference(egg_tables):
-    """The direct table's Gaussian blur stands in for the lobes' GGX blur: same colour within 15 %."""
+def test_direct_table_estimates_the_material(egg_tables):
+    """NumPy: g · L(s) (bilinear table, 2 nm) equals the 1 nm BRDF within DIRECT_TABLE_TOL over random pairs."""
     t = load_tables(egg_tables)
-    for wi_deg, wo_deg in [((60, 0), (60, 0)), ((50, 0), (40, 0))]:
-        wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
-        a = direct_mirror(t, wi, wo, 1.0)
-        b = brdf.rendered_rgb_per_sr(t, wi, wo) * wi[2]
-        assert np.all(np.abs(a - b) <= 0.15 * b), (wi_deg, wo_deg, a, b)
+    rng = np.random.default_rng(5)
+    n = 0
+    for _ in range(400):
+        th = rng.uniform(5, 87, 2)
+        ph = rng.uniform(-180, 180, 2)
+        wi, wo = brdf.direction(th[0], ph[0]), brdf.direction(th[1], ph[1])
+        ref = brdf.material_rgb_per_sr(t, wi, wo)
+        if ref.max() < 1e-3 * 4e-3:  # colour one could see next to the highlight (peak ≈ 4e-3 /sr here)
+            continue
+        n += 1
+        d = brdf.direct_rgb_per_sr(t, wi, wo)
+        assert np.all(np.abs(d - ref) <= DIRECT_TABLE_TOL * ref.max() + 1e-9), (th, ph, d, ref)
+    assert n >= 40
 
 
 def test_point_intensity_matches_cycles(egg_tables, tmp_path):
@@ -284,24 +297,27 @@ def test_lobes_frame_handedness(tmp_path_factory, tmp_path):
     _check_mean(img, ref_on, systematic=0.03)
 
 
-@pytest.mark.parametrize("wi_deg,wo_deg", [((60, 180), (30, 180)), ((70, 20), (40, -10))])
-def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo_deg):
-    """The direct path's reference mode (a λ loop over spectrum.exr) equals brdf's spectral sum.
+@pytest.mark.parametrize("model", brdf.MODELS)
+@pytest.mark.parametrize("wi_deg,wo_deg", [((60, 180), (30, 180)), ((70, 20), (40, -10)), ((80, 0), (80, 0)), ((85, 30), (60, -150))])
+def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo_deg, model):
+    """The OSL formulas equal the NumPy ones: the direct path's reference mode (a λ loop over
+    spectrum.exr) against brdf's spectral sum, for both models, in and out of the plane of
+    incidence, near grazing and on the glossy highlight's tail.
 
-    5 nm steps at the step centres, nearest spectrum texel, no lobe blur:
-    brdf.integrate_rgb_diffraction + specular_per_sr, × E cos θi.  Deterministic: 1 %.
+    5 nm steps at the step centres, nearest spectrum texel: brdf.integrate_rgb_diffraction +
+    glossy_per_sr, × E cos θi.  Deterministic: 1 %.
     """
     from structcolor.addon import render_cli
 
     out = tmp_path / "d.exr"
     rc = render_cli.main([str(egg_tables), "-o", str(out), "--mesh", "plane", "--sun", f"{wi_deg[0]},{wi_deg[1]},{SUN}",
                           "--camera", f"{wo_deg[0]},{wo_deg[1]}", "--samples", "4", "--resolution", "16x16",
-                          "--mode", "direct", "--direct-spectral-step", "5"])
+                          "--mode", "direct", "--direct-spectral-step", "5", "--model", model])
     assert rc == 0
     pix = render_cli._read_exr_rgb(str(out)).reshape(-1, 3)
-    t = load_tables(egg_tables)
+    t = load_tables(egg_tables).with_model(model)
     wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
     lam = np.arange(380.0 + 2.5, 780.0, 5.0)
-    ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.specular_per_sr(wi, wo, t.glossy_alpha, t.r0)) * wi[2] * SUN
+    ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.glossy_per_sr(t, wi, wo)) * wi[2] * SUN
     assert ref.sum() > 0
     np.testing.assert_allclose(pix.mean(axis=0), ref, rtol=0.01)
