@@ -391,6 +391,7 @@ def rendered_diffraction_rgb_per_sr(
     lam_step_nm: float = 5.0,
     lobe_alpha: float | None = None,
     units: str | None = None,
+    texel_subsamples: int = 1,
 ) -> NDArray[np.float64]:
     """Expected value of the shader's diffraction lobes for one (wi, wo) pair (1/sr, RGB).
 
@@ -398,8 +399,10 @@ def rendered_diffraction_rgb_per_sr(
     the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a GGX lobe
     of roughness ``lobe_alpha`` about the half vector of (wi_k, wo), weighted
     by the energy ρ_d(wi_k) cos θi_k dω_k.  This sums the same over every
-    texel (midpoint rule) and every λ (rectangle rule, ``lam_step_nm``), then
-    divides by cos θi to give a BRDF value.
+    texel (midpoint rule, or ``texel_subsamples``² points per texel: the
+    shader jitters inside the texel, and a near-delta lobe narrower than a
+    texel's image needs them) and every λ (rectangle rule, ``lam_step_nm``),
+    then divides by cos θi to give a BRDF value.
     """
     wi = np.asarray(wi, dtype=np.float64).reshape(3)
     wo = np.asarray(wo, dtype=np.float64).reshape(3)
@@ -409,6 +412,13 @@ def rendered_diffraction_rgb_per_sr(
     fxy, psd, cell = tables.nonzero_texels(units)
     if fxy.shape[0] == 0:
         return np.zeros(3)
+    n_sub = max(int(texel_subsamples), 1)
+    if n_sub > 1:
+        off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
+        oy, ox = np.meshgrid(off, off, indexing="ij")
+        fxy = (fxy[:, None, :] + np.stack([ox.ravel(), oy.ravel()], axis=1)[None, :, :]).reshape(-1, 2)
+        psd = np.repeat(psd, n_sub * n_sub)
+        cell = cell / (n_sub * n_sub)
     lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
     w_rgb = rgb_weights(lam) * lam_step_nm
     acc = np.zeros(3)
@@ -433,10 +443,13 @@ def rendered_diffraction_rgb_per_sr(
     return acc / wi[2]
 
 
-def rendered_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_step_nm: float = 5.0, units: str | None = None) -> NDArray[np.float64]:
+def rendered_rgb_per_sr(
+    tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_step_nm: float = 5.0, units: str | None = None, texel_subsamples: int = 1
+) -> NDArray[np.float64]:
     """Expected value of the whole material for one direction pair (lobes + glossy)."""
     spec = glossy_per_sr(tables, wi, wo)
-    return rendered_diffraction_rgb_per_sr(tables, wi, wo, lam_step_nm, units=units) + np.asarray(spec)[..., None]
+    diff = rendered_diffraction_rgb_per_sr(tables, wi, wo, lam_step_nm, units=units, texel_subsamples=texel_subsamples)
+    return diff + np.asarray(spec)[..., None]
 
 
 def material_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None) -> NDArray[np.float64]:

@@ -146,8 +146,15 @@ def scattering_blur(psd: NDArray[np.float64], texel_per_m: float, sigma_per_m: f
     Applied once to the spectrum, so the alias table (lobes) and L(s) (direct
     light) are built from the same blurred spectrum and both shading paths
     estimate one BRDF.  Power is kept inside the grid (zero padding outside).
+    The FFT convolution leaves rounding residue (~1e-16 of the peak) far from
+    any power; it is cleared, so frequencies the blurred spectrum does not
+    reach stay exactly 0 (no lobe is drawn there, no colour rendered).
     """
-    return gaussian_blur(psd, sigma_per_m / texel_per_m) if sigma_per_m > 0 else psd
+    if not sigma_per_m > 0:
+        return psd
+    out = gaussian_blur(psd, sigma_per_m / texel_per_m)
+    out[out < 1e-12 * out.max(initial=0.0)] = 0.0
+    return out
 
 
 def compute_spectrum(

@@ -67,6 +67,14 @@ def beckmann_schlick_analytic(wi, wo, alpha, r0):
     return d * g * f / (4 * wi[2] * wo[2])
 
 
+def beckmann_dielectric_analytic(wi, wo, alpha, n1, n2):
+    """The default glossy written out: D by hand, the exact Fresnel reflectance at wo·h, G from the module."""
+    h = (wi + wo) / np.linalg.norm(wi + wo)
+    r0 = brdf.r0_from_ior(n1, n2)
+    schlick = r0 + (1 - r0) * (1 - np.dot(wo, h)) ** 5
+    return beckmann_schlick_analytic(wi, wo, alpha, r0) / schlick * brdf.fresnel_dielectric(np.dot(wo, h), n1, n2)
+
+
 @pytest.fixture(scope="module")
 def grating_tables():
     return build_tables(grating(), P)
@@ -87,7 +95,7 @@ class TestAngles:
             (brdf.direction(theta, 0), brdf.direction(theta, 90)),
         ]:
             rho = brdf.diffraction_per_sr(t, wi, wo, LAM)
-            spec = brdf.specular_per_sr(wi, wo, t.glossy_alpha, t.r0)
+            spec = brdf.glossy_per_sr(t, wi, wo)
             rend = brdf.rendered_rgb_per_sr(t, wi, wo, lam_step_nm=20.0)
             assert np.all(np.isfinite(rho)) and np.isfinite(spec) and np.all(np.isfinite(rend))
             assert np.all(rho >= 0) and spec >= 0 and np.all(rend >= 0)
@@ -104,21 +112,30 @@ class TestAngles:
         assert np.isfinite(fac) and fac >= 0
         assert fac * ci * co <= bound * (1 + 1e-12)
 
-    def test_retro_reflection_matches_analytic(self, grating_tables):
-        t = grating_tables
-        # wi = wo: q = 2, cos θh = 1, F = normal-incidence Fresnel, geometry 16/(4 cos²θ).
+    @pytest.mark.parametrize("model", brdf.MODELS)
+    def test_retro_reflection_matches_analytic(self, grating_tables, model):
+        t = grating_tables.with_model(model)
         theta = 22.0  # probes |f| = 2 n1 sin θ/λ = 1/(400 nm) at λ = 400 nm (water)
         w = brdf.direction(theta, 0.0)
         lam = np.arange(380.0, 781.0, 20.0)
         rho = brdf.diffraction_per_sr(t, w, w, lam)
         f = -2 * t.n1 * w[:2][None, :] / (lam[:, None] * 1e-9)
         psd = t.psd_m4(f[:, 0], f[:, 1])
-        expected = 4 * np.pi**2 * (t.n1 / (lam * 1e-9)) ** 4 * t.r0 * 16 / (4 * w[2] ** 2) * psd
+        c, s2, eps = w[2], 1 - w[2] ** 2, (t.n2 / t.n1) ** 2
+        if model == "paper":
+            # wi = wo: q = 2, cos θh = 1, Schlick = R0, geometry 16/(4 cos²θ).
+            g = t.r0 * 16 / (4 * c**2)
+        else:
+            # Retro-reflection is φ = 180° from specular: Q = ½(Q_ss + Q_pp), Stover eq. 5.14 written out.
+            b = np.sqrt(eps - s2)
+            q_ss = (eps - 1) ** 2 / (c + b) ** 4
+            q_pp = (eps - 1) ** 2 * (b * b + eps * s2) ** 2 / (eps * c + b) ** 4
+            g = 4 * c * c * 0.5 * (q_ss + q_pp)
+        expected = 4 * np.pi**2 * (t.n1 / (lam * 1e-9)) ** 4 * g * psd
         np.testing.assert_allclose(rho, expected, rtol=1e-12)
         assert np.any(rho > 0)
-        np.testing.assert_allclose(
-            brdf.specular_per_sr(w, w, t.glossy_alpha, t.r0), beckmann_schlick_analytic(w, w, t.glossy_alpha, t.r0), rtol=1e-9
-        )
+        if model == "paper":
+            np.testing.assert_allclose(brdf.glossy_per_sr(t, w, w), beckmann_schlick_analytic(w, w, t.glossy_alpha, t.r0), rtol=1e-9)
 
     @pytest.mark.parametrize("theta", [0.0, 30.0, 60.0, 89.0])
     def test_mirror_configuration(self, grating_tables, theta):
@@ -127,9 +144,14 @@ class TestAngles:
         # s = 0 probes f = 0, outside every band: no diffraction.
         assert np.all(brdf.diffraction_per_sr(t, wi, wo, LAM) == 0.0)
         np.testing.assert_allclose(
-            brdf.specular_per_sr(wi, wo, t.glossy_alpha, t.r0),
+            brdf.glossy_per_sr(t.with_model("paper"), wi, wo),
             beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0),
             rtol=1e-9,
+        )
+        # Default: the exact dielectric reflectance at wo·h (= cos θ at the mirror direction).
+        exact = beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0) / brdf.fresnel_schlick(np.cos(np.radians(theta)), t.r0)
+        np.testing.assert_allclose(
+            brdf.glossy_per_sr(t, wi, wo), exact * brdf.fresnel_dielectric(np.cos(np.radians(theta)), t.n1, t.n2), rtol=1e-9
         )
 
     def test_normal_incidence_factor_is_analytic(self):
@@ -146,7 +168,7 @@ class TestAngles:
         above = brdf.direction(30, 180)
         for wi, wo in [(below, above), (above, below), (below, below)]:
             rho = brdf.diffraction_per_sr(t, wi, wo, LAM)
-            spec = brdf.specular_per_sr(wi, wo, t.glossy_alpha, t.r0)
+            spec = brdf.glossy_per_sr(t, wi, wo)
             rend = brdf.rendered_rgb_per_sr(t, wi, wo)
             assert np.all(rho == 0.0) and spec == 0.0 and np.all(rend == 0.0)
             assert np.all(brdf.microfacet_eval(wi, wo, np.array([0.0, 0.0, 1.0]), 0.1) == 0.0)
@@ -159,7 +181,7 @@ class TestAngles:
         wi2, wo2 = np.array([1.0, 0, 1e-300]), np.array([-1.0, 0, 1e-300])
         for a, b in [(wi, wo), (wi2, wo2)]:
             assert np.all(np.isfinite(brdf.diffraction_per_sr(t, a, b, LAM)))
-            assert np.isfinite(brdf.specular_per_sr(a, b, t.glossy_alpha, t.r0))
+            assert np.isfinite(brdf.glossy_per_sr(t, a, b))
             assert np.all(np.isfinite(brdf.rendered_rgb_per_sr(t, a, b)))
 
 
@@ -170,16 +192,22 @@ class TestMedia:
         for n in (1.0, 1.33, 1.56, 4.0):
             assert np.all(brdf.fresnel_dielectric(c, n, n) == 0.0)
 
-    def test_equal_indices_no_diffraction_glossy_schlick_analytic(self):
+    def test_equal_indices_reflect_nothing_paper_schlick_analytic(self):
+        """n1 = n2: no interface, so the default model reflects exactly nothing, grazing included;
+        the paper's Schlick still reflects (1 − cos)⁵ (DESIGN.md §1), kept as the paper wrote it."""
         t = build_tables(grating(), P.replace(medium_ior=1.56, material_ior=1.56))
         assert t.r0 == 0.0
+        paper = t.with_model("paper")
         rng = np.random.default_rng(3)
+        pairs = [(brdf.direction(89.9, 0), brdf.direction(89.99, 180)), (brdf.direction(90, 0), brdf.direction(90, 180))]
         for _ in range(50):
-            wi = brdf.direction(rng.uniform(0, 90), rng.uniform(0, 360))
-            wo = brdf.direction(rng.uniform(0, 90), rng.uniform(0, 360))
+            pairs.append((brdf.direction(rng.uniform(0, 90), rng.uniform(0, 360)), brdf.direction(rng.uniform(0, 90), rng.uniform(0, 360))))
+        for wi, wo in pairs:
             assert np.all(brdf.diffraction_per_sr(t, wi, wo, LAM) == 0.0)
             assert np.all(brdf.rendered_diffraction_rgb_per_sr(t, wi, wo, lam_step_nm=40.0) == 0.0)
-            spec = brdf.specular_per_sr(wi, wo, t.glossy_alpha, 0.0)
+            assert brdf.glossy_per_sr(t, wi, wo) == 0.0
+            assert np.all(brdf.material_rgb_per_sr(t, wi, wo) == 0.0)
+            spec = brdf.glossy_per_sr(paper, wi, wo)
             assert np.isfinite(spec)
             if wi[2] > 1e-3 and wo[2] > 1e-3:
                 np.testing.assert_allclose(spec, beckmann_schlick_analytic(wi, wo, t.glossy_alpha, 0.0), rtol=1e-9, atol=1e-300)
@@ -222,7 +250,7 @@ class TestSpectraAndBands:
         assert np.all(brdf.diffraction_per_sr(t, wi, wo, LAM) == 0.0)
         assert np.all(brdf.rendered_diffraction_rgb_per_sr(t, wi, wo) == 0.0)
         # Glossy intact: exactly the analytic highlight.
-        spec = beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0)
+        spec = beckmann_dielectric_analytic(wi, wo, t.glossy_alpha, t.n1, t.n2)
         np.testing.assert_allclose(brdf.brdf_rgb_per_sr(t, wi, wo, LAM), [spec] * 3, rtol=1e-9)
 
     @pytest.mark.parametrize(
@@ -234,7 +262,8 @@ class TestSpectraAndBands:
 
     @pytest.mark.parametrize("filt", ["ideal", "gaussian", "butterworth"])
     def test_sigma_zero_keeps_the_period(self, filt):
-        t = build_tables(grating(), P.replace(period_std_m=0.0, filter=filt))
+        # The structure's own power: without the scattering blur, which spreads it by σ_f ≈ 0.15 /µm.
+        t = build_tables(grating(), P.replace(period_std_m=0.0, filter=filt, scatter_blur=0.0))
         assert_tables_finite(t)
         assert t.spectrum.sum() > 0 and t.manifest["diffraction_visible"] is True
         fxy, psd, _ = t.nonzero_texels()
@@ -424,7 +453,7 @@ class TestFuzzedSweep:
             assert np.all(fac == 0)
         t = grating_tables
         assert np.all(np.isfinite(brdf.diffraction_per_sr(t, wi, wo, [lam])))
-        assert np.isfinite(brdf.specular_per_sr(wi, wo, t.glossy_alpha, brdf.r0_from_ior(n1, n2)))
+        assert np.isfinite(brdf.specular_per_sr(wi, wo, t.glossy_alpha, n1, n2))
         assert np.all(np.isfinite(brdf.rendered_rgb_per_sr(t, wi, wo, lam_step_nm=40.0)))
 
     @settings(max_examples=12, deadline=None)

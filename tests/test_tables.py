@@ -165,15 +165,19 @@ class TestReferenceValues:
         rgb = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0, 781.0, 10.0))
         assert np.all(np.isfinite(rgb)) and rgb.min() >= 0
 
-    def test_rendered_expectation_matches_exact_brdf_where_smooth(self, egg_tables):
-        """Away from spectrum edges the lobe blur changes the colour little."""
-        wi, wo = brdf.direction(50.0, 180.0), brdf.direction(50.0, 180.0)
-        exact = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0 + 2.5, 780.0, 5.0))
-        spec = brdf.specular_per_sr(wi, wo, egg_tables.glossy_alpha, egg_tables.r0)
-        rendered = brdf.rendered_rgb_per_sr(egg_tables, wi, wo)
+    @pytest.mark.parametrize("wi_deg, wo_deg", [((50.0, 180.0), (50.0, 180.0)), ((60.0, 0.0), (60.0, 0.0)), ((70.0, 20.0), (40.0, -10.0))])
+    def test_rendered_expectation_matches_material(self, egg_tables, wi_deg, wo_deg):
+        """The near-delta lobes (α = 0.01) estimate the material's BRDF: their NumPy expectation
+        within 3 % of the 1 nm sum (the lobes used to blur it a second time: 25 %).  Lobes this
+        narrow need the texels subsampled (the shader jitters inside them); what is left is
+        the lobes' own blur (1–1.6 % low)."""
+        wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+        exact = brdf.material_rgb_per_sr(egg_tables, wi, wo)
+        spec = brdf.glossy_per_sr(egg_tables, wi, wo)
+        rendered = brdf.rendered_rgb_per_sr(egg_tables, wi, wo, texel_subsamples=3)
         diff_exact, diff_rendered = exact - spec, rendered - spec
         assert diff_exact.sum() > 0
-        np.testing.assert_allclose(diff_rendered.sum(), diff_exact.sum(), rtol=0.25)
+        np.testing.assert_allclose(diff_rendered, diff_exact, rtol=0.03)
 
 
 def _afm_files(afm_dir: Path) -> list[Path]:
