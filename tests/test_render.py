@@ -62,7 +62,7 @@ def test_cli_exr_is_linear(tables, tmp_path, capsys):
 def test_sphere_and_tube_render_clean(tables, tmp_path, capsys, args, material):
     out_exr = tmp_path / "obj.exr"
     rc, out, err = _cli(capsys, tables, "-o", out_exr, *args, "--samples", 8, "--resolution", "40x40", "--json",
-                        "--material", material, "--mode", "lobes")
+                        "--material", material)  # auto: the direct path for these delta lights
     assert rc == 0, err
     res = json.loads(out)
     assert res["nan_count"] == 0 and res["inf_count"] == 0
