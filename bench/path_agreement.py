@@ -1,16 +1,28 @@
-"""How far the two light paths' expectations differ: direct table vs diffraction lobes.
+"""How far the two light paths' expectations differ: direct table vs diffraction lobes, ΔE2000.
 
-The direct path reads L(s), whose incoherent-scattering blur is a Gaussian of
-σ = α in s; the lobes blur with the GGX lobes themselves
-(``brdf.rendered_diffraction_rgb_per_sr``).  Over random (ωi, ωo) pairs with
-colour, this prints the median, 90th percentile and mean of the relative
-difference of the summed RGB.  Usage: ``.venv/bin/python bench/path_agreement.py``.
+Both paths estimate one BRDF, ``brdf.material_rgb_per_sr``: the spectrum
+carries the incoherent-scattering blur once (in frequency space), the direct
+path reads L(s) built from it, the lobes are near-delta GGX lobes about
+directions drawn from its alias table.  Over random visible (ωi, ωo) pairs
+on two real scans in water this prints, per scan, the CIEDE2000 difference of
+the diffraction colours (both scaled so that the material's colour has
+luminance Y = 1) between
+
+* the direct path (``brdf.direct_rgb_per_sr``: bilinear L(s), 2 nm) and the
+  lobes' expectation (``brdf.rendered_rgb_per_sr``, texels subsampled), and
+* each of them and the material itself,
+
+as median, 90th percentile and maximum, and writes ``results/path_agreement.json``.
+
+Usage: ``.venv/bin/python bench/path_agreement.py [--pairs 60]`` (≈ 4 min on 2 cores).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,27 +34,84 @@ import _bootstrap  # noqa: E402
 _bootstrap.load()
 from structcolor.precompute import brdf  # noqa: E402
 from structcolor.precompute.params import BuildParams  # noqa: E402
-from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
+from structcolor.precompute.readers import read_scan  # noqa: E402
 from structcolor.precompute.tables import build_tables  # noqa: E402
 
+AFM = ROOT.parent / "shared" / "afm"
+#: Two real scans in water: a line grating (period detected, 294 nm) and an aperiodic film
+#: band-passed at the egg sac's 230 ± 72 nm (a broad random ring, like the paper's scan).
+SCANS = {
+    "bipm grating (water)": ("SciFiDatasets__GwiddionReader_bipm.gwy", BuildParams(medium_ior=1.33)),
+    "Veeco CuPc film, 230±72 nm (water)": (
+        "nanoscopeAFM__Veeco_20160622.003",
+        BuildParams(period_mean_m=230e-9, period_std_m=72e-9, medium_ior=1.33),
+    ),
+}
+#: A pair is "visible" when the material's diffraction reaches this fraction of the scan's
+#: brightest sampled diffraction (pairs in the dark only compare blur tails).
+VISIBLE_FRACTION = 0.02
 
-def main(n_pairs: int = 40, seed: int = 0) -> dict:
-    tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+
+def delta_e2000(rgb_a: np.ndarray, rgb_b: np.ndarray, rgb_ref: np.ndarray) -> float:
+    """CIEDE2000 between two linear Rec.709 colours, both scaled so that ``rgb_ref`` has Y = 1."""
+    import colour
+
+    m = np.asarray(colour.models.RGB_COLOURSPACE_BT709.matrix_RGB_to_XYZ)
+    scale = 1.0 / max(float((m @ rgb_ref)[1]), 1e-300)
+    lab = [colour.XYZ_to_Lab(m @ (np.maximum(c, 0.0) * scale)) for c in (rgb_a, rgb_b)]
+    return float(colour.delta_E(lab[0], lab[1], method="CIE 2000"))
+
+
+def _stats(x: list[float]) -> dict[str, float]:
+    a = np.asarray(x)
+    return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(a.max())}
+
+
+def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int) -> dict:
+    tables = build_tables(read_scan(AFM / file), params)
     rng = np.random.default_rng(seed)
-    errs = []
-    while len(errs) < n_pairs:
-        ti, to = rng.uniform(10, 75, 2)
-        pi, po = rng.uniform(-180, 180, 2)
-        wi, wo = brdf.direction(ti, pi), brdf.direction(to, po)
-        # Pairs with colour (the exact BRDF's RGB sum above 1e-5 /sr); blur tails alone are not compared.
-        if brdf.integrate_rgb_diffraction(tables, wi, wo, np.arange(380.0, 781.0, 5.0)).sum() <= 1e-5:
-            continue
-        lobes = brdf.rendered_diffraction_rgb_per_sr(tables, wi, wo).sum()
-        errs.append(brdf.direct_diffraction_rgb_per_sr(tables, wi, wo).sum() / lobes - 1.0)
-    e = np.asarray(errs)
-    out = {"pairs": n_pairs, "median_abs": float(np.median(np.abs(e))), "p90_abs": float(np.percentile(np.abs(e), 90)), "mean": float(e.mean())}
+    # Candidate pairs; keep those whose diffraction is visible next to the brightest.
+    th = rng.uniform(5.0, 88.0, (40 * n_pairs, 2))
+    ph = rng.uniform(-180.0, 180.0, (40 * n_pairs, 2))
+    wi, wo = brdf.direction(th[:, 0], ph[:, 0]), brdf.direction(th[:, 1], ph[:, 1])
+    diff = brdf.material_rgb_per_sr(tables, wi, wo) - brdf.glossy_per_sr(tables, wi, wo)[:, None]
+    lum = diff @ np.array([0.2126, 0.7152, 0.0722])
+    visible = np.flatnonzero(lum > VISIBLE_FRACTION * lum.max())[:n_pairs]
+    d_dl, d_dm, d_lm, rel = [], [], [], []
+    for k in visible:
+        a, b = wi[k], wo[k]
+        spec = brdf.glossy_per_sr(tables, a, b)
+        mat = diff[k]
+        direct = brdf.direct_rgb_per_sr(tables, a, b) - spec
+        lobes = brdf.rendered_rgb_per_sr(tables, a, b, lam_step_nm=2.0, texel_subsamples=2) - spec
+        d_dl.append(delta_e2000(direct, lobes, mat))
+        d_dm.append(delta_e2000(direct, mat, mat))
+        d_lm.append(delta_e2000(lobes, mat, mat))
+        rel.append(float(np.max(np.abs(direct - lobes) / np.maximum(mat.max(), 1e-300))))
+    out = {
+        "scan": name,
+        "file": file,
+        "pairs": int(len(visible)),
+        "direct_vs_lobes_dE2000": _stats(d_dl),
+        "direct_vs_material_dE2000": _stats(d_dm),
+        "lobes_vs_material_dE2000": _stats(d_lm),
+        "direct_vs_lobes_max_channel_rel": _stats(rel),
+    }
     print(json.dumps(out))
     return out
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=60)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    results = [run_scan(name, f, p, args.pairs, args.seed) for name, (f, p) in SCANS.items()]
+    summary = {"results": results, "seconds": time.perf_counter() - t0, "visible_fraction": VISIBLE_FRACTION}
+    out = ROOT / "bench" / "results" / "path_agreement.json"
+    out.write_text(json.dumps(summary, indent=2))
+    return summary
 
 
 if __name__ == "__main__":

@@ -269,3 +269,67 @@ def test_fft_backend_does_not_change_the_spectrum(monkeypatch):
     with_numpy = spectrum.compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4
     assert with_numpy.sum() > 0
     np.testing.assert_allclose(with_default, with_numpy, rtol=1e-9, atol=1e-12 * with_numpy.max())
+
+
+# --- energy: a white furnace in NumPy --------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=None)
+def _furnace_tables(n1: float, units: str):
+    return build_tables(egg_sac_like(size_px=512, extent_m=24e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, medium_ior=n1),
+                        units=units)
+
+
+def glossy_albedo(tables, wi, n_theta: int = 600, n_phi: int = 360) -> float:
+    """∫ glossy · cos θo dωo over the hemisphere (midpoint rule in cos θo and φo, fine enough for α ≈ 0.06)."""
+    mu = (np.arange(n_theta) + 0.5) / n_theta  # cos θo, uniform: dω cos θo = μ dμ dφ
+    ph = (np.arange(n_phi) + 0.5) / n_phi * 2 * np.pi
+    m, p = np.meshgrid(mu, ph, indexing="ij")
+    s = np.sqrt(1 - m * m)
+    wo = np.stack([s * np.cos(p), s * np.sin(p), m], axis=-1).reshape(-1, 3)
+    f = brdf.glossy_per_sr(tables, wi, wo)
+    return float(np.sum(f * wo[:, 2]) * (1.0 / n_theta) * (2 * np.pi / n_phi))
+
+
+FURNACE_THETAS = (0.0, 30.0, 60.0, 75.0, 85.0, 89.0, 89.9)
+FURNACE_LAM = np.array([400.0, 450.0, 500.0, 600.0, 700.0])
+
+
+@pytest.mark.parametrize("n1", [1.0, 1.33])
+@pytest.mark.parametrize("units", ["relative", "physical"])
+def test_directional_albedo_bounded_by_fresnel(n1, units):
+    """White furnace, default model: what the surface reflects at incidence θi (glossy + all diffraction)
+    stays near the interface's Fresnel reflectance F(θi) up to 89.9°, both media, both units.
+
+    The glossy alone is within 2.5 % of F (the Beckmann microfacets average the exact F); the
+    Rayleigh–Rice diffraction falls to nothing at grazing incidence (≤ 1e-3 F at 89.9°) instead of
+    growing as 1/cos θi like the Kirchhoff factor (the paper model here: 1.67 F at 89.9° in air,
+    relative units).  The sum exceeds F by the diffraction itself (≤ 7 % of F at 30° in water,
+    relative units), because the glossy keeps the energy the diffraction scatters: see the xfail below.
+    """
+    t = _furnace_tables(n1, units)
+    assert brdf.diffraction_efficiency(t, brdf.direction(60.0, 0.0), FURNACE_LAM).max() > 0
+    for theta in FURNACE_THETAS:
+        wi = brdf.direction(theta, 0.0)
+        fres = float(brdf.fresnel_dielectric(np.cos(np.radians(theta)), n1, t.n2))
+        glossy = glossy_albedo(t, wi)
+        diff = brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
+        assert np.all(np.isfinite(diff)) and glossy > 0
+        assert glossy <= 1.025 * fres, (theta, glossy / fres)
+        assert np.all(glossy + diff <= 1.10 * fres), (theta, (glossy + diff) / fres)
+        if theta >= 89.9:
+            assert np.all(diff <= 1e-3 * fres), (theta, diff / fres)
+    paper = t.with_model("paper")
+    grazing = brdf.diffraction_efficiency(paper, brdf.direction(89.9, 0.0), FURNACE_LAM).max()
+    assert grazing > 10 * brdf.diffraction_efficiency(t, brdf.direction(89.9, 0.0), FURNACE_LAM).max()
+
+
+@pytest.mark.xfail(strict=True, reason="the glossy keeps the energy the diffraction scatters (no Debye–Waller loss yet): "
+                   "glossy + diffraction reach 1.07 F(θi) at 30° in water (relative units), issue 12's target is F + 2 %")
+def test_directional_albedo_within_fresnel_reflectance_two_percent():
+    t = _furnace_tables(1.33, "relative")
+    for theta in FURNACE_THETAS:
+        wi = brdf.direction(theta, 0.0)
+        fres = float(brdf.fresnel_dielectric(np.cos(np.radians(theta)), 1.33, t.n2))
+        albedo = glossy_albedo(t, wi) + brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
+        assert np.all(albedo <= 1.02 * fres), (theta, albedo / fres)
