@@ -20,6 +20,7 @@ from pathlib import Path
 import bpy
 
 from ..precompute.errors import UserError
+from . import lights
 
 __all__ = [
     "apply_material",
@@ -395,8 +396,10 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
         for i in range(MAX_DIRECT_LIGHTS):
             if i < len(used):
                 t, pos, axis, col, spot = _light_params(used[i])
+                lights.drive_slot(sn, i, used[i])  # drivers: every frame, no Python needed at render
             else:
                 t, pos, axis, col, spot = 0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-1.0, 1.0, 0.0)
+                lights.clear_slot(sn, i)
             _set_input(sn, f"Light{i}Type", t)
             _set_input(sn, f"Light{i}Position", pos)
             _set_input(sn, f"Light{i}Direction", axis)
@@ -451,12 +454,12 @@ def _handler(scene: bpy.types.Scene, *_args: object) -> None:
 
 def register_handlers() -> None:
     """Keep the shader's light parameters in sync (render, frame change, edits)."""
-    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
+    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         if _handler not in lst:
             lst.append(_handler)
 
 
 def unregister_handlers() -> None:
-    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
+    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         while _handler in lst:
             lst.remove(_handler)

@@ -42,6 +42,8 @@ import bpy
 __all__ = [
     "resolve_all",
     "resolve_material",
+    "missing_tables",
+    "check_render",
     "collect",
     "pack",
     "unpack",
@@ -289,7 +291,7 @@ def _candidates(mat, key: str | None, extra_dirs=()) -> list[tuple[str, object]]
     if rel:
         p = _abspath(str(rel))
         if p is not None:
-            out.append((f"{rel} (next to the .blend)", p))
+            out.append((f"{rel} (next to the .blend)", (p, str(rel))))
     if key and _manifest_text(key) is not None:
         out.append(("the tables packed into the .blend", lambda: extract_packed(key)))
     cur = current_dir(mat)
@@ -303,7 +305,15 @@ def _candidates(mat, key: str | None, extra_dirs=()) -> list[tuple[str, object]]
     return out
 
 
-def _point_nodes(mat, d: Path, manifest: dict) -> None:
+def _point_nodes(mat, d: Path, manifest: dict, rel: str | None = None) -> None:
+    """Set the script node's table paths to ``d``; to ``rel`` (``//...``) when given.
+
+    Cycles makes the script node's string inputs absolute relative to the .blend
+    (or to the library a linked node tree comes from) before OSL sees them
+    (measured on bpy 5.3: ``//tables/t.exr`` reads the file after the .blend and
+    its folder moved, with no Python running), so a ``//`` path needs no
+    resolver at render time.
+    """
     files = manifest.get("files", {})
     for sn in _script_nodes(mat):
         for sock_name, entry in INPUTS.items():
@@ -311,7 +321,7 @@ def _point_nodes(mat, d: Path, manifest: dict) -> None:
             name = files.get(entry)
             if sock is None or not name:
                 continue
-            value = str(Path(d) / name)
+            value = f"{rel.rstrip('/')}/{name}" if rel else str(Path(d) / name)
             if sock.default_value != value:
                 sock.default_value = value
     if mat.get(PROP_TABLES) != str(d):
@@ -324,19 +334,22 @@ def resolve_material(mat, extra_dirs=(), report=None) -> Path | None:
     looked = []
     for label, cand in _candidates(mat, key, extra_dirs):
         looked.append(label)
+        rel = None
+        if isinstance(cand, tuple):  # (folder, its // path)
+            cand, rel = cand
         try:
             d = cand() if callable(cand) else cand
         except OSError as exc:
             looked[-1] += f" (could not unpack: {exc})"
             continue
         if d is not None and _complete(Path(d), key):
-            _point_nodes(mat, Path(d), _read_manifest(Path(d)))
+            _point_nodes(mat, Path(d), _read_manifest(Path(d)), rel=rel)
             return Path(d)
     manifest = _packed_manifest(key) if key else None
     hint = str(mat.get(PROP_REBUILD, "")) or rebuild_hint(manifest, key)
     msg = (f"structcolor: WARNING: material '{mat.name}': diffraction tables {_key16(key or '?')} not found "
-           f"(looked in: {'; '.join(looked) or 'nowhere: no table path recorded'}); it renders without them "
-           f"(wrong colours). Ship the .blend with its {FOLDER} folder or pack the tables "
+           f"(looked in: {'; '.join(looked) or 'nowhere: no table path recorded'}); a background render of it "
+           f"stops (exit status 2). Ship the .blend with its {FOLDER} folder or pack the tables "
            f"(bpy.ops.structcolor.pack_tables()), or rebuild them: {hint}; then re-apply the material or run "
            f"bpy.ops.structcolor.relocate_tables(directory='<dir>')")
     (report or _log)(msg)
@@ -354,6 +367,48 @@ def resolve_all(extra_dirs=(), report=None) -> dict[str, str | None]:
             d = None
         out[mat.name] = None if d is None else str(d)
     return out
+
+
+def missing_tables() -> list[str]:
+    """One line per used structcolor material whose tables Cycles cannot open on this machine.
+
+    The check Cycles would make: each table string made absolute relative to
+    the .blend (or the library of a linked node tree), then the file must exist.
+    """
+    out = []
+    for mat in _materials():
+        if mat.users - int(mat.use_fake_user) <= 0:
+            continue
+        for sn in _script_nodes(mat):
+            lib = getattr(sn.id_data, "library", None)
+            for sock_name in ("AliasTable", "RgbWeights", "DirectTable"):
+                sock = sn.inputs.get(sock_name)
+                value = sock.default_value if sock is not None else ""
+                path = bpy.path.abspath(value, library=lib) if value else ""
+                if not path or not Path(path).is_file():
+                    key = _key_of(mat)
+                    manifest = _packed_manifest(key) if key else None
+                    hint = str(mat.get(PROP_REBUILD, "")) or rebuild_hint(manifest, key)
+                    packed = bool(key and _manifest_text(key) is not None)
+                    fix = ("its tables are packed: render with the structcolor add-on installed or with scripts "
+                           "allowed (blender -b -y file.blend), or unpack them first (bpy.ops.structcolor.unpack_tables())"
+                           if packed else
+                           f"ship the .blend with its {FOLDER} folder beside it, or rebuild the tables: {hint}")
+                    out.append(f"structcolor: ERROR: material '{mat.name}': table {value or '(no path)'} is not on "
+                               f"this machine ({path or 'no path'}); {fix}")
+                    break
+    return out
+
+
+def check_render(*_args) -> None:
+    """``render_init``: in a background render, stop (exit status 2) rather than render without the tables."""
+    lines = missing_tables()
+    if not lines:
+        return
+    for line in lines:
+        _log(line)
+    if bpy.app.background:
+        raise SystemExit(2)  # Blender prints the handler error and quits with this status
 
 
 # ----------------------------------------------------------------------------- writing (add-on side)
@@ -411,7 +466,7 @@ def collect(blend_path: str | None = None, mats=None, report=None) -> list[Path]
             dest.parent.mkdir(parents=True, exist_ok=True)
             _copy_folder(src, dest, manifest)
         mat[PROP_REL] = rel
-        _point_nodes(mat, dest, manifest)
+        _point_nodes(mat, dest, manifest, rel=rel)
         done.append(dest)
     return done
 
@@ -461,7 +516,7 @@ def unpack(mats=None, directory: str | None = None, remove: bool = True) -> list
         d = extract_packed(key, dest)
         if d is None:
             raise OSError(f"material '{mat.name}': packed tables {_key16(key)} are incomplete")
-        _point_nodes(mat, d, _read_manifest(d))
+        _point_nodes(mat, d, _read_manifest(d), rel=rel)
         if rel:
             mat[PROP_REL] = rel
         mat[PROP_PACK] = 0
@@ -547,11 +602,18 @@ def _save_pre(filepath: str = "", *_args) -> None:
         _log(f"structcolor: WARNING: could not prepare the tables for saving ({exc})")
 
 
+@bpy.app.handlers.persistent
+def _render_init(*args) -> None:
+    check_render(*args)
+
+
 def register_handlers() -> None:
     if _load_post not in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.append(_load_post)
     if _save_pre not in bpy.app.handlers.save_pre:
         bpy.app.handlers.save_pre.append(_save_pre)
+    if _render_init not in bpy.app.handlers.render_init:
+        bpy.app.handlers.render_init.append(_render_init)
 
 
 def unregister_handlers() -> None:
@@ -559,6 +621,8 @@ def unregister_handlers() -> None:
         bpy.app.handlers.load_post.remove(_load_post)
     while _save_pre in bpy.app.handlers.save_pre:
         bpy.app.handlers.save_pre.remove(_save_pre)
+    while _render_init in bpy.app.handlers.render_init:
+        bpy.app.handlers.render_init.remove(_render_init)
 
 
 # ----------------------------------------------------------------------------- operators
@@ -637,3 +701,4 @@ classes = (STRUCTCOLOR_OT_pack_tables, STRUCTCOLOR_OT_unpack_tables, STRUCTCOLOR
 # Run as the text module of a .blend (no package): resolve the tables of the file being loaded.
 if not __package__ and bpy.data.filepath:
     resolve_all()
+    bpy.app.handlers.render_init.append(check_render)  # not persistent: this text runs again on the next load

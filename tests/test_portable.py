@@ -42,6 +42,12 @@ import json, sys
 import bpy
 
 args = json.loads(sys.argv[1])
+if args.get("addon"):  # a node with the add-on installed
+    sys.path.insert(0, args["addon"])
+    import _bootstrap
+    _bootstrap.load()
+    import structcolor.addon
+    structcolor.addon.register()
 bpy.ops.wm.open_mainfile(filepath=args["blend"], use_scripts=args["autoexec"])
 scene = bpy.context.scene
 paths = {}
@@ -125,8 +131,13 @@ def _fcurves(action):
     return out
 
 
-def _farm(tmp_path: Path, blend: Path, *, autoexec: bool = True, **kw) -> tuple[dict, str]:
-    """Render ``blend`` in a fresh process that has never seen the add-on (a farm node)."""
+def _farm(tmp_path: Path, blend: Path, *, autoexec: bool = True, rc: int = 0, addon: bool = False,
+          **kw) -> tuple[dict, str]:
+    """Render ``blend`` in a fresh process that has never seen the add-on (a farm node).
+
+    ``autoexec``: Python auto-run allowed (``blender -y``); Blender's default is off.
+    ``addon``: the node has the add-on installed.  ``rc``: the exit status expected.
+    """
     node = tmp_path / f"node{len(list(tmp_path.glob('node*')))}"
     env = dict(os.environ)
     for var in ("BLENDER_USER_CONFIG", "BLENDER_USER_SCRIPTS", "BLENDER_USER_RESOURCES", "BLENDER_USER_DATAFILES"):
@@ -139,11 +150,13 @@ def _farm(tmp_path: Path, blend: Path, *, autoexec: bool = True, **kw) -> tuple[
     script = node / "worker.py"
     script.write_text(WORKER)
     args = {"blend": str(blend), "autoexec": autoexec, **kw}
+    if addon:
+        args["addon"] = str(Path(__file__).resolve().parents[1])
     p = subprocess.run([sys.executable, str(script), json.dumps(args)], cwd=node, env=env,
-                       capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stderr[-3000:]
-    line = next(ln for ln in p.stdout.splitlines() if ln.startswith("RESULT "))
-    return json.loads(line[7:]), p.stderr + p.stdout
+                       capture_output=True, text=True, timeout=180)
+    assert p.returncode == rc, (p.returncode, p.stderr[-3000:])
+    line = next((ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")), None)
+    return (json.loads(line[7:]) if line else {}), p.stderr + p.stdout
 
 
 def _img(path) -> np.ndarray:
@@ -180,7 +193,7 @@ def test_folder_next_to_blend_renders_the_same_on_a_farm_node(cache, tmp_path, h
     a.parent.rename(tmp_path / "A_gone")
     res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"))
     assert res["modules"] == []  # the add-on never ran there
-    assert res["paths"][mat.name] == str(b / portable.FOLDER / key16 / "alias.exr")
+    assert res["paths"][mat.name] == f"//{portable.FOLDER}/{key16}/alias.exr"  # Cycles resolves it
     assert "WARNING" not in log
     img2 = _img(tmp_path / "img2.exr")
     print("max |img2 - img1|", float(np.abs(img2 - img1).max()), "of max", float(img1.max()))
@@ -228,12 +241,16 @@ def test_missing_tables_warn_with_the_rebuild_command(built_tables, cache, tmp_p
     messages: list[str] = []
     assert portable.resolve_all(report=messages.append) == {mat.name: None}  # in-process: captured, no raise
     assert len(messages) == 1
-    res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"))
+    # Scripts allowed (the text module resolves): the render stops with status 2 and says how to fix it.
+    res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"), rc=2)
     for text in (messages[0], log):
         assert f"structcolor: WARNING: material '{mat.name}': diffraction tables {key16} not found" in text
         assert "structcolor build" in text and "--period-mean 230nm --period-std 72nm" in text
         assert "sha256 " in text and "--medium 1.33" in text
-    assert np.isfinite(_img(tmp_path / "img2.exr")).all()  # renders (without diffraction), no crash
+    errors = [ln for ln in log.splitlines() if ln.startswith("structcolor: ERROR:")]
+    assert len(errors) == 1 and f"material '{mat.name}'" in errors[0], log[-2000:]
+    assert f"ship the .blend with its {portable.FOLDER} folder" in errors[0] and "structcolor build" in errors[0]
+    assert not (tmp_path / "img2.exr").exists()
     # The fix the warning names: rebuilt tables, then relocate_tables(directory=...) points the material there.
     rebuilt = tmp_path / "rebuilt"
     shutil.copytree(built_tables, rebuilt / key16)
@@ -241,21 +258,118 @@ def test_missing_tables_warn_with_the_rebuild_command(built_tables, cache, tmp_p
     assert scm.script_node(mat).inputs["DirectTable"].default_value == str(rebuilt / key16 / "direct.exr")
 
 
-def test_without_autoexec_the_text_does_not_run(cache, tmp_path, handlers):
-    """Documents why farms need -y: without it Blender skips the resolver and the paths stay as saved."""
+def _means(imgs) -> np.ndarray:
+    return np.array([img.reshape(-1, 3).mean(axis=0) for img in imgs])
+
+
+def _rel_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest relative difference of mean colours (per frame, per channel), against ``a``."""
+    return float((np.abs(b - a) / np.maximum(np.abs(a), 1e-12)).max())
+
+
+def _animate_lights(scene, sun) -> bpy.types.Object:
+    """Sun turning and brightening over frames 1-4; a point light moving and changing colour."""
+    point = bpy.data.objects.new("point", bpy.data.lights.new("point", "POINT"))
+    scene.collection.objects.link(point)
+    point.data.shadow_soft_size = 0.0
+    for f, rx, rz, energy, loc, col in ((1, 0.0, 0.0, 3.0, (1.5, -2.0, 2.0), (1.0, 1.0, 1.0)),
+                                        (4, 0.5, 1.0, 5.0, (-1.5, -1.0, 2.5), (1.0, 0.4, 0.2))):
+        sun.rotation_euler.x += rx
+        sun.rotation_euler.z = rz
+        sun.keyframe_insert("rotation_euler", frame=f)
+        sun.data.energy = energy
+        sun.data.keyframe_insert("energy", frame=f)
+        point.location = loc
+        point.keyframe_insert("location", frame=f)
+        point.data.energy = 400.0
+        point.data.color = col
+        point.data.keyframe_insert("color", frame=f)
+    scene.frame_start, scene.frame_end = 1, 4
+    return point
+
+
+def test_moved_folder_and_animated_lights_render_without_addon_or_autorun(cache, tmp_path, handlers):
+    """Blender's default security (auto-run off), no add-on: the moved .blend + folder renders every frame right.
+
+    The table paths are ``//`` paths Cycles resolves itself; the light parameters are
+    simple-expression drivers the depsgraph evaluates without Python.
+    """
     scene, mat = _scene(cache)
-    a = tmp_path / "A" / "scene.blend"
-    _save(a)
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    sun = scene.objects["sun"]
+    point = _animate_lights(scene, sun)
+    scm.register_handlers()
+    try:
+        scm.sync_lights(scene)
+        sn = scm.script_node(mat)
+        drivers = sn.id_data.animation_data.drivers
+        assert len(drivers) == 2 * 9 and all(fc.driver.is_simple_expression for fc in drivers)
+        # No lag with the add-on: after a frame change the evaluated parameters are that frame's lights.
+        for f in (4, 2, 3, 1):
+            scene.frame_set(f)
+            ev = sn.id_data.evaluated_get(bpy.context.evaluated_depsgraph_get()).nodes[sn.name]
+            for i, ob in enumerate((sun, point)):
+                _t, pos, axis, col, _spot = scm._light_params(ob)
+                for name, want in (("Position", pos), ("Direction", axis), ("Color", col)):
+                    got = tuple(ev.inputs[f"Light{i}{name}"].default_value)[:3]
+                    assert np.allclose(got, want, atol=1e-5), (f, ob.name, name, got, want)
+            assert tuple(sn.inputs["Light0Direction"].default_value) == pytest.approx(scm._light_params(sun)[2], abs=1e-6)
+        a = tmp_path / "A" / "scene.blend"
+        _save(a)
+        assert sn.inputs["DirectTable"].default_value.startswith(f"//{portable.FOLDER}/")
+        ref = []
+        for f in range(1, 5):
+            scene.frame_set(f)
+            ref.append(_img(render_cli.render_scene(scene, str(tmp_path / f"ref{f}.exr"))["output"]))
+    finally:
+        scm.unregister_handlers()
+    ref_means = _means(ref)
+    print("original mean RGB per frame", ref_means.tolist())
+    assert _rel_diff(ref_means[0], ref_means[3]) > 0.1  # the lights do change the picture
+    # Another machine: the .blend and its folder moved, the cache and the original place gone.
     b = tmp_path / "B"
     shutil.copytree(a.parent, b)
-    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False)
-    assert f"skipping '{portable.TEXT_NAME}'" in log
-    assert res["paths"][mat.name].startswith(str(a.parent))  # not re-pointed at B
-    # With the add-on installed its load_post handler resolves the tables, scripts allowed or not.
-    name = mat.name
-    del mat, scene  # freed by the load
-    bpy.ops.wm.open_mainfile(filepath=str(b / "scene.blend"), use_scripts=False)
-    assert scm.script_node(bpy.data.materials[name]).inputs["AliasTable"].default_value.startswith(str(b))
+    shutil.rmtree(cache.parent)
+    a.parent.rename(tmp_path / "A_gone")
+    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, frames=[1, 4], anim_dir=str(tmp_path / "farm"))
+    assert res["modules"] == []  # neither the add-on nor the resolver text ran
+    assert f"skipping '{portable.TEXT_NAME}'" in log  # auto-run really was off
+    assert "structcolor: cannot read" not in log
+    farm = [_img(tmp_path / "farm" / f"frame_{f:04d}.exr") for f in range(1, 5)]
+    rel = _rel_diff(ref_means, _means(farm))
+    print("farm mean RGB per frame", _means(farm).tolist(), "largest relative difference", rel,
+          "max |farm - original|", max(float(np.abs(x - y).max()) for x, y in zip(farm, ref)))
+    assert rel <= 0.02
+
+
+def test_packed_tables_need_python_and_say_so(cache, tmp_path, handlers):
+    """Packed tables: OSL reads files only, so a node without the add-on and with auto-run off cannot
+    use them.  The shader prints one error naming the fix (no diffraction from magenta texels); with
+    the add-on installed (auto-run still off) the file renders the same as the original."""
+    scene, mat = _scene(cache)
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    assert bpy.ops.structcolor.pack_tables() == {"FINISHED"}
+    a = tmp_path / "A" / "scene.blend"
+    _save(a)
+    ref = _img(render_cli.render_scene(scene, str(tmp_path / "ref.exr"))["output"])
+    b = tmp_path / "B"
+    b.mkdir()
+    shutil.copy2(a, b / "scene.blend")
+    shutil.rmtree(cache.parent)
+    shutil.rmtree(a.parent)
+    shutil.rmtree(Path(portable.unpack_root()), ignore_errors=True)
+    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, still=str(tmp_path / "bare.exr"))
+    assert res["modules"] == []
+    said = [ln for ln in log.splitlines() if "structcolor: cannot read the table" in ln]
+    assert said and "packed tables need the structcolor add-on or scripts allowed (blender -b -y)" in said[0], log[-2000:]
+    bare = _img(tmp_path / "bare.exr").reshape(-1, 3)
+    lit = bare[bare.sum(axis=1) > 0]
+    assert lit.size and np.allclose(lit[:, 1], 0.0) and np.allclose(lit[:, 0], lit[:, 2])  # flat magenta
+    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, addon=True, still=str(tmp_path / "addon.exr"))
+    got = _img(tmp_path / "addon.exr")
+    rel = _rel_diff(_means([ref])[0], _means([got])[0])
+    print("packed, add-on, auto-run off: relative difference of the mean", rel)
+    assert rel <= 0.02 and "WARNING" not in log
 
 
 def test_turntable_split_over_two_nodes_equals_one_node(cache, tmp_path, handlers):

@@ -151,7 +151,7 @@ def test_sync_follows_animated_light(tables, tmp_path):
     try:
         a = render_cli.render_scene(scene, str(tmp_path / "a.exr"))["mean_rgb"]
         sun.data.energy = 3.0
-        scene.frame_set(2)  # frame_change_pre handler syncs
+        scene.frame_set(2)  # frame_change_post handler syncs (drivers carry the value into the render)
         assert scm.script_node(mat).inputs["Light0Color"].default_value[0] == pytest.approx(3.0)
     finally:
         scm.unregister_handlers()
@@ -183,7 +183,7 @@ def test_light_sync_handlers_survive_opening_a_file():
     try:
         bpy.ops.wm.read_homefile(use_factory_startup=True)
         assert material._handler in bpy.app.handlers.render_pre
-        assert material._handler in bpy.app.handlers.frame_change_pre
+        assert material._handler in bpy.app.handlers.frame_change_post
     finally:
         material.unregister_handlers()
     assert material._handler not in bpy.app.handlers.render_pre
