@@ -1,0 +1,86 @@
+"""Direct-light slots driven by the lights (issue 15): the drivers give what material._light_params computes.
+
+``_light_params`` reads the light's world matrix with mathutils; the drivers
+rebuild the same values from world-space transform channels with simple
+expressions.  The check compares the *evaluated* node tree (what Cycles
+renders) with ``_light_params`` after frame changes, for a spot with a
+quaternion rotation under a rotated, animated parent, and a point light.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from structcolor.addon import lights  # noqa: E402
+from structcolor.addon import material as scm  # noqa: E402
+from structcolor.addon import scene_setup as ss  # noqa: E402
+from structcolor.precompute.params import BuildParams  # noqa: E402
+from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
+from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tables(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lights") / "tables"
+    hf = egg_sac_like(size_px=128, extent_m=10e-6)
+    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
+                                              direct_resolution=32)), d)
+    return d
+
+
+def _evaluated(sn):
+    return sn.id_data.evaluated_get(bpy.context.evaluated_depsgraph_get()).nodes[sn.name]
+
+
+def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
+    scene = ss.new_scene()
+    ob = ss.add_mesh(scene, "plane")
+    rig = bpy.data.objects.new("rig", None)
+    scene.collection.objects.link(rig)
+    rig.rotation_euler = (0.3, -0.2, 0.7)
+    for f, z in ((1, 0.0), (5, 2.0)):
+        rig.location.z = z
+        rig.keyframe_insert("location", index=2, frame=f)
+    spot = bpy.data.objects.new("spot", bpy.data.lights.new("spot", "SPOT"))
+    scene.collection.objects.link(spot)
+    spot.parent = rig
+    spot.location = (1.0, 2.0, 3.0)
+    spot.rotation_mode = "QUATERNION"
+    spot.rotation_quaternion = (0.8, 0.3, -0.2, 0.1)
+    spot.data.spot_blend = 0.3
+    spot.data.color = (1.0, 0.5, 0.25)
+    for f, size, energy in ((1, 0.9, 50.0), (5, 1.4, 80.0)):
+        spot.data.spot_size = size
+        spot.data.energy = energy
+        spot.data.keyframe_insert("spot_size", frame=f)
+        spot.data.keyframe_insert("energy", frame=f)
+    point = ss.add_point(scene, ss.direction(30, 10) * 3.0, 100.0)
+    mat = scm.apply_material(ob, str(tables), mode="direct")
+    sn = scm.script_node(mat)
+    assert lights.all_simple(sn.id_data)
+    slots = {lights.slot_driver_light(sn, i): i for i in range(2)}
+    assert set(slots) == {spot, point}
+    for f in (5, 3, 1):
+        scene.frame_set(f)
+        ev = _evaluated(sn)
+        for light, i in slots.items():
+            t, pos, axis, col, cone = scm._light_params(light)
+            assert ev.inputs[f"Light{i}Type"].default_value == t
+            for name, want in (("Position", pos), ("Direction", axis), ("Color", col), ("Spot", cone)):
+                got = tuple(ev.inputs[f"Light{i}{name}"].default_value)[:3]
+                assert np.allclose(got, want, atol=1e-5), (f, light.name, name, got, want)
+    assert math.isclose(_evaluated(sn).inputs[f"Light{slots[spot]}Spot"].default_value[0], math.cos(0.45),
+                        rel_tol=1e-6)
+    # Idempotent: syncing again rebuilds nothing; removing a light clears its slot's drivers.
+    assert not lights.drive_slot(sn, slots[spot], spot)
+    n = len(sn.id_data.animation_data.drivers)
+    bpy.data.objects.remove(point)
+    scm.sync_lights(scene)
+    assert lights.slot_driver_light(sn, 1) is None and lights.slot_driver_light(sn, 0) == spot
+    assert len(sn.id_data.animation_data.drivers) == n - 9
+    assert sn.inputs["Light1Type"].default_value == 0
