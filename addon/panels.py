@@ -138,7 +138,9 @@ def draw_farm(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     col.operator("structcolor.pack_tables", icon="PACKAGE")
     col.operator("structcolor.unpack_tables", icon="UGLYPACKAGE")
     col.operator("structcolor.relocate_tables", icon="FILE_FOLDER")
-    layout.label(text="Farm nodes: blender -b -y file.blend ...", icon="INFO")
+    packed = any(m.get("structcolor_pack") for m in bpy.data.materials)  # portable.PROP_PACK
+    layout.label(text="Farm: packed tables need the add-on or blender -b -y" if packed
+                 else "Farm: ship the .blend with its structcolor_tables folder", icon="INFO")
 
 
 def draw_previews(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:

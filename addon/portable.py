@@ -369,14 +369,19 @@ def resolve_all(extra_dirs=(), report=None) -> dict[str, str | None]:
     return out
 
 
-def missing_tables() -> list[str]:
+def missing_tables(scene=None) -> list[str]:
     """One line per used structcolor material whose tables Cycles cannot open on this machine.
 
     The check Cycles would make: each table string made absolute relative to
     the .blend (or the library of a linked node tree), then the file must exist.
+    ``scene``: only materials in the material slots of its objects.
     """
+    mats = _materials()
+    if scene is not None:
+        used = {s.material for ob in scene.objects for s in getattr(ob, "material_slots", ()) if s.material}
+        mats = [m for m in mats if m in used]
     out = []
-    for mat in _materials():
+    for mat in mats:
         if mat.users - int(mat.use_fake_user) <= 0:
             continue
         for sn in _script_nodes(mat):
@@ -400,9 +405,10 @@ def missing_tables() -> list[str]:
     return out
 
 
-def check_render(*_args) -> None:
+def check_render(*args) -> None:
     """``render_init``: in a background render, stop (exit status 2) rather than render without the tables."""
-    lines = missing_tables()
+    scene = args[0] if args and isinstance(args[0], bpy.types.Scene) else None
+    lines = missing_tables(scene)
     if not lines:
         return
     for line in lines:

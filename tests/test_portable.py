@@ -241,6 +241,8 @@ def test_missing_tables_warn_with_the_rebuild_command(built_tables, cache, tmp_p
     messages: list[str] = []
     assert portable.resolve_all(report=messages.append) == {mat.name: None}  # in-process: captured, no raise
     assert len(messages) == 1
+    missing = portable.missing_tables(scene)
+    assert len(missing) == 1 and missing[0].startswith(f"structcolor: ERROR: material '{mat.name}': table //")
     # Scripts allowed (the text module resolves): the render stops with status 2 and says how to fix it.
     res, log = _farm(tmp_path, b / "scene.blend", still=str(tmp_path / "img2.exr"), rc=2)
     for text in (messages[0], log):
