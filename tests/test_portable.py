@@ -178,10 +178,13 @@ def _save(path: Path) -> None:
 def test_folder_next_to_blend_renders_the_same_on_a_farm_node(cache, tmp_path, handlers):
     scene, mat = _scene(cache)
     key16 = mat[portable.PROP_KEY][:16]
+    _save(tmp_path / "first" / "scene.blend")
     a = tmp_path / "A" / "scene.blend"
-    _save(a)
+    _save(a)  # Save As elsewhere: the // paths held, the folder is copied from the first place
+    shutil.rmtree(tmp_path / "first")
     shipped = a.parent / portable.FOLDER / key16
     assert (shipped / "manifest.json").is_file() and (shipped / "direct.exr").is_file()
+    assert scm.script_node(mat).inputs["DirectTable"].default_value == f"//{portable.FOLDER}/{key16}/direct.exr"
     assert mat[portable.PROP_REL] == f"//{portable.FOLDER}/{key16}"
     assert bpy.data.texts[portable.TEXT_NAME].use_module
     img1 = _img(render_cli.render_scene(scene, str(tmp_path / "img1.exr"))["output"])
