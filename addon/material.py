@@ -6,8 +6,10 @@ datablock (Internal script mode: the .blend carries the shader, nothing is
 compiled into the extension folder), wraps the script node in a node group
 with labelled sockets, links a UV Tangent node into its tangent input, sets
 the table paths and the constants of ``manifest.json`` and assigns the
-material.  ``sync_lights(scene)`` passes the scene's sun/point/spot lights to
-the shader's direct path and sets up light linking for the hybrid mode.
+material.  ``sync_lights(scene)`` assigns the scene's sun/point/spot lights to
+the shader's direct-light slots, driven by the lights (``lights.py``: no
+Python needed at render time, every frame right), and sets up light linking
+for the hybrid mode.
 """
 
 from __future__ import annotations

@@ -2,29 +2,32 @@
 """Portable .blend files: the diffraction tables travel with the file.
 
 The OSL shader reads its tables (``alias.exr``, ``rgb_weights.exr``,
-``direct.exr``) by file name, and OSL knows nothing of Blender's ``//``
-relative paths or packed files, so the script node must hold absolute paths
-that exist on the machine that renders.  This module keeps a material's tables
-reachable in one of two ways and resolves them at load time:
+``direct.exr``) by file name.  Cycles makes the script node's string inputs
+absolute relative to the .blend before OSL sees them (measured on bpy 5.3,
+``bench/farm_paths.py``), but OSL reads files only, never packed data.  So:
 
 * **folder** (default): on save the table folder is copied next to the .blend,
-  ``//structcolor_tables/<cache_key[:16]>/``, and the material records that
-  relative path (``structcolor_tables_rel``).  Ship the .blend and the folder.
+  ``//structcolor_tables/<cache_key[:16]>/``, and the script node holds ``//``
+  paths into it (the material records the folder as ``structcolor_tables_rel``).
+  Ship the .blend and the folder; a farm node needs no add-on and no Python.
 * **packed** (``structcolor.pack_tables``): the EXRs are packed into the .blend
   as image datablocks (raw file bytes, ``structcolor_table:<key16>/<file>``),
   the manifest as a text datablock; at load they are written to a per-user
-  temporary folder keyed by the cache key.  Ship the .blend alone.
+  temporary folder keyed by the cache key.  Ship the .blend alone; the node
+  needs the add-on or scripts allowed (``blender -b -y``).
 
-Resolution runs from the add-on's ``load_post`` handler and, for machines
-without the add-on (render farms), from a text datablock
-``structcolor_resolve.py`` registered as a module: Blender runs it when the
-file is loaded with scripts allowed (``blender -b file.blend -y``).  That text
-is this very file (only ``bpy`` and the standard library at module level), so
-the add-on and the farm resolve with the same code.
+Resolution (packed tables, a folder that moved without its ``//`` paths, the
+add-on's cache) runs from the add-on's ``load_post`` handler and, for machines
+without the add-on, from a text datablock ``structcolor_resolve.py``
+registered as a module, which Blender runs when scripts are allowed.  That
+text is this very file (only ``bpy`` and the standard library at module
+level), so the add-on and the farm resolve with the same code.
 
 A table that cannot be found is reported with a warning naming the material,
 the places looked in, and how to rebuild it (scan hash and the
-``structcolor build`` command from the recorded manifest); nothing raises.
+``structcolor build`` command from the recorded manifest).  Loading never
+raises; a background render of a scene whose tables are missing stops with
+exit status 2 and one line naming the fix (:func:`check_render`).
 """
 
 from __future__ import annotations
