@@ -36,7 +36,9 @@ _SLOT_SOCKETS = ("Position", "Direction", "Color", "Spot")
 
 
 def _path(sn, name: str) -> str:
-    return sn.inputs[name].path_from_id("default_value")
+    # By name, not index: re-applying the material rebuilds the node, and a shader with more
+    # parameters would shift socket indices under index-based driver paths.
+    return f'nodes["{sn.name}"].inputs["{name}"].default_value'
 
 
 def _fcurve(tree, path: str, index: int):

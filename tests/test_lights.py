@@ -84,3 +84,11 @@ def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
     assert lights.slot_driver_light(sn, 1) is None and lights.slot_driver_light(sn, 0) == spot
     assert len(sn.id_data.animation_data.drivers) == n - 9
     assert sn.inputs["Light1Type"].default_value == 0
+    # Re-applying rebuilds the script node: the drivers (by socket name) still drive it.
+    scm.apply_material(ob, str(tables), mode="direct")
+    sn = scm.script_node(mat)
+    drivers = sn.id_data.animation_data.drivers
+    assert len(drivers) == n - 9 and all(fc.driver.is_valid for fc in drivers)
+    scene.frame_set(2)
+    want = scm._light_params(spot)[1]
+    assert np.allclose(tuple(_evaluated(sn).inputs["Light0Position"].default_value), want, atol=1e-5)
