@@ -7,6 +7,8 @@ written to a temporary file that ``addon.material`` compiles instead:
 * ``unshared``    — one alias-table draw per lobe (the shader before the sharing);
 * ``extra-read``  — shipped plus one more random alias-table read per lobe, result unused;
 * ``no-closures`` — every per-lobe computation kept, but no GGX closure emitted.
+* ``no-table-check`` — without the one texel read per shading point that detects a missing
+  table file (issue 15).
 
 Renders alternate baseline and variant (flat patch, sun at 60°, 64², 256 spp),
 best of 2 per pair, median over pairs; prints the ratio per variant.  Usage::
@@ -36,6 +38,8 @@ from structcolor.precompute.tables import build_tables, write_tables  # noqa: E4
 _DRAW = "int n_draws = (k_lobes + 1) / 2;"
 _READ = "color at = sc_texel(AliasTable, row, col, res);"
 _LOBE = 'acc = w * microfacet("ggx", h, LobeRoughness, 0.0, 0) + acc;'
+_CHECK = ('color probe = (color)texture(need, 0.5, 0.5, "interp", "closest", "width", 0.0, '
+          '"missingcolor", color(-1));')
 #: variant → list of (text in the shipped shader, replacement).
 VARIANTS: dict[str, list[tuple[str, str]]] = {
     "shipped": [],
@@ -43,6 +47,7 @@ VARIANTS: dict[str, list[tuple[str, str]]] = {
     "extra-read": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, col, row, res);"
                            "\n          at[2] += 1e-30 * extra[2];")],
     "no-closures": [(_LOBE, "acc = (1e-30 * w * h[2]) * emission() + acc;")],
+    "no-table-check": [(_CHECK, "color probe = color(0);")],
 }
 
 

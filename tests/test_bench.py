@@ -69,5 +69,5 @@ def test_lobe_cost_bench_variants_still_apply():
     for line in r.stdout.splitlines():
         if line.startswith("{"):
             rows.update(json.loads(line))
-    assert set(rows) == {"shipped", "unshared", "extra-read", "no-closures"}
+    assert set(rows) == {"shipped", "unshared", "extra-read", "no-closures", "no-table-check"}
     assert all(v["ratio"] > 0 for v in rows.values())
