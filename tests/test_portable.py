@@ -66,7 +66,8 @@ if args.get("frames"):
     scene.frame_start, scene.frame_end = args["frames"]
     scene.render.filepath = args["anim_dir"] + "/frame_####"
     bpy.ops.render.render(animation=True)
-print("RESULT " + json.dumps({"paths": paths, "modules": sorted(m for m in sys.modules if "structcolor" in m)}))
+print("RESULT " + json.dumps({"paths": paths, "modules": sorted(m for m in sys.modules if "structcolor" in m),
+                             "autoexec_fail": bool(bpy.app.autoexec_fail)}))
 '''
 
 
@@ -338,7 +339,7 @@ def test_moved_folder_and_animated_lights_render_without_addon_or_autorun(cache,
     a.parent.rename(tmp_path / "A_gone")
     res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, frames=[1, 4], anim_dir=str(tmp_path / "farm"))
     assert res["modules"] == []  # neither the add-on nor the resolver text ran
-    assert f"skipping '{portable.TEXT_NAME}'" in log  # auto-run really was off
+    assert f"skipping '{portable.TEXT_NAME}'" in log and res["autoexec_fail"]  # auto-run really was off
     assert "structcolor: cannot read" not in log
     farm = [_img(tmp_path / "farm" / f"frame_{f:04d}.exr") for f in range(1, 5)]
     rel = _rel_diff(ref_means, _means(farm))
@@ -364,7 +365,7 @@ def test_packed_tables_need_python_and_say_so(cache, tmp_path, handlers):
     shutil.rmtree(a.parent)
     shutil.rmtree(Path(portable.unpack_root()), ignore_errors=True)
     res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, still=str(tmp_path / "bare.exr"))
-    assert res["modules"] == []
+    assert res["modules"] == [] and res["autoexec_fail"]
     said = [ln for ln in log.splitlines() if "structcolor: cannot read the table" in ln]
     assert said and "packed tables need the structcolor add-on or scripts allowed (blender -b -y)" in said[0], log[-2000:]
     bare = _img(tmp_path / "bare.exr").reshape(-1, 3)
@@ -374,7 +375,7 @@ def test_packed_tables_need_python_and_say_so(cache, tmp_path, handlers):
     got = _img(tmp_path / "addon.exr")
     rel = _rel_diff(_means([ref])[0], _means([got])[0])
     print("packed, add-on, auto-run off: relative difference of the mean", rel)
-    assert rel <= 0.02 and "WARNING" not in log
+    assert rel <= 0.02 and "WARNING" not in log and res["autoexec_fail"]
 
 
 def test_turntable_split_over_two_nodes_equals_one_node(cache, tmp_path, handlers):
