@@ -367,6 +367,7 @@ def test_packed_tables_need_python_and_say_so(cache, tmp_path, handlers):
     res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, still=str(tmp_path / "bare.exr"))
     assert res["modules"] == [] and res["autoexec_fail"]
     said = [ln for ln in log.splitlines() if "structcolor: cannot read the table" in ln]
+    print("bare node says:", said)
     assert said and "packed tables need the structcolor add-on or scripts allowed (blender -b -y)" in said[0], log[-2000:]
     bare = _img(tmp_path / "bare.exr").reshape(-1, 3)
     lit = bare[bare.sum(axis=1) > 0]
