@@ -47,6 +47,16 @@ Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with the model's Fresnel at
 the direct-light path (``g · L(s)``, :func:`direct_rgb_per_sr`) and the
 near-delta diffraction lobes (:func:`rendered_rgb_per_sr`).
 
+Spatially varying structure (the shader's Period Scale and Orientation
+inputs): scaling the height-field laterally by c (period T → cT) scales its
+spectrum as ``PSD_c(f) = c² PSD(c f)`` (the height variance is kept), so the
+direct table reads ``L_c(s) = c² L(c s)`` and the lobes map a frequency f drawn
+from the same alias table to f/c (the texel's area shrinks by c² as its PSD
+grows by c²: the lobe weights do not change).  An orientation ψ turns the
+structure about the normal (:func:`structure_frame`).  The functions below
+take ``period_scale`` and ``orientation_deg`` (defaults 1 and 0: the scan as
+measured).
+
 All functions broadcast over leading axes; cosines are clamped so grazing
 directions give finite values.
 
@@ -62,6 +72,7 @@ Stover, J. C. (2012). Optical Scattering: Measurement and Analysis, 3rd ed., ch.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -103,6 +114,8 @@ __all__ = [
     "rendered_rgb_per_sr",
     "material_rgb_per_sr",
     "diffraction_efficiency",
+    "check_period_scale",
+    "structure_frame",
 ]
 
 #: Diffraction models: small-perturbation (Rayleigh–Rice, default) and the paper's Kirchhoff/Stam formula.
@@ -118,6 +131,38 @@ def check_model(model: str) -> str:
     if model not in MODELS:
         raise UserError(f"model: '{model}' is not one of {', '.join(MODELS)}")
     return model
+
+
+def check_period_scale(period_scale: float) -> float:
+    """``period_scale`` as a float if finite and > 0, else a one-line UserError naming it."""
+    c = float(period_scale)
+    if not (math.isfinite(c) and c > 0.0):
+        raise UserError(f"period_scale: must be a finite number > 0, got {period_scale}")
+    return c
+
+
+def structure_frame(wi: ArrayLike, wo: ArrayLike, orientation_deg: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``wi`` and ``wo`` in the frame of a structure turned by ψ = ``orientation_deg`` about the normal.
+
+    The shader's Orientation input turns the tangent by ψ towards the
+    bitangent (``X' = cos ψ X + sin ψ Y``): the scan's X axis then lies along
+    X', which is the scan rotated by +ψ.  A direction's coordinates in that
+    frame are ``R(−ψ)`` of its own.  Every λ-free factor (g, the glossy lobe)
+    is invariant under a rotation about the normal; only the PSD sees ψ.
+    """
+    wi = np.asarray(wi, dtype=np.float64)
+    wo = np.asarray(wo, dtype=np.float64)
+    psi = math.radians(float(orientation_deg))
+    if not math.isfinite(psi):
+        raise UserError(f"orientation_deg: must be finite, got {orientation_deg}")
+    if psi == 0.0:
+        return wi, wo
+    c, s = math.cos(psi), math.sin(psi)
+
+    def rot(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
+
+    return rot(wi), rot(wo)
 
 
 def direction(theta_deg: ArrayLike, phi_deg: ArrayLike) -> NDArray[np.float64]:
@@ -244,10 +289,25 @@ def diffraction_factor(
     return direct_geometry(wi, wo, n1, n2, model)[..., None] * pref
 
 
-def diffraction_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
-    """First-order diffraction BRDF ρ_d (1/sr), shape ``(..., L)``."""
-    f = probed_frequency_per_m(wi, wo, lam_nm, tables.n1)
-    psd = tables.psd_m4(f[..., 0], f[..., 1], units=units)
+def diffraction_per_sr(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    lam_nm: ArrayLike,
+    units: str | None = None,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+) -> NDArray[np.float64]:
+    """First-order diffraction BRDF ρ_d (1/sr), shape ``(..., L)``.
+
+    ``period_scale`` c and ``orientation_deg`` ψ: the structure scaled
+    laterally by c and turned by ψ, ``PSD_c(f) = c² PSD(c f)`` in the turned
+    frame (module docstring).
+    """
+    c = check_period_scale(period_scale)
+    wi, wo = structure_frame(wi, wo, orientation_deg)
+    f = probed_frequency_per_m(wi, wo, lam_nm, tables.n1) * c
+    psd = tables.psd_m4(f[..., 0], f[..., 1], units=units) * (c * c)
     return diffraction_factor(wi, wo, lam_nm, tables.n1, tables.n2, tables.model) * psd
 
 
@@ -335,53 +395,89 @@ def glossy_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.
     return specular_per_sr(wi, wo, tables.glossy_alpha, tables.n1, tables.n2, tables.model)
 
 
-def integrate_rgb_diffraction(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+def integrate_rgb_diffraction(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    lam_nm: ArrayLike,
+    units: str | None = None,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+) -> NDArray[np.float64]:
     """Diffraction BRDF against a white D65 light, linear Rec.709 (1/sr), shape ``(..., 3)``."""
-    return integrate_rgb(diffraction_per_sr(tables, wi, wo, lam_nm, units), lam_nm)
+    return integrate_rgb(diffraction_per_sr(tables, wi, wo, lam_nm, units, period_scale, orientation_deg), lam_nm)
 
 
-def brdf_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+def brdf_rgb_per_sr(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    lam_nm: ArrayLike,
+    units: str | None = None,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+) -> NDArray[np.float64]:
     """Total BRDF (diffraction + glossy) against a white D65 light, linear Rec.709 (1/sr)."""
-    diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units)
+    diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units, period_scale, orientation_deg)
     return diff + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
 
 
-def direct_table_lookup(table: NDArray, s_xy: ArrayLike) -> NDArray[np.float64]:
+def direct_table_lookup(table: NDArray, s_xy: ArrayLike, s_max: float = 2.0) -> NDArray[np.float64]:
     """L(s) from the direct-light table, bilinear, as the shader's "linear" lookup.
 
-    ``table`` is ``(n, n, 3)`` over ``s ∈ [−2, 2]²`` (row along s_y, texel
-    centres at ``−2 + (index + ½)·4/n``); ``s_xy`` is ``(..., 2)``.  Lookups are
-    clamped to the outermost texel centres, as the shader clamps them (Cycles
-    ignores the texture "wrap" option and fades to black over the last half
-    texel).  Bilinear, not nearest: in-plane directions put s_y = 0 exactly on
-    a texel edge, where a nearest lookup picks a row at random.
+    ``table`` is ``(n, n, 3)`` over ``s ∈ [−s_max, s_max]²`` (row along s_y,
+    texel centres at ``−s_max + (index + ½)·2 s_max/n``; s_max = 2 covers the
+    hemisphere, 2 c_max a period scale up to c_max); ``s_xy`` is ``(..., 2)``.
+    Lookups are clamped to the outermost texel centres, as the shader clamps
+    them (Cycles ignores the texture "wrap" option and fades to black over the
+    last half texel), and are 0 beyond the table's disk ``|s| > s_max`` (a
+    period scale beyond what the table was built for), as in the shader.
+    Bilinear, not nearest: in-plane directions put s_y = 0 exactly on a texel
+    edge, where a nearest lookup picks a row at random.
     """
     s_xy = np.asarray(s_xy, dtype=np.float64)
     lut = np.asarray(table, dtype=np.float64)
     n = lut.shape[0]
-    x = np.clip((s_xy[..., 0] + 2.0) * n / 4.0 - 0.5, 0.0, n - 1.0)
-    y = np.clip((s_xy[..., 1] + 2.0) * n / 4.0 - 0.5, 0.0, n - 1.0)
+    span = 2.0 * float(s_max)
+    x = np.clip((s_xy[..., 0] + s_max) * n / span - 0.5, 0.0, n - 1.0)
+    y = np.clip((s_xy[..., 1] + s_max) * n / span - 0.5, 0.0, n - 1.0)
     j0 = np.minimum(np.floor(x).astype(np.int64), n - 2)
     i0 = np.minimum(np.floor(y).astype(np.int64), n - 2)
     fx = (x - j0)[..., None]
     fy = (y - i0)[..., None]
-    return (1 - fy) * ((1 - fx) * lut[i0, j0] + fx * lut[i0, j0 + 1]) + fy * ((1 - fx) * lut[i0 + 1, j0] + fx * lut[i0 + 1, j0 + 1])
+    val = (1 - fy) * ((1 - fx) * lut[i0, j0] + fx * lut[i0, j0 + 1]) + fy * ((1 - fx) * lut[i0 + 1, j0] + fx * lut[i0 + 1, j0 + 1])
+    inside = np.sum(s_xy * s_xy, axis=-1) <= float(s_max) ** 2
+    return np.where(inside[..., None], val, 0.0)
 
 
-def direct_diffraction_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, table: NDArray | None = None) -> NDArray[np.float64]:
-    """Diffraction colour the direct-light path renders: ``g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``.
+def direct_diffraction_rgb_per_sr(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    table: NDArray | None = None,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+) -> NDArray[np.float64]:
+    """Diffraction colour the direct-light path renders: ``g(wi, wo) · c² L(c s)``, ``s = (wi + wo)_xy``.
 
     Equal to :func:`integrate_rgb_diffraction` at 1 nm up to the table's
-    sampling and its incoherent-scattering blur (see ``tables.build_direct_table``).
+    sampling (see ``tables.build_direct_table``); ``s`` in the structure's
+    frame turned by ψ (:func:`structure_frame`).
     """
+    c = check_period_scale(period_scale)
     lut = tables.direct if table is None else table
+    wi, wo = structure_frame(wi, wo, orientation_deg)
     s, *_ = _split(wi, wo)
-    return direct_geometry(wi, wo, tables.n1, tables.n2, tables.model)[..., None] * direct_table_lookup(lut, s[..., :2])
+    lval = direct_table_lookup(lut, c * s[..., :2], tables.direct_s_max) * (c * c)
+    return direct_geometry(wi, wo, tables.n1, tables.n2, tables.model)[..., None] * lval
 
 
-def direct_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.float64]:
+def direct_rgb_per_sr(
+    tables: "Tables", wi: ArrayLike, wo: ArrayLike, period_scale: float = 1.0, orientation_deg: float = 0.0
+) -> NDArray[np.float64]:
     """What the direct-light path renders per unit irradiance·cos θi: table diffraction + glossy (1/sr, RGB)."""
-    return direct_diffraction_rgb_per_sr(tables, wi, wo) + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
+    diff = direct_diffraction_rgb_per_sr(tables, wi, wo, period_scale=period_scale, orientation_deg=orientation_deg)
+    return diff + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -392,6 +488,8 @@ def rendered_diffraction_rgb_per_sr(
     lobe_alpha: float | None = None,
     units: str | None = None,
     texel_subsamples: int = 1,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
     """Expected value of the shader's diffraction lobes for one (wi, wo) pair (1/sr, RGB).
 
@@ -403,7 +501,13 @@ def rendered_diffraction_rgb_per_sr(
     shader jitters inside the texel, and a near-delta lobe narrower than a
     texel's image needs them) and every λ (rectangle rule, ``lam_step_nm``),
     then divides by cos θi to give a BRDF value.
+
+    ``period_scale`` c maps each drawn frequency f to f/c (its texel's area
+    to 1/c², its PSD to c²: the energy per texel is unchanged), in the frame
+    turned by ``orientation_deg`` (the lobes are rotation-invariant).
     """
+    c = check_period_scale(period_scale)
+    wi, wo = structure_frame(wi, wo, orientation_deg)
     wi = np.asarray(wi, dtype=np.float64).reshape(3)
     wo = np.asarray(wo, dtype=np.float64).reshape(3)
     if wi[2] <= 0 or wo[2] <= 0:
@@ -419,6 +523,7 @@ def rendered_diffraction_rgb_per_sr(
         fxy = (fxy[:, None, :] + np.stack([ox.ravel(), oy.ravel()], axis=1)[None, :, :]).reshape(-1, 2)
         psd = np.repeat(psd, n_sub * n_sub)
         cell = cell / (n_sub * n_sub)
+    fxy, psd, cell = fxy / c, psd * (c * c), cell / (c * c)
     lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
     w_rgb = rgb_weights(lam) * lam_step_nm
     acc = np.zeros(3)
@@ -444,15 +549,32 @@ def rendered_diffraction_rgb_per_sr(
 
 
 def rendered_rgb_per_sr(
-    tables: "Tables", wi: ArrayLike, wo: ArrayLike, lam_step_nm: float = 5.0, units: str | None = None, texel_subsamples: int = 1
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    lam_step_nm: float = 5.0,
+    units: str | None = None,
+    texel_subsamples: int = 1,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
     """Expected value of the whole material for one direction pair (lobes + glossy)."""
     spec = glossy_per_sr(tables, wi, wo)
-    diff = rendered_diffraction_rgb_per_sr(tables, wi, wo, lam_step_nm, units=units, texel_subsamples=texel_subsamples)
+    diff = rendered_diffraction_rgb_per_sr(
+        tables, wi, wo, lam_step_nm, units=units, texel_subsamples=texel_subsamples,
+        period_scale=period_scale, orientation_deg=orientation_deg,
+    )
     return diff + np.asarray(spec)[..., None]
 
 
-def material_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+def material_rgb_per_sr(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    units: str | None = None,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+) -> NDArray[np.float64]:
     """The material's BRDF against a white D65 light (1/sr, linear Rec.709): what both shading paths estimate.
 
     Diffraction summed over the visible range at 1 nm (the CIE tables' step)
@@ -460,9 +582,11 @@ def material_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: s
     plus the glossy highlight.  The direct-light path approximates it by its
     table L(s) (bilinear, :data:`.tables.DIRECT_LAM_STEP_NM`), the lobes by
     near-delta GGX lobes about sampled directions; tests of both compare with
-    this function.
+    this function.  ``period_scale`` c and ``orientation_deg`` ψ: the
+    structure scaled laterally by c and turned by ψ (the shader's Period
+    Scale and Orientation inputs; module docstring).
     """
-    return brdf_rgb_per_sr(tables, wi, wo, wavelengths_nm(1.0), units)
+    return brdf_rgb_per_sr(tables, wi, wo, wavelengths_nm(1.0), units, period_scale, orientation_deg)
 
 
 def diffraction_efficiency(

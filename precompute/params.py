@@ -78,6 +78,13 @@ class BuildParams:
     model
         Diffraction model the tables are shaded with: ``rayleigh-rice``
         (default) or ``paper`` (Kirchhoff/Stam factor, Schlick Fresnel).
+    period_scale_max
+        Largest period scale c (the shader's Period Scale input) the tables
+        serve in full: a structure scaled by c probes the spectrum at c f and
+        the direct table at c s, so the spectrum keeps frequencies up to
+        c_max times the visible reach and the direct table covers
+        ``|s| ≤ 2 c_max`` (scales ≤ 1 need nothing extra).  1..4; 2 matches the
+        socket's soft range 0.5–2.
     """
 
     period_mean_m: float | None = None
@@ -96,6 +103,7 @@ class BuildParams:
     glossy_exponent: float = 500.0
     scatter_blur: float | None = None
     model: str = "rayleigh-rice"
+    period_scale_max: float = 2.0
 
     def __post_init__(self) -> None:
         if self.filter not in FILTER_TYPES:
@@ -123,6 +131,8 @@ class BuildParams:
             raise UserError(f"scatter-blur: must be in [0, 1] (σ in s units), got {self.scatter_blur}")
         if self.model not in MODELS:
             raise UserError(f"model: '{self.model}' is not one of {', '.join(MODELS)}")
+        if not (math.isfinite(self.period_scale_max) and 1.0 <= self.period_scale_max <= 4.0):
+            raise UserError(f"period-scale-max: must be in [1, 4], got {self.period_scale_max}")
         if not (math.isfinite(self.reference_rms_m) and self.reference_rms_m > 0):
             raise UserError(f"reference-rms: must be a positive length, got {self.reference_rms_m}")
 

@@ -79,9 +79,14 @@ class SpectrumResult:
         return 2.0 * self.f_max_per_m / self.resolution
 
 
-def reach_max_per_m(medium_ior: float) -> float:
-    """Highest |f| any visible λ reaches: ``|s| ≤ 2`` at λ_min, ``f = n1 s/λ``."""
-    return 2.0 * medium_ior / (VISIBLE_NM[0] * 1e-9)
+def reach_max_per_m(medium_ior: float, period_scale_max: float = 1.0) -> float:
+    """Highest |f| any visible λ reaches: ``|s| ≤ 2`` at λ_min, ``f = n1 s/λ``.
+
+    A structure scaled up by c (the shader's Period Scale) probes ``c f``:
+    tables serving scales up to ``period_scale_max`` keep frequencies up to
+    ``period_scale_max`` times the reach.
+    """
+    return 2.0 * medium_ior * float(period_scale_max) / (VISIBLE_NM[0] * 1e-9)
 
 
 def table_axis(resolution: int, f_max_per_m: float) -> NDArray[np.float64]:
@@ -211,12 +216,12 @@ def compute_spectrum(
     if f_hi - f_lo < min_width:
         centre = 0.5 * (f_lo + f_hi)
         f_lo, f_hi = max(centre - 0.5 * min_width, 0.0), centre + 0.5 * min_width
-    f_max = min(reach_max_per_m(params.medium_ior), 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
+    f_max = min(reach_max_per_m(params.medium_ior, params.period_scale_max), 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
     f_max = max(f_max, 1.05 * f_lo)
     f_hi_eff = min(f_hi, f_max)
     # Room for the scattering blur's tails (3σ) inside what visible light can reach.
     sigma_scatter = params.scatter_blur_per_m
-    f_max = max(f_max, min(reach_max_per_m(params.medium_ior), f_hi_eff + 3.0 * sigma_scatter))
+    f_max = max(f_max, min(reach_max_per_m(params.medium_ior, params.period_scale_max), f_hi_eff + 3.0 * sigma_scatter))
 
     report(0.05, "levelling")
     scan = hf.heights_m

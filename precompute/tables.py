@@ -55,6 +55,8 @@ __all__ = [
     "cache_key",
     "UNITS",
     "TABLES_FORMAT",
+    "reach_at_scale",
+    "reach_over_scales",
 ]
 
 UNITS = ("relative", "physical")
@@ -121,6 +123,11 @@ class Tables:
     @property
     def glossy_alpha(self) -> float:
         return blinn_phong_to_beckmann(self.glossy_exponent)
+
+    @property
+    def direct_s_max(self) -> float:
+        """Half extent of the direct table's s grid: 2 (the hemisphere) times the largest period scale it serves."""
+        return float(self.manifest.get("direct", {}).get("s_max", 2.0))
 
     @property
     def lobe_alpha(self) -> float:
@@ -258,8 +265,9 @@ def build_direct_table(
     resolution: int = 256,
     blur_sigma_s: float = 0.0,
     lam_step_nm: float = 1.0,
+    s_max: float = 2.0,
 ) -> NDArray[np.float32]:
-    """L(s) = Σ_λ 4π²(n1/λ)⁴ PSD(−n1 s/λ) w(λ) Δλ over the disk |s| ≤ 2 (RGB, 1/sr per unit g).
+    """L(s) = Σ_λ 4π²(n1/λ)⁴ PSD(−n1 s/λ) w(λ) Δλ over the disk |s| ≤ s_max (RGB, 1/sr per unit g).
 
     The probed frequency is ``f = −n1 s/λ`` (:func:`.brdf.probed_frequency_per_m`),
     as in the lobe path, whose lobe of frequency f sits at s = −λ f/n1.
@@ -268,8 +276,11 @@ def build_direct_table(
     ``RGB = g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``, g the model's λ-free
     angular factor (:func:`.brdf.direct_geometry`); L(s) itself does not
     depend on the model.
-    Grid: ``resolution²`` texels over ``s ∈ [−2, 2]²``, centres at
-    ``−2 + (j+½)·4/resolution``; outside the disk the value is 0.
+    Grid: ``resolution²`` texels over ``s ∈ [−s_max, s_max]²``, centres at
+    ``−s_max + (j+½)·2 s_max/resolution``; outside the disk the value is 0.
+    ``s_max = 2`` covers the hemisphere (|s| ≤ 2); a period scale c reads
+    ``c² L(c s)`` (:mod:`.brdf`), so tables for scales up to c_max need
+    ``s_max = 2 c_max``.
 
     Parameters
     ----------
@@ -278,9 +289,10 @@ def build_direct_table(
         carries the incoherent-scattering blur, in frequency space).
     """
     n = int(resolution)
-    c = -2.0 + (np.arange(n) + 0.5) * 4.0 / n
+    s_max = float(s_max)
+    c = -s_max + (np.arange(n) + 0.5) * 2.0 * s_max / n
     sy, sx = np.meshgrid(c, c, indexing="ij")
-    inside = sx * sx + sy * sy <= 4.0
+    inside = sx * sx + sy * sy <= s_max * s_max
     lam = wavelengths_nm(lam_step_nm)
     w = rgb_weights(lam) * lam_step_nm
     nt = spectrum.shape[0]
@@ -315,12 +327,17 @@ def build_direct_table(
     out[flat] = acc
     out = out.reshape(n, n, 3)
     if blur_sigma_s > 0:
-        sigma_px = blur_sigma_s / (4.0 / n)
+        sigma_px = blur_sigma_s / (2.0 * s_max / n)
         for ch in range(3):
             out[..., ch] = gaussian_blur(out[..., ch], sigma_px)
         out[~inside] = 0.0
     out = np.where(np.isfinite(out), np.maximum(out, 0.0), 0.0)
     return out.astype(np.float32)
+
+
+def direct_table_resolution(params: BuildParams) -> int:
+    """Texels per side of the direct table: ``direct_resolution`` per 4 units of s, over ``2·2 c_max``."""
+    return int(math.ceil(params.direct_resolution * params.period_scale_max - 1e-9))
 
 
 def cache_key(scan_hash: str, params: BuildParams) -> str:
@@ -362,19 +379,53 @@ def _visible_reach(spec: SpectrumResult, n1: float) -> dict[str, object]:
     cum = np.cumsum(power.ravel()[order])
     k = int(np.searchsorted(cum, REACH_POWER_FRACTION * total, side="right"))
     f_min = float(fr[order][min(k, fr.size - 1)])
-    lam_max_nm = 2.0 * n1 / max(f_min, 1e-300) * 1e9
     # Visible means colour one can see: the reachable part of the spectrum must
     # carry at least VISIBLE_WEIGHT_FRACTION of some channel's weight (a line
     # reaching 383 nm, where the CMFs are ~0, is not visible diffraction).
+    return _reach_from_f_min(f_min, n1)
+
+
+def _reach_from_f_min(f_min: float, n1: float) -> dict[str, object]:
+    """The ``medium`` entry for a lowest powered frequency ``f_min`` (:func:`_visible_reach`)."""
+    lam_max_nm = 2.0 * n1 / max(f_min, 1e-300) * 1e9
     w = rgb_weights()
     lam = wavelengths_nm(1.0)
     reach_weight = w[lam <= lam_max_nm].sum(axis=0) / w.sum(axis=0)
     visible = bool(np.max(reach_weight) >= VISIBLE_WEIGHT_FRACTION)
     return {
-        "diffraction_visible": bool(visible),
+        "diffraction_visible": visible,
         "reachable_nm": [VISIBLE_NM[0], float(min(lam_max_nm, VISIBLE_NM[1]))] if visible else None,
         "f_min_power_per_m": f_min,
     }
+
+
+def reach_at_scale(medium: dict[str, object], n1: float, period_scale: float) -> dict[str, object]:
+    """The manifest's ``medium`` entry for the structure scaled by ``period_scale`` c.
+
+    A lateral scale c moves every frequency f to f/c (``PSD_c(f) = c² PSD(c f)``),
+    so the lowest powered frequency becomes ``f_min / c`` and the longest
+    wavelength that reaches the hemisphere ``c · 2 n1 / f_min``: periods scaled
+    up diffract longer wavelengths.  A scan without power stays without.
+    """
+    from .brdf import check_period_scale
+
+    c = check_period_scale(period_scale)
+    f_min = medium.get("f_min_power_per_m")
+    if f_min is None:
+        return dict(medium)
+    return _reach_from_f_min(float(f_min) / c, n1)
+
+
+def reach_over_scales(medium: dict[str, object], n1: float, period_scale_range: tuple[float, float]) -> dict[str, object]:
+    """The ``medium`` entry for any scale in ``[lo, hi]``: the largest scale reaches the longest λ.
+
+    For a Period Scale socket driven by a texture whose values lie in the
+    range: diffraction is visible somewhere when it is at ``hi``.
+    """
+    lo, hi = (float(v) for v in period_scale_range)
+    if not lo <= hi:
+        raise UserError(f"period_scale_range: low {lo:g} is above high {hi:g}")
+    return reach_at_scale(medium, n1, hi)
 
 
 def reach_summary(medium: dict[str, object], n1: float, blue_nm: float = 450.0) -> str | None:
@@ -470,9 +521,13 @@ def build_tables(
     alias = build_alias_table(spectrum)
     report(0.9, "direct-light table")
     glossy_alpha = blinn_phong_to_beckmann(glossy_exponent)
+    # Period scales up to c_max read c² L(c s) with |c s| ≤ 2 c_max: the table covers that
+    # disk at the texel pitch direct_resolution gives over |s| ≤ 2.
+    direct_s_max = 2.0 * params.period_scale_max
+    direct_n = direct_table_resolution(params)
     direct = build_direct_table(
-        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, 0.0,
-        DIRECT_LAM_STEP_NM,
+        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, direct_n, 0.0,
+        DIRECT_LAM_STEP_NM, s_max=direct_s_max,
     )
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
@@ -534,8 +589,9 @@ def build_tables(
             "scatter_blur_ref_nm": SCATTER_BLUR_REF_NM,
         },
         "direct": {
-            "resolution": params.direct_resolution,
-            "s_max": 2.0,
+            "resolution": direct_n,
+            "s_max": direct_s_max,
+            "period_scale_max": params.period_scale_max,
             "blur_sigma_s": 0.0,
             "lam_step_nm": DIRECT_LAM_STEP_NM,
             "units": units,
