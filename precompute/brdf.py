@@ -457,18 +457,23 @@ def direct_diffraction_rgb_per_sr(
     table: NDArray | None = None,
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
+    s_max: float | None = None,
 ) -> NDArray[np.float64]:
     """Diffraction colour the direct-light path renders: ``g(wi, wo) · c² L(c s)``, ``s = (wi + wo)_xy``.
 
     Equal to :func:`integrate_rgb_diffraction` at 1 nm up to the table's
     sampling (see ``tables.build_direct_table``); ``s`` in the structure's
-    frame turned by ψ (:func:`structure_frame`).
+    frame turned by ψ (:func:`structure_frame`).  ``table`` replaces the
+    tables' own L(s); its half extent ``s_max`` defaults to the tables' for
+    their own table and to 2 (``build_direct_table``'s default) for another.
     """
     c = check_period_scale(period_scale)
     lut = tables.direct if table is None else table
+    if s_max is None:
+        s_max = tables.direct_s_max if table is None else 2.0
     wi, wo = structure_frame(wi, wo, orientation_deg)
     s, *_ = _split(wi, wo)
-    lval = direct_table_lookup(lut, c * s[..., :2], tables.direct_s_max) * (c * c)
+    lval = direct_table_lookup(lut, c * s[..., :2], s_max) * (c * c)
     return direct_geometry(wi, wo, tables.n1, tables.n2, tables.model)[..., None] * lval
 
 
