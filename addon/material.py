@@ -73,6 +73,11 @@ _GROUP_INPUTS = (
     ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0, "0 structural colour only, 1 base colour only"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Seed of the lobe sampling"),
     ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick)"),
+    # Spatially varying structure (issue 17): link a texture or attribute to paint them.
+    ("Period Scale", "NodeSocketFloat", 1.0, "PeriodScale", 0.5, 2.0,
+     "Lateral scale c of the structure (period T → cT), per shading point; tables serve c up to their period_scale_max"),
+    ("Orientation", "NodeSocketFloat", 0.0, "Orientation", -360.0, 360.0,
+     "Turn of the grating about the normal (degrees), added to the UV tangent's direction"),
 )
 #: Shader's Model input per diffraction model name (precompute.brdf.MODELS).
 MODEL_INDEX = {"rayleigh-rice": 0, "paper": 1}
@@ -221,6 +226,9 @@ def apply_material(
     report: Report | None = None,
     model: str | None = None,
     units: str | None = None,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+    period_scale_range: tuple[float, float] | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
@@ -229,6 +237,12 @@ def apply_material(
     pixel shader: a reference mode, slower).  ``model`` (``rayleigh-rice`` |
     ``paper``) and ``units`` (``physical`` | ``relative``) override what the
     manifest records (L(s), written in the manifest's units, is rescaled).
+    ``period_scale`` and ``orientation_deg`` are the Period Scale and
+    Orientation sockets' values (link a texture to them to vary them);
+    ``period_scale_range`` is the range a linked Period Scale will take: the
+    glossy-only judgement (no visible λ can diffract) holds over all of it
+    (default: ``period_scale`` alone).  The shader also skips unreachable
+    lobes per shading point at its own scale.
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -262,6 +276,7 @@ def apply_material(
     _set_input(sn, "FMax", grid["f_max_per_m"])
     _set_input(sn, "Resolution", grid["resolution"])
     _set_input(sn, "DirectResolution", manifest["direct"]["resolution"])
+    _set_input(sn, "DirectSMax", manifest["direct"].get("s_max", 2.0))
     if model is not None and model not in MODEL_INDEX:
         raise UserError(f"model: '{model}' is not one of {', '.join(MODEL_INDEX)}")
     if units is not None and units not in norm["psd_scale_m4"]:
@@ -302,7 +317,20 @@ def apply_material(
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
     gnode.inputs["Base Alpha"].default_value = float(base_alpha)
     gnode.inputs["Model"].default_value = model_index
-    if not manifest.get("diffraction_visible", True):
+    from ..precompute.brdf import check_period_scale
+    from ..precompute.tables import reach_over_scales
+
+    gnode.inputs["Period Scale"].default_value = check_period_scale(period_scale)
+    gnode.inputs["Orientation"].default_value = float(orientation_deg)
+    scale_range = (period_scale, period_scale) if period_scale_range is None else tuple(period_scale_range)
+    c_max_tables = float(manifest["direct"].get("period_scale_max", 1.0))
+    if max(scale_range) > c_max_tables + 1e-9:
+        _report(report, "WARNING", f"period scale up to {max(scale_range):g} but the tables serve up to {c_max_tables:g}: "
+                                   f"rebuild with period_scale_max ≥ {max(scale_range):g}, or the longest periods lose colour")
+    visible = manifest.get("diffraction_visible", True)
+    if "medium" in manifest and scale_range != (1.0, 1.0):
+        visible = bool(reach_over_scales(manifest["medium"], float(sh["n1"]), scale_range)["diffraction_visible"])
+    if not visible:
         gnode.inputs["Diffraction"].default_value = 0.0
         n1 = sh["n1"]
         band = manifest.get("band", {}).get("band_m", [float("nan")] * 2)

@@ -1,0 +1,175 @@
+"""The shader's Period Scale and Orientation inputs against the NumPy reference (issue 17).
+
+Flat patch, orthographic camera, delta sun (tests/test_shader.py's set-up): the
+image mean estimates ``brdf.material_rgb_per_sr(..., period_scale=c,
+orientation_deg=ψ) · E cos θi`` on both light paths; the sockets also take a
+linked node, per shading point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from structcolor.addon import material as scm  # noqa: E402
+from structcolor.addon import scene_setup as ss  # noqa: E402
+from structcolor.addon.render_cli import _read_exr_rgb, render_scene  # noqa: E402
+from structcolor.precompute import brdf  # noqa: E402
+from structcolor.precompute.params import BuildParams  # noqa: E402
+from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
+from structcolor.precompute.tables import build_tables, load_tables, write_tables  # noqa: E402
+
+SUN = 3.0
+#: Lobe path: 5 standard errors plus this relative systematic term (tests/test_shader.py).
+SYSTEMATIC = 0.03
+#: Direct path: the table read at c·s (bilinear) against the 1 nm sum.
+DIRECT_TOL = 0.03
+
+
+@pytest.fixture(scope="module")
+def egg(tmp_path_factory):
+    d = tmp_path_factory.mktemp("egg17") / "tables"
+    write_tables(build_tables(egg_sac_like(size_px=512, extent_m=24e-6),
+                              BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256)), d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def grating(tmp_path_factory):
+    d = tmp_path_factory.mktemp("g230_17") / "tables"
+    write_tables(build_tables(sinusoidal_grating(230e-9, 20e-9, size_px=512),
+                              BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)
+    return d
+
+
+def _patch(tables_dir, wi_deg, wo_deg, *, mode, samples, res, period_scale=1.0, orientation=0.0, lobes=8):
+    scene = ss.new_scene()
+    ss.configure_render(scene, samples, (res, res))
+    ob = ss.add_mesh(scene, "plane")
+    ss.add_camera(scene, *wo_deg)
+    ss.add_sun(scene, *wi_deg, SUN)
+    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, period_scale=period_scale, orientation_deg=orientation)
+    return scene, mat
+
+
+def _group(mat):
+    return next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+
+
+def _render(scene, tmp_path, name="r.exr"):
+    out = tmp_path / name
+    stats = render_scene(scene, str(out))
+    assert stats["nan_count"] == 0 and stats["inf_count"] == 0
+    return _read_exr_rgb(str(out))
+
+
+def _reference(tables_dir, wi_deg, wo_deg, c=1.0, psi=0.0):
+    t = load_tables(tables_dir)
+    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+    return brdf.material_rgb_per_sr(t, wi, wo, period_scale=c, orientation_deg=psi) * SUN * wi[2]
+
+
+def _check_mean(pix, ref, systematic=SYSTEMATIC, floor=1e-7):
+    pix = pix.reshape(-1, 3)
+    mean = pix.mean(axis=0)
+    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
+    tol = 5.0 * se + systematic * np.abs(ref) + floor
+    assert np.all(np.abs(mean - ref) <= tol), f"mean {mean} ref {ref} tol {tol} (se {se})"
+    return mean
+
+
+def test_group_exposes_period_scale_and_orientation(egg):
+    scene, mat = _patch(egg, (60, 0), (60, 0), mode="direct", samples=1, res=4, period_scale=1.25, orientation=30.0)
+    g = _group(mat)
+    assert g.inputs["Period Scale"].default_value == pytest.approx(1.25)
+    assert g.inputs["Orientation"].default_value == pytest.approx(30.0)
+    item = next(i for i in g.node_tree.interface.items_tree if getattr(i, "name", "") == "Period Scale")
+    assert (item.min_value, item.max_value) == (0.5, 2.0)
+    sn = scm.script_node(mat)
+    assert sn.inputs["PeriodScale"].is_linked and sn.inputs["Orientation"].is_linked
+    assert sn.inputs["DirectSMax"].default_value == pytest.approx(load_tables(egg).direct_s_max)
+
+
+@pytest.mark.parametrize("c", [0.8, 1.25])
+@pytest.mark.parametrize("wi_deg,wo_deg", [((60, 0), (60, 0)), ((70, 20), (40, -10))])
+def test_direct_period_scale_matches_reference(egg, tmp_path, c, wi_deg, wo_deg):
+    scene, _ = _patch(egg, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=c)
+    pix = _render(scene, tmp_path).reshape(-1, 3)
+    ref = _reference(egg, wi_deg, wo_deg, c)
+    # the scale must matter here, or the test could not fail
+    assert np.abs(_reference(egg, wi_deg, wo_deg, 1.0) - ref).max() > 0.2 * ref.max()
+    mean = pix.mean(axis=0)
+    assert np.all(np.abs(mean - ref) <= DIRECT_TOL * ref + 1e-9), (mean, ref)
+
+
+@pytest.mark.parametrize("c", [0.8, 1.25])
+def test_lobes_period_scale_matches_reference(egg, tmp_path, c):
+    scene, _ = _patch(egg, (60, 0), (60, 0), mode="lobes", samples=64, res=32, period_scale=c)
+    img = _render(scene, tmp_path)
+    ref = _reference(egg, (60, 0), (60, 0), c)
+    assert np.abs(_reference(egg, (60, 0), (60, 0), 1.0) - ref).max() > 0.2 * ref.max()
+    _check_mean(img, ref)
+
+
+@pytest.mark.parametrize("mode", ["direct", "lobes"])
+def test_orientation_matches_reference(grating, tmp_path, mode):
+    """A grating along X turned by ψ = 30°: colour at (55°, 30°), not at (55°, −30°)."""
+    ref_on = _reference(grating, (55, 30), (55, 30), psi=30.0)
+    ref_off = _reference(grating, (55, -30), (55, -30), psi=30.0)
+    assert ref_on.max() > 20 * ref_off.max()
+    samples, res = (2, 8) if mode == "direct" else (96, 32)
+    scene, _ = _patch(grating, (55, 30), (55, 30), mode=mode, samples=samples, res=res, orientation=30.0)
+    img = _render(scene, tmp_path)
+    if mode == "direct":
+        mean = img.reshape(-1, 3).mean(axis=0)
+        assert np.all(np.abs(mean - ref_on) <= DIRECT_TOL * ref_on + 1e-9), (mean, ref_on)
+    else:
+        _check_mean(img, ref_on)
+
+
+def test_out_of_visible_scale_is_glossy_only(grating, tmp_path):
+    """c = 0.5 puts the 230 nm grating at 115 nm: no visible order in water; off the highlight: black."""
+    for mode in ("direct", "lobes"):
+        scene, _ = _patch(grating, (60, 0), (60, 0), mode=mode, samples=8, res=8, period_scale=0.5)
+        img = _render(scene, tmp_path)
+        assert np.all(np.isfinite(img)) and img.max() < 1e-6
+        ref = _reference(grating, (60, 0), (60, 0), 0.5)
+        assert ref.max() < 1e-6 < _reference(grating, (60, 0), (60, 0), 1.0).max()
+    # the highlight survives
+    scene, _ = _patch(grating, (35, 0), (35, 180), mode="direct", samples=2, res=8, period_scale=0.5)
+    img = _render(scene, tmp_path)
+    ref = _reference(grating, (35, 0), (35, 180), 0.5)
+    np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), ref, rtol=0.01)
+
+
+def test_linked_texture_varies_the_scale_per_point(egg, tmp_path):
+    """Period Scale from a node tree (object x > 0 → 1.25, else 0.8): each half renders its own scale."""
+    scene, mat = _patch(egg, (60, 0), (60, 0), mode="direct", samples=2, res=16)
+    nt = mat.node_tree
+    g = _group(mat)
+    tex = nt.nodes.new("ShaderNodeTexCoord")
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    gt = nt.nodes.new("ShaderNodeMath")
+    gt.operation = "GREATER_THAN"
+    gt.inputs[1].default_value = 0.0
+    ma = nt.nodes.new("ShaderNodeMath")
+    ma.operation = "MULTIPLY_ADD"
+    ma.inputs[1].default_value = 0.45
+    ma.inputs[2].default_value = 0.8
+    nt.links.new(tex.outputs["Object"], sep.inputs[0])
+    nt.links.new(sep.outputs["X"], gt.inputs[0])
+    nt.links.new(gt.outputs[0], ma.inputs[0])
+    nt.links.new(ma.outputs[0], g.inputs["Period Scale"])
+    img = _render(scene, tmp_path)
+    refs = [_reference(egg, (60, 0), (60, 0), c) for c in (0.8, 1.25)]
+    # the halves split along one image axis: take the one whose halves differ
+    halves = max(((img[:, :6], img[:, -6:]), (img[:6], img[-6:])),
+                 key=lambda h: np.abs(h[0].mean(axis=(0, 1)) - h[1].mean(axis=(0, 1))).max())
+    means = sorted((h.reshape(-1, 3).mean(axis=0) for h in halves), key=lambda m: m[2])
+    refs = sorted(refs, key=lambda r: r[2])
+    for m, r in zip(means, refs):
+        assert np.all(np.abs(m - r) <= DIRECT_TOL * r + 1e-9), (m, r)
