@@ -321,3 +321,51 @@ def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo
     ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.glossy_per_sr(t, wi, wo)) * wi[2] * SUN
     assert ref.sum() > 0
     np.testing.assert_allclose(pix.mean(axis=0), ref, rtol=0.01)
+
+
+# --- the two paths on a real scan: one material ------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def bipm_tables(afm_dir, tmp_path_factory):
+    """A real line grating (bipm, Gwyddion; detected period 294 nm) in water."""
+    from structcolor.precompute.readers import read_scan
+
+    d = tmp_path_factory.mktemp("bipm") / "tables"
+    write_tables(build_tables(read_scan(afm_dir / "SciFiDatasets__GwiddionReader_bipm.gwy"), BuildParams(medium_ior=1.33)), d)
+    return d
+
+
+#: Lobes' own blur (α = 0.01 GGX about each sampled direction): measured 1–1.6 % low in NumPy.
+PATHS_SYSTEMATIC = 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("wi_deg,wo_deg", [
+    ((60, 0), (60, 0)),  # orange back-scatter (blue 2 % of red)
+    ((80, 0), (80, 0)),  # grazing retro-reflection (the tube's flanks), deep red
+    ((60, 10), (50, -5)),  # off the plane of incidence
+])
+def test_direct_and_lobes_render_the_same_material(bipm_tables, tmp_path, wi_deg, wo_deg):
+    """Sun on a flat patch of a real grating in water, the path forced with Mode: every channel of
+    the lobes' mean against the direct path's (channels under 5 % of the brightest compared at 5 %
+    of it).  Tolerance: the lobes' systematic 3 % plus 3 standard errors from the render's pixel
+    spread (48² px × 384 spp, K = 16; at 64² the three pairs measured +1.0/+1.2/+1.1 %, −2.5/−8.0/+1.7 %
+    (SE 2.4/6.1/0.1 %) and −0.5/−1.0/+2.4 %; (45°, 0)/(45°, 0), green: −1.4/−1.3/−0.4 %);
+    the direct path (deterministic) is itself within DIRECT_TABLE_TOL of material_rgb_per_sr."""
+    scene, _ = _patch(bipm_tables, wi_deg, wo_deg, mode="direct", samples=4, res=16)
+    _, img = _render(scene, tmp_path, "d.exr")
+    direct = img.reshape(-1, 3).mean(axis=0)
+    ref = _reference(bipm_tables, wi_deg, wo_deg)
+    assert ref.max() > 1e-4
+    np.testing.assert_allclose(direct, ref, rtol=DIRECT_TABLE_TOL, atol=DIRECT_TABLE_TOL * ref.max())
+    scene, _ = _patch(bipm_tables, wi_deg, wo_deg, mode="lobes", samples=384, res=48, lobes=16)
+    _, img = _render(scene, tmp_path, "l.exr")
+    pix = img.reshape(-1, 3)
+    lobes = pix.mean(axis=0)
+    scale = np.maximum(direct, 0.05 * direct.max())
+    rel_se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0]) / scale
+    assert np.all(rel_se <= 0.10), rel_se  # enough samples for the check to mean something
+    dev = np.abs(lobes - direct) / scale
+    print(f"paths {wi_deg} {wo_deg}: lobes/direct - 1 = {np.round((lobes - direct) / scale, 4)}, rel SE {np.round(rel_se, 4)}")
+    assert np.all(dev <= PATHS_SYSTEMATIC + 3.0 * rel_se), (lobes, direct, dev, rel_se)
