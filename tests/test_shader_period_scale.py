@@ -173,3 +173,71 @@ def test_linked_texture_varies_the_scale_per_point(egg, tmp_path):
     refs = sorted(refs, key=lambda r: r[2])
     for m, r in zip(means, refs):
         assert np.all(np.abs(m - r) <= DIRECT_TOL * r + 1e-9), (m, r)
+
+
+# --- "simulate only what the scene needs" with a varying scale ---------------------------------
+
+
+def _split_scale(mat, lo, hi):
+    """Link Period Scale to ``lo`` where object x ≤ 0 and ``hi`` where x > 0."""
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexCoord")
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    gt = nt.nodes.new("ShaderNodeMath")
+    gt.operation = "GREATER_THAN"
+    gt.inputs[1].default_value = 0.0
+    ma = nt.nodes.new("ShaderNodeMath")
+    ma.operation = "MULTIPLY_ADD"
+    ma.inputs[1].default_value = hi - lo
+    ma.inputs[2].default_value = lo
+    nt.links.new(tex.outputs["Object"], sep.inputs[0])
+    nt.links.new(sep.outputs["X"], gt.inputs[0])
+    nt.links.new(gt.outputs[0], ma.inputs[0])
+    nt.links.new(ma.outputs[0], _group(mat).inputs["Period Scale"])
+
+
+def test_unreachable_skip_is_per_point(tmp_path_factory, tmp_path):
+    """T = 190 nm in water, camera at 10°, sun at 70° back: at c = 1 no λ reaches the disk
+    (the band, blur tails included, starts at (λ/n1)|f| ≈ 1.2 > 1 + sin 10°: the skip drops
+    the lobes), at c = 1.6 blue (λ = n1·cT·|s| ≈ 450 nm).  With the scale linked per point,
+    skipping changes nothing: a skip judged on the unscaled band drops the c = 1.6 half
+    (checked by mutating the shader: the first assertion then fails)."""
+    d = tmp_path_factory.mktemp("g190w17") / "tables"
+    write_tables(build_tables(sinusoidal_grating(190e-9, 20e-9, size_px=256),
+                              BuildParams(period_mean_m=190e-9, period_std_m=10e-9, medium_ior=1.33, resolution=256)), d)
+    wi_deg, wo_deg = (70, 180), (10, 180)
+    assert _reference(d, wi_deg, wo_deg, 1.0).max() < 1e-9
+    ref_hi = _reference(d, wi_deg, wo_deg, 1.6)
+    assert ref_hi.max() > 1e-4
+    imgs = []
+    for skip in (1, 0):
+        scene, mat = _patch(d, wi_deg, wo_deg, mode="lobes", samples=16, res=16)
+        sn = scm.script_node(mat)
+        sn.inputs["SkipUnreachable"].default_value = skip
+        sn_band_low = sn.inputs["BandLow"].default_value
+        _split_scale(mat, 1.0, 1.6)
+        imgs.append(_render(scene, tmp_path))
+    # the skip is active at c = 1 here and not at c = 1.6 (the shader's test, in numbers)
+    r_lo = 380e-9 * sn_band_low / 1.33
+    assert r_lo > 1 + math.sin(math.radians(10)) > r_lo / 1.6
+    assert np.array_equal(imgs[0], imgs[1])
+    halves = sorted((imgs[0][:, :6], imgs[0][:, -6:], imgs[0][:6], imgs[0][-6:]), key=lambda h: h.mean())
+    assert halves[0].max() < 1e-9  # the c = 1 half: nothing diffracts
+    assert halves[-1].mean() > 0.1 * ref_hi.mean()  # the c = 1.6 half keeps its colour
+
+
+def test_glossy_only_judged_over_the_scale_range(tmp_path_factory):
+    """190 nm in air: glossy only at c = 1 (λ < 380 nm); a painted range up to 1.25 diffracts blue."""
+    d = tmp_path_factory.mktemp("g190a17") / "tables"
+    write_tables(build_tables(sinusoidal_grating(190e-9, 20e-9, size_px=256),
+                              BuildParams(period_mean_m=190e-9, period_std_m=2e-9, medium_ior=1.0, resolution=256)), d)
+    for rng, diffracts in ((None, False), ((0.8, 1.25), True), ((0.5, 1.0), False)):
+        msgs = []
+        scene = ss.new_scene()
+        ob = ss.add_mesh(scene, "plane")
+        mat = scm.apply_material(ob, str(d), period_scale_range=rng, report=lambda lvl, m: msgs.append((lvl, m)))
+        assert (_group(mat).inputs["Diffraction"].default_value > 0) == diffracts, rng
+        assert any("glossy only" in m for _, m in msgs) == (not diffracts)
+    msgs = []
+    scm.apply_material(ob, str(d), period_scale_range=(1.0, 3.0), report=lambda lvl, m: msgs.append((lvl, m)))
+    assert any(lvl == "WARNING" and "tables serve up to 2" in m for lvl, m in msgs)
