@@ -71,3 +71,14 @@ def test_lobe_cost_bench_variants_still_apply():
             rows.update(json.loads(line))
     assert set(rows) == {"shipped", "unshared", "extra-read", "no-closures", "no-table-check"}
     assert all(v["ratio"] > 0 for v in rows.values())
+
+
+def test_period_scale_cost_bench_quick(tmp_path):
+    """Issue 17: linked Period Scale / Orientation vs constant; writes rows, ratios and the figure."""
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "period_scale_cost.py"), "--quick", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = json.loads((tmp_path / "period_scale_cost.json").read_text())["rows"]
+    assert {row["mode"] for row in rows} == {"lobes", "direct"}
+    assert all(row["seconds"] > 0 and row["nan_count"] == 0 for row in rows)
+    assert (tmp_path / "period_scale_cost.png").stat().st_size > 1000
