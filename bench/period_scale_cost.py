@@ -10,7 +10,9 @@ second scene measures the per-point unreachable skip under a linked scale
 (T = 190 nm in water, camera at 10°: nothing reaches at c = 1, colour at c = 1.6):
 SkipUnreachable on/off with c constant and with c from a texture.  Writes
 ``bench/results/period_scale_cost.json`` and ``period_scale_cost.png`` (time
-ratio to the constant sockets of the same path, best of ``repeats``).
+ratio to the constant sockets of the same path, best of ``repeats``; the
+baseline is rendered again last, so the spread between its two timings shows
+the noise of the shared machine).
 """
 
 from __future__ import annotations
@@ -99,6 +101,7 @@ CONFIGS = (
     ("c from image texture", "image"),
     ("c from noise texture", "noise"),
     ("c and psi from textures", "both"),
+    ("constant c=1, psi=0 (again: noise)", None),
 )
 
 
@@ -117,7 +120,7 @@ def _apply(ob, tables, mode, kind):
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser()
     p.add_argument("--samples", type=int, default=32)
-    p.add_argument("--resolution", type=int, default=48)
+    p.add_argument("--resolution", type=int, default=96)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--quick", action="store_true", help="CI smoke run: 8 px, 2 spp, one repeat")
     p.add_argument("--out", default=str(ROOT / "bench" / "results"), help="results folder")
@@ -147,7 +150,8 @@ def main(argv: list[str] | None = None) -> dict:
     # The per-point unreachable skip under a linked scale.
     base = None
     for name, kind, skip in (("constant c=1, skip on", None, 1), ("constant c=1, skip off", None, 0),
-                             ("c 1.0-1.6 from image, skip on", "image", 1), ("c 1.0-1.6 from image, skip off", "image", 0)):
+                             ("c 1.0-1.6 from image, skip on", "image", 1), ("c 1.0-1.6 from image, skip off", "image", 0),
+                             ("constant c=1, skip on (again: noise)", None, 1)):
         scene, ob = _patch(args, (70, 180), (10, 180))
         mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8)
         scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
