@@ -155,6 +155,8 @@ def build_params_from_args(args: argparse.Namespace):
         kw["remove_lines"] = True
     if getattr(args, "no_level", False):
         kw["level"] = False
+    if getattr(args, "period_scale_max", None) is not None:
+        kw["period_scale_max"] = float(args.period_scale_max)
     if getattr(args, "model", None):
         kw["model"] = args.model
     if getattr(args, "units", None):
@@ -175,6 +177,8 @@ def _add_build_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resolution", type=int, help="spectrum table texels per side (512)")
     p.add_argument("--remove-lines", action="store_true", help="subtract each scan line's median")
     p.add_argument("--no-level", action="store_true", help="skip the plane levelling")
+    p.add_argument("--period-scale-max", type=float,
+                   help="largest Period Scale c the tables serve in full (2; 1..4: the direct table covers |s| <= 2c)")
     _add_model_units(p)
 
 
@@ -244,10 +248,11 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     wo = brdf.direction(*_angles(args.wo, "--wo"))
     lam = np.asarray(_wavelengths(args.wavelengths))
     tables = load_tables(args.dir, units=args.units).with_model(args.model)
-    diff = brdf.diffraction_per_sr(tables, wi, wo, lam)
+    c, psi = args.period_scale, args.orientation
+    diff = brdf.diffraction_per_sr(tables, wi, wo, lam, period_scale=c, orientation_deg=psi)
     spec = float(brdf.glossy_per_sr(tables, wi, wo))
     rgb = integrate_rgb(diff, lam) + spec
-    rendered = brdf.rendered_rgb_per_sr(tables, wi, wo)
+    rendered = brdf.rendered_rgb_per_sr(tables, wi, wo, period_scale=c, orientation_deg=psi)
     _emit(
         {
             "wavelength_nm": lam.tolist(),
@@ -255,9 +260,12 @@ def cmd_brdf(args: argparse.Namespace) -> int:
             "specular_per_sr": [spec] * len(lam),
             "rgb_per_sr": rgb.tolist(),
             "rgb_rendered_per_sr": np.asarray(rendered).tolist(),
-            "rgb_material_per_sr": np.asarray(brdf.material_rgb_per_sr(tables, wi, wo)).tolist(),
+            "rgb_material_per_sr": np.asarray(
+                brdf.material_rgb_per_sr(tables, wi, wo, period_scale=c, orientation_deg=psi)).tolist(),
             "units": tables.units,
             "model": tables.model,
+            "period_scale": c,
+            "orientation_deg": psi,
         },
         args.json,
     )
@@ -344,6 +352,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--wo", required=True, help="θ,φ of the viewer (degrees)")
     p.add_argument("--wavelengths", default="380:780:5", help="START:STOP:STEP in nm")
     _add_model_units(p)
+    p.add_argument("--period-scale", type=float, default=1.0, help="lateral scale c of the structure (period T -> cT; 1)")
+    p.add_argument("--orientation", type=float, default=0.0, help="turn ψ of the structure about the normal, degrees (0)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_brdf)
 

@@ -1,6 +1,6 @@
 """Issue 17: render cost of a linked Period Scale / Orientation against constant sockets (same run).
 
-    .venv/bin/python bench/period_scale_cost.py [--samples 32] [--resolution 48] [--repeats 3] [--quick]
+    .venv/bin/python bench/period_scale_cost.py [--samples 32] [--resolution 48] [--repeats 5] [--quick]
 
 Flat patch under a sun (back-scatter, coloured), egg-sac-like tables, both light
 paths.  Configurations: the sockets left constant (c = 1, ψ = 0: the baseline of
@@ -78,14 +78,6 @@ def link_noise(mat, socket: str, lo: float, hi: float) -> None:
     nt.links.new(rng.outputs["Result"], _group(mat).inputs[socket])
 
 
-def _time(scene, out, repeats):
-    best, r = None, None
-    for _ in range(repeats):
-        r = render_scene(scene, out)
-        best = r["seconds"] if best is None else min(best, r["seconds"])
-    return best, r
-
-
 def _patch(args, wi, wo):
     scene = ss.new_scene()
     ss.configure_render(scene, args.samples, (args.resolution, args.resolution))
@@ -121,7 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser()
     p.add_argument("--samples", type=int, default=32)
     p.add_argument("--resolution", type=int, default=96)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--quick", action="store_true", help="CI smoke run: 8 px, 2 spp, one repeat")
     p.add_argument("--out", default=str(ROOT / "bench" / "results"), help="results folder")
     args = p.parse_args(argv)
@@ -136,31 +128,41 @@ def main(argv: list[str] | None = None) -> dict:
                               BuildParams(period_mean_m=190e-9, period_std_m=10e-9, medium_ior=1.33, resolution=256)), g190)
     out = str(tmp / "r.exr")
     res: dict[str, object] = {"samples": args.samples, "resolution": args.resolution, "repeats": args.repeats, "rows": []}
-    for mode in ("lobes", "direct"):
-        base = None
-        for name, kind in CONFIGS:
-            scene, ob = _patch(args, (60, 0), (60, 0))
-            _apply(ob, egg, mode, kind)
-            sec, r = _time(scene, out, args.repeats)
-            base = sec if base is None else base
-            row = {"scene": "patch 60/60", "mode": mode, "config": name, "seconds": sec, "ratio": sec / base,
-                   "nan_count": r["nan_count"], "mean_rgb": r["mean_rgb"]}
-            res["rows"].append(row)
-            print(json.dumps(row), flush=True)
-    # The per-point unreachable skip under a linked scale.
-    base = None
-    for name, kind, skip in (("constant c=1, skip on", None, 1), ("constant c=1, skip off", None, 0),
-                             ("c 1.0-1.6 from image, skip on", "image", 1), ("c 1.0-1.6 from image, skip off", "image", 0),
-                             ("constant c=1, skip on (again: noise)", None, 1)):
+
+    def patch_scene(mode, kind):
+        scene, ob = _patch(args, (60, 0), (60, 0))
+        _apply(ob, egg, mode, kind)
+        return scene
+
+    def skip_scene(kind, skip):
         scene, ob = _patch(args, (70, 180), (10, 180))
         mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8)
         scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
         if kind == "image":
             link_image(mat, "Period Scale", 1.0, 1.6)
-        sec, r = _time(scene, out, args.repeats)
-        base = sec if base is None else base
-        row = {"scene": "unreachable 190 nm water", "mode": "lobes", "config": name, "seconds": sec, "ratio": sec / base,
-               "nan_count": r["nan_count"], "mean_rgb": r["mean_rgb"]}
+        return scene
+
+    jobs = [("patch 60/60", mode, name, (lambda m=mode, k=kind: patch_scene(m, k))) for mode in ("lobes", "direct") for name, kind in CONFIGS]
+    jobs += [("unreachable 190 nm water", "lobes", name, (lambda k=kind, sk=skip: skip_scene(k, sk)))
+             for name, kind, skip in (("constant c=1, skip on", None, 1), ("constant c=1, skip off", None, 0),
+                                      ("c 1.0-1.6 from image, skip on", "image", 1), ("c 1.0-1.6 from image, skip off", "image", 0),
+                                      ("constant c=1, skip on (again: noise)", None, 1))]
+    # Round-robin over the configurations, best of the repeats: each one sees the shared
+    # machine's load changes alike.
+    best: dict[int, float] = {}
+    last: dict[int, dict] = {}
+    for _ in range(args.repeats):
+        for i, (_scene, _mode, _name, build) in enumerate(jobs):
+            scene = build()
+            r = render_scene(scene, out)
+            best[i] = min(best.get(i, float("inf")), r["seconds"])
+            last[i] = r
+    base: dict[str, float] = {}
+    for i, (scene_name, mode, name, _build) in enumerate(jobs):
+        key = f"{scene_name}/{mode}"
+        base.setdefault(key, best[i])
+        row = {"scene": scene_name, "mode": mode, "config": name, "seconds": best[i], "ratio": best[i] / base[key],
+               "nan_count": last[i]["nan_count"], "mean_rgb": last[i]["mean_rgb"]}
         res["rows"].append(row)
         print(json.dumps(row), flush=True)
     res["threads"] = bpy.context.scene.render.threads
