@@ -181,15 +181,15 @@ def _figure(res: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     groups = [("lobes", "patch 60/60"), ("direct", "patch 60/60"), ("lobes", "unreachable 190 nm water")]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=False)
+    fig, axes = plt.subplots(1, 3, figsize=(15.5, 3.8), sharex=False)
     for ax, (mode, scene) in zip(axes, groups):
         rows = [r for r in res["rows"] if r["mode"] == mode and r["scene"] == scene]
         ax.barh([r["config"] for r in rows][::-1], [r["ratio"] for r in rows][::-1], color="#4a7fb5")
         for i, r in enumerate(rows[::-1]):
             ax.text(r["ratio"], i, f" {r['ratio']:.2f}x ({r['seconds']:.2f} s)", va="center", fontsize=8)
         ax.axvline(1.0, color="k", lw=0.8)
-        ax.set_xlim(0, max(r["ratio"] for r in rows) * 1.5)
-        ax.set_title(f"{scene}, {mode}", fontsize=9)
+        ax.set_xlim(0, max(r["ratio"] for r in rows) * 1.75)
+        ax.set_title(f"{mode}: {scene}", fontsize=9)
         ax.tick_params(labelsize=8)
         ax.set_xlabel("render time / first row (same run)", fontsize=8)
     fig.suptitle(f"Period Scale / Orientation: linked texture vs constant ({res['resolution']}² px, {res['samples']} spp, "

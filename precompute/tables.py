@@ -57,6 +57,7 @@ __all__ = [
     "TABLES_FORMAT",
     "reach_at_scale",
     "reach_over_scales",
+    "direct_table_resolution",
 ]
 
 UNITS = ("relative", "physical")

@@ -241,3 +241,33 @@ def test_glossy_only_judged_over_the_scale_range(tmp_path_factory):
     msgs = []
     scm.apply_material(ob, str(d), period_scale_range=(1.0, 3.0), report=lambda lvl, m: msgs.append((lvl, m)))
     assert any(lvl == "WARNING" and "tables serve up to 2" in m for lvl, m in msgs)
+
+
+# --- (a) rendered: Period Scale c on scan A against scan A resampled to period cT --------------
+
+
+@pytest.mark.parametrize("c", [0.8, 1.25])
+def test_render_with_scale_equals_render_of_rescaled_scan(egg, tmp_path_factory, tmp_path, c):
+    """Both paths: scan A with Period Scale c renders as scan A resampled to period cT with its
+    tables rebuilt (tests/test_period_scale.py: pixel size × c, every length of the build × c)."""
+    from test_period_scale import scaled_scan_params
+
+    hf = egg_sac_like(size_px=512, extent_m=24e-6)
+    hf_c, p_c = scaled_scan_params(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256), c)
+    d_c = tmp_path_factory.mktemp(f"egg17x{c}") / "tables"
+    write_tables(build_tables(hf_c, p_c), d_c)
+    wi_deg, wo_deg = (60, 0), (60, 0)
+    # direct: deterministic, the two tables read at different texel positions
+    means = []
+    for tables, scale in ((egg, c), (d_c, 1.0)):
+        scene, _ = _patch(tables, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=scale)
+        means.append(_render(scene, tmp_path).reshape(-1, 3).mean(axis=0))
+    assert np.all(np.abs(means[0] - means[1]) <= DIRECT_TOL * means[1]), means
+    # lobes: the scaled render within the rebuilt tables' render's noise and the lobe allowance
+    imgs = []
+    for tables, scale in ((egg, c), (d_c, 1.0)):
+        scene, _ = _patch(tables, wi_deg, wo_deg, mode="lobes", samples=48, res=24, period_scale=scale)
+        imgs.append(_render(scene, tmp_path).reshape(-1, 3))
+    m0, m1 = imgs[0].mean(axis=0), imgs[1].mean(axis=0)
+    se = np.hypot(imgs[0].std(axis=0, ddof=1), imgs[1].std(axis=0, ddof=1)) / math.sqrt(imgs[0].shape[0])
+    assert np.all(np.abs(m0 - m1) <= 5 * se + SYSTEMATIC * m1 + 1e-7), (m0, m1, se)
