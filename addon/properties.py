@@ -153,7 +153,7 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     direct_step_nm: FloatProperty(name="Direct Δλ", default=0.0, min=0.0, max=100.0, unit="NONE",
                                   description="Direct path: 0 (or below 0.5) reads the precomputed spectral integral L(s) (fast); "
                                   "0.5–100 nm sums the spectrum at that fixed step, as the paper's pixel shader "
-                                  "(reference, slower: 5 nm costs 4–7× the table; no lobe blur)")  # type: ignore[valid-type]
+                                  "(reference, slower: 5 nm costs 4–7× the table)")  # type: ignore[valid-type]
     resolution: EnumProperty(name="Table Resolution", items=RESOLUTIONS, default="512", update=_params_changed,
                              description="Texels per side of the spectrum tables")  # type: ignore[valid-type]
 

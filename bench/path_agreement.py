@@ -50,6 +50,9 @@ SCANS = {
 #: A pair is "visible" when the material's diffraction reaches this fraction of the scan's
 #: brightest sampled diffraction (pairs in the dark only compare blur tails).
 VISIBLE_FRACTION = 0.02
+#: λ step of the lobes' NumPy expectation (the shader's λ are continuous; 4 nm with 2×2 texel
+#: subsamples resolves lobes of α = 0.01 to about a per cent: tests/test_tables.py).
+LOBE_LAM_STEP_NM = 4.0
 
 
 def delta_e2000(rgb_a: np.ndarray, rgb_b: np.ndarray, rgb_ref: np.ndarray) -> float:
@@ -83,7 +86,7 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int)
         spec = brdf.glossy_per_sr(tables, a, b)
         mat = diff[k]
         direct = brdf.direct_rgb_per_sr(tables, a, b) - spec
-        lobes = brdf.rendered_rgb_per_sr(tables, a, b, lam_step_nm=2.0, texel_subsamples=2) - spec
+        lobes = brdf.rendered_rgb_per_sr(tables, a, b, lam_step_nm=LOBE_LAM_STEP_NM, texel_subsamples=2) - spec
         d_dl.append(delta_e2000(direct, lobes, mat))
         d_dm.append(delta_e2000(direct, mat, mat))
         d_lm.append(delta_e2000(lobes, mat, mat))
@@ -97,7 +100,7 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int)
         "lobes_vs_material_dE2000": _stats(d_lm),
         "direct_vs_lobes_max_channel_rel": _stats(rel),
     }
-    print(json.dumps(out))
+    print(json.dumps(out), flush=True)
     return out
 
 

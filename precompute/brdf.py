@@ -372,7 +372,8 @@ def direct_diffraction_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike
     """Diffraction colour the direct-light path renders: ``g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``.
 
     Equal to :func:`integrate_rgb_diffraction` at 1 nm up to the table's
-    sampling and its incoherent-scattering blur (see ``tables.build_direct_table``).
+    sampling (bilinear over s, 2 nm; see ``tables.build_direct_table``): within 2 % of
+    :func:`material_rgb_per_sr` (tests/test_shader.py).
     """
     lut = tables.direct if table is None else table
     s, *_ = _split(wi, wo)

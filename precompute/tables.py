@@ -516,7 +516,7 @@ def build_tables(
             "reference_rms_m": params.reference_rms_m,
             "spectrum_sum": float(spectrum.sum()),
             "description": {
-                "physical": "PSD of the measured heights (first-order Kirchhoff scale)",
+                "physical": "PSD of the measured heights (the first-order model's absolute scale)",
                 "relative": "heights rescaled so the pass band has RMS reference_rms_m (paper's relative units)",
             },
         },
