@@ -240,3 +240,20 @@ def test_direct_table_probes_minus_n1_s_over_lambda():
     half = -550e-9 * np.array([c[j], c[i]]) / 2
     w = np.array([half[0], half[1], np.sqrt(1 - half @ half)])
     assert brdf.probed_frequency_per_m(w, w, [550.0], 1.0)[0] == pytest.approx([c[j], c[i]])
+
+
+@pytest.mark.parametrize("size_px, resolution", [(256, 512), (1024, 128), (1000, 300)], ids=["texels-finer", "texels-coarser", "incommensurate"])
+def test_resampling_keeps_a_gratings_power(size_px, resolution):
+    """FFT bins → table grid by area overlap: the table holds the grating's variance A²/8 exactly
+    (copying the nearest bin lost 6.4 % of it, DESIGN.md §1), texels finer or coarser than the bins."""
+    from structcolor.precompute.synthetic import sinusoidal_grating
+
+    period, amplitude = 230e-9, 20e-9
+    hf = sinusoidal_grating(period, amplitude, size_px=size_px, pixel_m=period / 16)
+    # A band wide enough to hold the Blackman–Harris main lobe (±4 bins) of the smallest scan.
+    params = BuildParams(period_mean_m=period, period_std_m=0.3 * period, layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"),
+                         resolution=resolution, direct_resolution=64)
+    for blur in (0.0, None):  # without and with the scattering blur (it keeps the power inside the grid)
+        t = build_tables(hf, params.replace(scatter_blur=blur), units="physical")
+        variance = t.spectrum.sum() * t.texel_per_m**2 * t.psd_scale_m4["physical"]
+        np.testing.assert_allclose(variance, amplitude**2 / 8, rtol=1e-6)
