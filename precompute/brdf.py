@@ -462,7 +462,8 @@ def direct_diffraction_rgb_per_sr(
     """Diffraction colour the direct-light path renders: ``g(wi, wo) · c² L(c s)``, ``s = (wi + wo)_xy``.
 
     Equal to :func:`integrate_rgb_diffraction` at 1 nm up to the table's
-    sampling (see ``tables.build_direct_table``); ``s`` in the structure's
+    sampling (bilinear over s, 2 nm; see ``tables.build_direct_table``): within 2 % of
+    :func:`material_rgb_per_sr` (tests/test_shader.py); ``s`` in the structure's
     frame turned by ψ (:func:`structure_frame`).  ``table`` replaces the
     tables' own L(s); its half extent ``s_max`` defaults to the tables' for
     their own table and to 2 (``build_direct_table``'s default) for another.
