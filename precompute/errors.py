@@ -7,7 +7,13 @@ as a report.  Anything else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-__all__ = ["UserError"]
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+
+__all__ = ["UserError", "native_output_captured"]
 
 
 class UserError(ValueError):
@@ -15,3 +21,40 @@ class UserError(ValueError):
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(str(message).split()))
+
+
+class CapturedOutput:
+    """Text a native library printed while :func:`native_output_captured` was active."""
+
+    text: str = ""
+
+
+@contextlib.contextmanager
+def native_output_captured() -> Iterator[CapturedOutput]:
+    """Route what C/C++ libraries print on fds 1 and 2 (e.g. OpenEXR's warnings) into ``.text``.
+
+    The text is for the one-line error that follows a failure; on success it
+    is dropped.  Python-level ``sys.stdout``/``sys.stderr`` are flushed first
+    so nothing of ours is swallowed.
+    """
+    out = CapturedOutput()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile() as sink:
+        try:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+            yield out
+        finally:
+            try:
+                sys.stdout.flush()
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            out.text = sink.read().decode("utf-8", "replace").strip()

@@ -1,8 +1,9 @@
-"""Diffraction tables: texture layout, alias table, direct-light table, manifest, atomic write, cache.
+"""Diffraction tables: texture layout, alias table, direct-light table, manifest, crash-safe write, verification, cache.
 
 A table folder holds::
 
-    manifest.json     inputs, scan hash, every parameter, units, grid, constants
+    manifest.json     inputs, scan hash, every parameter, units, grid, constants,
+                      each file's size and SHA-256 ("integrity")
     spectrum.exr      Y: power spectrum T(f) in band-mean units (mean 1 over μ±σ)
     alias.exr         RGB: (keep threshold, alias texel index, texel probability)
     rgb_weights.exr   RGB: spectral weights per nm, 380-780 nm, 401 x 1
@@ -24,8 +25,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import tempfile
+import shlex
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,10 +35,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
+from .atomic import fault_point, recover_folder, replace_folder
 from .brdf import blinn_phong_to_beckmann, r0_from_ior
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
-from .errors import UserError
+from .errors import UserError, native_output_captured
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
 from .params import VISIBLE_NM, BuildParams
@@ -52,6 +53,9 @@ __all__ = [
     "write_tables",
     "load_tables",
     "read_manifest",
+    "verify_tables",
+    "tables_up_to_date",
+    "TABLE_FILES",
     "cache_key",
     "UNITS",
     "TABLES_FORMAT",
@@ -59,7 +63,8 @@ __all__ = [
 
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
-TABLES_FORMAT = 2
+#: 3: the manifest records each file's size and SHA-256 ("integrity").
+TABLES_FORMAT = 3
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
 #: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
@@ -553,6 +558,10 @@ def build_tables(
     )
 
 
+#: Table files by role: the EXR channel each holds.
+TABLE_FILES: dict[str, str] = {"spectrum": "Y", "alias": "RGB", "rgb_weights": "RGB", "direct": "RGB"}
+
+
 def _write_exr(path: Path, data: NDArray) -> None:
     import OpenEXR
 
@@ -564,78 +573,229 @@ def _write_exr(path: Path, data: NDArray) -> None:
     OpenEXR.File(header, channels).write(str(path))
 
 
-def read_exr(path: str | os.PathLike) -> NDArray[np.float32]:
-    """Read a float EXR written by :func:`write_tables` (``(H, W)`` or ``(H, W, 3)``)."""
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_exr(path: str | os.PathLike, channel: str | None = None) -> NDArray[np.float32]:
+    """Read a float EXR written by :func:`write_tables` (``(H, W)`` or ``(H, W, 3)``).
+
+    ``channel`` (``"Y"`` or ``"RGB"``) is the one the file must hold.  What the
+    OpenEXR library prints about a damaged file is captured into the one-line
+    error instead of reaching the terminal.
+    """
     import OpenEXR
 
+    name = Path(path).name
     try:
-        with OpenEXR.File(str(path)) as f:
+        with native_output_captured() as captured, OpenEXR.File(str(path)) as f:
             ch = f.channels()
-            if "RGB" in ch:
-                return np.asarray(ch["RGB"].pixels, dtype=np.float32)
-            if "Y" in ch:
-                return np.asarray(ch["Y"].pixels, dtype=np.float32)
-            keys = ", ".join(ch)
+            want = [channel] if channel else ["RGB", "Y"]
+            for c in want:
+                if c in ch:
+                    return np.asarray(ch[c].pixels, dtype=np.float32)
+            keys = ", ".join(ch) or "none"
     except Exception as exc:  # OpenEXR raises its own types on damaged files
-        raise UserError(f"{Path(path).name}: not a readable OpenEXR table ({exc})") from exc
-    raise UserError(f"{Path(path).name}: unexpected channels {keys}")
+        detail = " ".join(captured.text.split())[:160] if captured.text else str(exc)
+        raise UserError(f"{path}: not a readable OpenEXR table ({detail})") from exc
+    raise UserError(f"{name}: channels {keys}, expected {' or '.join(want)}")
 
 
 def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
-    """Write a table folder atomically: a temporary sibling, then one rename.
+    """Write a table folder crash-safely (:func:`.atomic.replace_folder`); returns it resolved.
 
-    An existing folder is replaced only after the new one is complete; a
-    crash or kill leaves either the old folder or none, never a half one.
+    A kill at any point leaves the old folder or the new complete one (the
+    next build or read restores the old one after a kill between the two
+    renames) and stale temporaries are removed by the next build; two builds
+    of one folder take turns.  The manifest records each file's size and
+    SHA-256 (``integrity``), checked by :func:`verify_tables`.  An existing
+    ``out_dir`` is replaced only when it holds tables (or nothing).
     """
-    out = Path(out_dir).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
-        _write_exr(tmp / "spectrum.exr", tables.spectrum)
-        _write_exr(tmp / "alias.exr", tables.alias if tables.alias is not None else build_alias_table(tables.spectrum))
-        _write_exr(tmp / "rgb_weights.exr", rgb_weights()[None, :, :])
-        if tables.direct is not None:
-            _write_exr(tmp / "direct.exr", tables.direct)
-        with open(tmp / "manifest.json", "w") as f:
-            json.dump(tables.manifest, f, indent=2, allow_nan=False)
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    names = dict(tables.manifest.get("files") or {role: f"{role}.exr" for role in TABLE_FILES})
+    arrays = {
+        "spectrum": tables.spectrum,
+        "alias": tables.alias if tables.alias is not None else build_alias_table(tables.spectrum),
+        "rgb_weights": rgb_weights()[None, :, :],
+        "direct": tables.direct,
+    }
+    manifest = dict(tables.manifest)
+
+    def fill(tmp: Path) -> None:
+        sha, size = {}, {}
+        for role, data in arrays.items():
+            if data is None:
+                raise ValueError(f"write_tables: no '{role}' table to write")
+            name = names[role]
+            _write_exr(tmp / name, data)
+            sha[name], size[name] = _sha256(tmp / name), (tmp / name).stat().st_size
+            fault_point(f"file:{name}")
+        manifest["files"] = names
+        manifest["integrity"] = {"sha256": sha, "bytes": size}
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, allow_nan=False), encoding="utf-8")
+        fault_point("file:manifest.json")
+
+    def check_existing(out: Path) -> None:
+        if not out.is_dir():
+            raise UserError(f"{out}: exists and is not a folder; choose another output folder")
+        if not (out / "manifest.json").is_file() and any(out.iterdir()):
+            raise UserError(f"{out}: a folder that does not hold structcolor tables; refusing to replace it (choose a new or empty folder)")
+
+    out = replace_folder(out_dir, fill, check_existing)
+    tables.manifest["files"], tables.manifest["integrity"] = manifest["files"], manifest["integrity"]
     return out
 
 
+def _rebuild_hint(d: Path, manifest: dict | None) -> str:
+    src = None
+    if isinstance(manifest, dict) and isinstance(manifest.get("scan"), dict):
+        src = manifest["scan"].get("source")
+    if isinstance(src, str) and src and not src.startswith(("synthetic", "<")):
+        return f"rebuild it: structcolor build {shlex.quote(src)} -o {shlex.quote(str(d))} (with the options it was built with)"
+    return f"rebuild it: structcolor build SCAN -o {shlex.quote(str(d))}"
+
+
 def read_manifest(folder: str | os.PathLike) -> dict:
-    """The manifest of a table folder, with one-line errors for a missing or damaged one."""
+    """The manifest of a table folder, with one-line errors for a missing or damaged one (no schema check)."""
     d = Path(folder)
+    recover_folder(d)
     mpath = d / "manifest.json"
     if not mpath.is_file():
-        raise UserError(f"{d}: not a structcolor table folder (no manifest.json); build it with 'structcolor build'")
+        what = "no such folder" if not d.exists() else "not a folder" if not d.is_dir() else "no manifest.json"
+        raise UserError(f"{d}: not a structcolor table folder ({what}); build one with 'structcolor build SCAN -o {d}'")
     try:
-        return json.loads(mpath.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UserError(f"{mpath}: damaged manifest ({exc}); rebuild the tables") from exc
+        manifest = json.loads(mpath.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UserError(f"{mpath}: damaged manifest ({reason}); {_rebuild_hint(d, None)}") from exc
+    if not isinstance(manifest, dict):
+        raise UserError(f"{mpath}: damaged manifest (not a JSON object); {_rebuild_hint(d, None)}")
+    return manifest
+
+
+def _number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+#: Manifest entries the readers rely on: dotted path -> check.
+_SCHEMA: dict[str, Callable[[object], bool]] = {
+    "cache_key": lambda v: isinstance(v, str) and len(v) == 64,
+    "grid.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
+    "grid.f_max_per_m": lambda v: _number(v) and v > 0,
+    "normalisation.psd_scale_m4.relative": lambda v: _number(v) and v >= 0,
+    "normalisation.psd_scale_m4.physical": lambda v: _number(v) and v >= 0,
+    "normalisation.units_used": lambda v: v in UNITS,
+    "normalisation.spectrum_sum": lambda v: _number(v) and v >= 0,
+    "shading.n1": lambda v: _number(v) and 1.0 <= v <= 4.0,
+    "shading.n2": lambda v: _number(v) and 1.0 <= v <= 4.0,
+    "shading.glossy_exponent": lambda v: _number(v) and v >= 0,
+    "shading.glossy_alpha": lambda v: _number(v) and v > 0,
+    "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
+    "band.period_mean_m": lambda v: _number(v) and v > 0,
+    "band.period_std_m": lambda v: _number(v) and v >= 0,
+    "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),
+    "medium": lambda v: isinstance(v, dict),
+    "diffraction_visible": lambda v: isinstance(v, bool),
+    **{f"files.{role}": (lambda v: isinstance(v, str) and v.endswith(".exr") and Path(v).name == v) for role in TABLE_FILES},
+}
+
+
+def _lookup(manifest: dict, dotted: str) -> object:
+    v: object = manifest
+    for part in dotted.split("."):
+        if not isinstance(v, dict) or part not in v:
+            raise KeyError(dotted)
+        v = v[part]
+    return v
+
+
+def _check_manifest(d: Path, manifest: dict) -> None:
+    mpath = d / "manifest.json"
+    fmt = manifest.get("structcolor_tables")
+    if fmt != TABLES_FORMAT or type(fmt) is not int:
+        raise UserError(f"{mpath}: tables of format {fmt!r}, this version reads format {TABLES_FORMAT}; {_rebuild_hint(d, manifest)}")
+    for dotted, ok in _SCHEMA.items():
+        try:
+            v = _lookup(manifest, dotted)
+        except KeyError:
+            raise UserError(f"{mpath}: damaged manifest ('{dotted}' is missing); {_rebuild_hint(d, manifest)}") from None
+        if not ok(v):
+            raise UserError(f"{mpath}: damaged manifest ('{dotted}' = {v!r:.40} is invalid); {_rebuild_hint(d, manifest)}")
+    integ = manifest.get("integrity")
+    names = [manifest["files"][role] for role in TABLE_FILES]
+    good = (
+        isinstance(integ, dict) and isinstance(integ.get("sha256"), dict) and isinstance(integ.get("bytes"), dict)
+        and all(isinstance(integ["sha256"].get(n), str) and type(integ["bytes"].get(n)) is int for n in names)
+    )
+    if not good:
+        raise UserError(f"{mpath}: damaged manifest (no content hash for every table file); {_rebuild_hint(d, manifest)}")
+
+
+def _expected_shape(role: str, manifest: dict) -> tuple[int, ...]:
+    n = manifest["grid"]["resolution"]
+    r = manifest["direct"]["resolution"]
+    return {"spectrum": (n, n), "alias": (n, n, 3), "rgb_weights": (1, wavelengths_nm(1.0).size, 3), "direct": (r, r, 3)}[role]
+
+
+def _verified(folder: str | os.PathLike) -> tuple[dict, dict[str, NDArray[np.float32]]]:
+    """Manifest and arrays of a table folder that passed every check of :func:`verify_tables`."""
+    d = Path(folder)
+    manifest = read_manifest(d)
+    _check_manifest(d, manifest)
+    integ = manifest["integrity"]
+    arrays: dict[str, NDArray[np.float32]] = {}
+    for role, channel in TABLE_FILES.items():
+        name = manifest["files"][role]
+        path = d / name
+
+        def damaged(why: str) -> UserError:
+            return UserError(f"{path}: damaged table file ({why}); {_rebuild_hint(d, manifest)}")
+
+        if not path.is_file():
+            raise damaged("missing")
+        size = path.stat().st_size
+        if size != integ["bytes"][name]:
+            raise damaged(f"{size} bytes, the manifest says {integ['bytes'][name]}")
+        if _sha256(path) != integ["sha256"][name]:
+            raise damaged("content differs from the SHA-256 in the manifest")
+        try:
+            arr = read_exr(path, channel)
+        except UserError as exc:
+            raise damaged(str(exc).split(": ", 1)[-1]) from exc
+        want = _expected_shape(role, manifest)
+        if arr.shape != want:
+            raise damaged(f"shape {arr.shape}, expected {want}")
+        if not np.all(np.isfinite(arr)):
+            raise damaged("NaN or Inf texels")
+        if arr.size and float(arr.min()) < 0.0:
+            raise damaged(f"negative texels (min {float(arr.min()):.3g})")
+        arrays[role] = arr
+    return manifest, arrays
+
+
+def verify_tables(folder: str | os.PathLike) -> dict:
+    """Check a table folder before use; returns its manifest.
+
+    Checks the manifest's format version and the entries readers rely on,
+    then each EXR's size and SHA-256 against the manifest, its channel,
+    shape, finiteness and sign.  A failure raises :class:`.UserError` with
+    one line naming the file and how to rebuild.  A replacement left
+    half-done by a killed build is recovered first.
+    """
+    return _verified(folder)[0]
 
 
 def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
-    """Load a table folder written by :func:`write_tables`."""
-    d = Path(folder)
-    manifest = read_manifest(d)
-    if manifest.get("structcolor_tables") != TABLES_FORMAT:
-        raise UserError(f"{d}: tables of format {manifest.get('structcolor_tables')} (this version reads {TABLES_FORMAT}); rebuild them")
-    spectrum = read_exr(d / manifest["files"]["spectrum"]).astype(np.float64)
-    alias = read_exr(d / manifest["files"]["alias"])
-    direct_file = d / manifest["files"].get("direct", "direct.exr")
-    direct = read_exr(direct_file) if direct_file.is_file() else None
+    """Load a table folder written by :func:`write_tables` (verified first, :func:`verify_tables`)."""
+    manifest, arrays = _verified(folder)
     sh = manifest["shading"]
     return Tables(
-        spectrum=spectrum,
+        spectrum=arrays["spectrum"].astype(np.float64),
         f_max_per_m=float(manifest["grid"]["f_max_per_m"]),
         psd_scale_m4={k: float(v) for k, v in manifest["normalisation"]["psd_scale_m4"].items()},
         n1=float(sh["n1"]),
@@ -643,18 +803,18 @@ def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
         units=units or manifest["normalisation"]["units_used"],
         glossy_exponent=float(sh["glossy_exponent"]),
         manifest=manifest,
-        alias=alias,
-        direct=direct,
+        alias=arrays["alias"],
+        direct=arrays["direct"],
     )
 
 
 def tables_up_to_date(folder: str | os.PathLike, key: str) -> bool:
-    """True when ``folder`` holds complete tables built with cache key ``key``."""
-    d = Path(folder)
+    """True when ``folder`` holds verified tables (:func:`verify_tables`) built with cache key ``key``."""
     try:
-        manifest = json.loads((d / "manifest.json").read_text())
-    except (OSError, json.JSONDecodeError):
+        manifest = read_manifest(folder)
+        if manifest.get("cache_key") != key:
+            return False
+        verify_tables(folder)
+    except UserError:
         return False
-    if manifest.get("cache_key") != key or manifest.get("structcolor_tables") != TABLES_FORMAT:
-        return False
-    return all((d / name).is_file() for name in manifest.get("files", {}).values())
+    return True
