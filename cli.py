@@ -176,7 +176,7 @@ def load_scan_or_default(file: str | None, channel: str | None = None, pixel_siz
 
 def cmd_build(args: argparse.Namespace) -> int:
     """Build a table folder from a scan (cached: unchanged inputs are not rebuilt)."""
-    from .precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables
+    from .precompute.tables import build_tables, cache_key, tables_up_to_date, verify_tables, write_tables
 
     t0 = time.perf_counter()
     params = build_params_from_args(args)
@@ -184,7 +184,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     key = cache_key(hf.content_hash(), params)
     cached = tables_up_to_date(args.output, key)
     if cached:
-        manifest = json.loads((Path(args.output) / "manifest.json").read_text())
+        manifest = verify_tables(args.output)
     else:
         progress = None
         if not args.json and sys.stderr.isatty():

@@ -97,15 +97,11 @@ def _shader_text() -> bpy.types.Text:
 
 
 def _read_manifest(table_dir: str) -> tuple[Path, dict]:
-    from ..precompute.tables import read_manifest
+    """The verified manifest of a table folder (:func:`~..precompute.tables.verify_tables`)."""
+    from ..precompute.tables import verify_tables
 
     d = Path(bpy.path.abspath(str(table_dir))).resolve()
-    manifest = read_manifest(d)
-    for key in ("alias", "rgb_weights", "direct"):
-        name = manifest.get("files", {}).get(key)
-        if not name or not (d / name).is_file():
-            raise UserError(f"{d}: table file for '{key}' is missing; rebuild the tables")
-    return d, manifest
+    return d, verify_tables(d)
 
 
 def _band_extent(d: Path, manifest: dict) -> tuple[float, float]:

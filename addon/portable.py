@@ -110,11 +110,15 @@ def _file_names(manifest: dict) -> list[str]:
 
 
 def _complete(d: Path, key: str | None) -> bool:
-    """``d`` holds a manifest (of cache key ``key`` when given) and every file it lists."""
-    m = _read_manifest(d)
-    if m is None or (key and m.get("cache_key") != key):
+    """``d`` holds verified tables (:func:`~..precompute.tables.verify_tables`), of cache key ``key`` when given."""
+    from ..precompute.errors import UserError
+    from ..precompute.tables import verify_tables
+
+    try:
+        m = verify_tables(d)
+    except UserError:
         return False
-    return all((Path(d) / name).is_file() for name in _file_names(m))
+    return not key or m.get("cache_key") == key
 
 
 def _key16(key: str) -> str:

@@ -82,15 +82,13 @@ def _cache_root(arg: str | None) -> Path:
 def prepare_tables(source: str | None, medium: str | None, cache: str | None = None) -> Path:
     """A table folder for FILE (built into the cache), DIR (as is) or the default scan."""
     from ..precompute.params import parse_medium
-    from ..precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables
+    from ..precompute.tables import build_tables, cache_key, tables_up_to_date, verify_tables, write_tables
 
     if source is not None and Path(source).is_dir():
         d = Path(source)
-        mpath = d / "manifest.json"
-        if not mpath.is_file():
-            raise UserError(f"{d}: not a structcolor table folder (no manifest.json)")
+        manifest = verify_tables(d)
         if medium is not None:
-            n1 = json.loads(mpath.read_text())["shading"]["n1"]
+            n1 = manifest["shading"]["n1"]
             if abs(parse_medium(medium) - n1) > 1e-9:
                 raise UserError(f"medium: the tables in {d} were built for n1 = {n1:g}; rebuild them for {medium}")
         return d
@@ -111,7 +109,7 @@ def prepare_tables(source: str | None, medium: str | None, cache: str | None = N
         params = params.replace(medium_ior=parse_medium(medium))
     key = cache_key(hf.content_hash(), params)
     folder = _cache_root(cache) / key[:16]
-    if not tables_up_to_date(folder, key):
+    if not tables_up_to_date(folder, key):  # missing, stale or damaged: rebuilt from the known source
         write_tables(build_tables(hf, params), folder)
     return folder
 
@@ -221,7 +219,9 @@ def _run(args: argparse.Namespace) -> int:
     if Path(args.output).suffix.lower() not in (".png", ".exr"):
         raise UserError(f"output: '{args.output}' must end in .png or .exr")
     table_dir = prepare_tables(args.source, args.medium, args.cache)
-    manifest = json.loads((table_dir / "manifest.json").read_text())
+    from ..precompute.tables import verify_tables
+
+    manifest = verify_tables(table_dir)
 
     from . import scene_setup as ss
     from .material import apply_material

@@ -19,6 +19,8 @@ of the spectral integration only.  Usage::
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import json
 import shutil
 import statistics
@@ -36,7 +38,6 @@ from structcolor.precompute.metrics import delta_e2000, relative_rmse  # noqa: E
 from structcolor.precompute.params import BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
 from structcolor.precompute.tables import (  # noqa: E402
-    _write_exr,
     build_direct_table,
     build_tables,
     read_manifest,
@@ -46,15 +47,12 @@ from structcolor.precompute.tables import (  # noqa: E402
 
 def unblurred_copy(tables, folder: Path, out: Path) -> Path:
     """A copy of ``folder`` whose direct.exr is L(s) without the lobe blur (what the sum computes)."""
-    shutil.copytree(folder, out)
-    m = read_manifest(out)
+    m = copy.deepcopy(read_manifest(folder))
     d = m["direct"]
     lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1,
                              int(d["resolution"]), 0.0, float(d["lam_step_nm"]))
-    _write_exr(out / m["files"]["direct"], lut)
     d["blur_sigma_s"] = 0.0
-    (out / "manifest.json").write_text(json.dumps(m, indent=2))
-    return out
+    return write_tables(dataclasses.replace(tables, direct=lut, manifest=m), out)  # records the new file's hash
 
 
 def main(argv: list[str] | None = None) -> dict:

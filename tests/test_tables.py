@@ -127,7 +127,7 @@ class TestWriteAndCache:
         assert sorted(p.name for p in out.iterdir()) == sorted(
             ["manifest.json", "spectrum.exr", "alias.exr", "rgb_weights.exr", "direct.exr"]
         )
-        assert [p.name for p in tmp_path.iterdir()] == ["t"]
+        assert [p.name for p in tmp_path.iterdir()] == ["t"]  # no temporary, no old copy, no lock file
 
     def test_killed_build_leaves_no_partial_folder(self, tmp_path):
         """SIGKILL a build in the middle of writing: the target is absent or complete."""
