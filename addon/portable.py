@@ -110,15 +110,26 @@ def _file_names(manifest: dict) -> list[str]:
 
 
 def _complete(d: Path, key: str | None) -> bool:
-    """``d`` holds verified tables (:func:`~..precompute.tables.verify_tables`), of cache key ``key`` when given."""
-    from ..precompute.errors import UserError
-    from ..precompute.tables import verify_tables
+    """``d`` holds a manifest (of cache key ``key`` when given) and every file it lists, intact.
 
-    try:
-        m = verify_tables(d)
-    except UserError:
+    Intact: each file's size and SHA-256 equal the manifest's ``integrity``
+    record (stdlib only, as this file runs on farms without the add-on; the
+    add-on's full check is :func:`~..precompute.tables.verify_tables`).
+    """
+    import hashlib
+
+    m = _read_manifest(d)
+    if not isinstance(m, dict) or not isinstance(m.get("files"), dict) or (key and m.get("cache_key") != key):
         return False
-    return not key or m.get("cache_key") == key
+    integ = m.get("integrity") if isinstance(m.get("integrity"), dict) else {}
+    sha, size = integ.get("sha256") or {}, integ.get("bytes") or {}
+    for name in _file_names(m):
+        p = Path(d) / str(name)
+        if not p.is_file() or (name in size and p.stat().st_size != size[name]):
+            return False
+        if name in sha and hashlib.sha256(p.read_bytes()).hexdigest() != sha[name]:
+            return False
+    return True
 
 
 def _key16(key: str) -> str:
