@@ -13,7 +13,7 @@ import sys
 import tempfile
 from collections.abc import Iterator
 
-__all__ = ["UserError", "native_output_captured"]
+__all__ = ["UserError", "native_output_captured", "library_logs_captured"]
 
 
 class UserError(ValueError):
@@ -58,3 +58,33 @@ def native_output_captured() -> Iterator[CapturedOutput]:
                 os.close(fd)
             sink.seek(0)
             out.text = sink.read().decode("utf-8", "replace").strip()
+
+
+@contextlib.contextmanager
+def library_logs_captured(*loggers: str) -> Iterator[list[str]]:
+    """Collect what third-party ``logging`` loggers (e.g. ``tifffile``) emit, instead of printing it.
+
+    Yields the list of messages; the one-line error that follows a failure
+    may quote them.  The loggers' handlers and propagation are restored after.
+    """
+    import logging
+
+    messages: list[str] = []
+
+    class _Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            messages.append(record.getMessage())
+
+    handler = _Collect(logging.WARNING)
+    saved = []
+    for name in loggers:
+        log = logging.getLogger(name)
+        saved.append((log, log.propagate))
+        log.addHandler(handler)
+        log.propagate = False
+    try:
+        yield messages
+    finally:
+        for log, propagate in saved:
+            log.removeHandler(handler)
+            log.propagate = propagate

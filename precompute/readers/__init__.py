@@ -17,8 +17,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import UserError
+from ..errors import UserError, library_logs_captured
 from ..heightfield import HeightField
+
+#: Loggers of the reader libraries: their warnings about damaged files are captured, not printed.
+THIRD_PARTY_LOGGERS = ("tifffile", "h5py")
 
 __all__ = ["Reader", "register", "read_scan", "READERS", "supported_suffixes", "list_channels"]
 
@@ -108,7 +111,8 @@ def read_scan(
     p = _check_path(path)
     reader = _find_reader(p)
     try:
-        return reader.read(p, channel=channel, pixel_size_m=pixel_size_m)
+        with library_logs_captured(*THIRD_PARTY_LOGGERS):  # their warnings do not reach the terminal
+            return reader.read(p, channel=channel, pixel_size_m=pixel_size_m)
     except UserError:
         raise
     except (OSError, ValueError, KeyError, IndexError, EOFError, TypeError) as exc:
@@ -120,9 +124,10 @@ def list_channels(path: str | os.PathLike) -> list[str]:
     """Channel names in a file (one entry for single-channel formats)."""
     p = _check_path(path)
     reader = _find_reader(p)
-    if reader.channels is None:
-        return [reader.read(p).channel]
-    return reader.channels(p)
+    with library_logs_captured(*THIRD_PARTY_LOGGERS):
+        if reader.channels is None:
+            return [reader.read(p).channel]
+        return reader.channels(p)
 
 
 # Import order is signature priority: specific containers before generic arrays.

@@ -30,9 +30,17 @@ def read_npy(path: Path, channel: str | None = None, pixel_size_m=None) -> Heigh
     """Read a 2-D ``.npy`` array of heights in metres."""
     pixel = _need_pixel(path, pixel_size_m)
     try:
+        with open(path, "rb") as f:
+            magic = f.read(6)
+    except OSError as exc:
+        raise UserError(f"{path.name}: cannot read ({exc.strerror or exc})") from exc
+    if magic != b"\x93NUMPY":  # numpy would take it for a pickle and talk of allow_pickle
+        raise UserError(f"{path.name}: not a .npy array (no NumPy header); save heights with numpy.save")
+    try:
         arr = np.load(path, allow_pickle=False, mmap_mode="r")  # size checked before reading it all
     except (ValueError, OSError, EOFError) as exc:
-        raise UserError(f"{path.name}: not a valid .npy array ({exc})") from exc
+        why = "it holds Python objects, not numbers" if "object" in str(exc).lower() else str(exc)
+        raise UserError(f"{path.name}: not a valid .npy array ({why})") from exc
     return make_heightfield(arr, pixel, format="npy", channel=channel or "Height", source=str(path))
 
 
