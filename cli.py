@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -27,12 +28,29 @@ from .precompute.errors import UserError
 __all__ = ["main"]
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad option in one line (exit 2), no usage dump."""
+#: A value that starts like a negative number (``-5``, ``-5,180``, ``-5nm``, ``-.5``) is a value, not an option.
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of every verb: a bad option is one line (exit 2), no usage dump; negative values parse.
+
+    argparse alone takes ``--wi -5,180`` for two options ("expected one
+    argument"); here anything starting ``-<digit>`` is a value, so the option's
+    own check names what is wrong with it.
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"structcolor {self.prog.split()[-1]}: {message}\n")
+        sys.stderr.write(f"{self.prog}: {message}\n")
         raise SystemExit(2)
+
+    def _parse_optional(self, arg_string: str):  # type: ignore[no-untyped-def]
+        if _NEGATIVE_VALUE.match(arg_string):
+            return None
+        return super()._parse_optional(arg_string)
+
+
+_Parser = Parser  # older name
 
 
 def _angles(text: str, name: str) -> tuple[float, float]:
@@ -47,13 +65,21 @@ def _angles(text: str, name: str) -> tuple[float, float]:
     return parts[0], parts[1]
 
 
+#: Finest step of ``brdf --wavelengths`` (nm): at most 4001 wavelengths over the visible range.
+MIN_WAVELENGTH_STEP_NM = 0.1
+
+
 def _wavelengths(text: str) -> list[float]:
     try:
         lo, hi, step = (float(p) for p in text.split(":"))
     except ValueError:
         raise UserError(f"--wavelengths: '{text}' is not START:STOP:STEP in nm") from None
+    if not all(math.isfinite(v) for v in (lo, hi, step)):
+        raise UserError(f"--wavelengths: '{text}' needs finite numbers (START:STOP:STEP in nm)")
     if not (380.0 <= lo <= hi <= 780.0) or step <= 0:
         raise UserError(f"--wavelengths: '{text}' must lie within 380:780 with a positive step")
+    if step < MIN_WAVELENGTH_STEP_NM:
+        raise UserError(f"--wavelengths: step {step:g} nm is below {MIN_WAVELENGTH_STEP_NM:g} nm")
     n = int(math.floor((hi - lo) / step + 1e-9)) + 1
     return [lo + i * step for i in range(n)]
 
@@ -270,8 +296,8 @@ def cmd_render(argv: list[str]) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="structcolor", description="Structural colour from AFM scans.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog="structcolor", description="Structural colour from AFM scans.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     p = sub.add_parser("info", help="read a scan and report it")
     p.add_argument("file")
@@ -302,6 +328,10 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_slice)
+
+    # Listed for --help and the unknown-command message; main() hands their arguments over untouched.
+    sub.add_parser("render", help="render a test scene with Cycles (structcolor render --help)", add_help=False)
+    sub.add_parser("demo", help="tables, a BRDF slice and a render of the default scan (structcolor demo --help)", add_help=False)
     return parser
 
 

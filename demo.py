@@ -16,7 +16,9 @@ __all__ = ["main"]
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="structcolor demo")
+    from .cli import Parser
+
+    p = Parser(prog="structcolor demo")
     p.add_argument("file", nargs="?", help="your AFM file (default: the embedded egg-sac-like scan)")
     p.add_argument("-o", "--output", default="out", help="output folder (out)")
     p.add_argument("--samples", type=int, default=32)

@@ -42,31 +42,40 @@ def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
     except ValueError:
         raise UserError(f"{what}: '{text}' is not {' or '.join(str(k) for k in n)} comma-separated numbers") from None
     if len(vals) not in n or not all(np.isfinite(vals)):
-        raise UserError(f"{what}: '{text}' needs {' or '.join(str(k) for k in n)} comma-separated numbers")
+        raise UserError(f"{what}: '{text}' needs {' or '.join(str(k) for k in n)} finite comma-separated numbers")
     return vals
 
 
+#: Cycles' own limits (its RNA hard_max; tests/test_cli_options.py holds them equal).
+CYCLES_MAX_SAMPLES = 1 << 24
+CYCLES_MAX_SEED = 2**31 - 1
+#: Largest light strength a float32 light property holds.
+MAX_STRENGTH = 3.4e38
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="structcolor render", description="Render a structural-colour test scene with Cycles.")
+    from ..cli import Parser
+
+    p = Parser(prog="structcolor render", description="Render a structural-colour test scene with Cycles.")
     p.add_argument("source", nargs="?", help="AFM file or table folder (default: the embedded egg-sac-like scan)")
     p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
     p.add_argument("--mesh", default="plane", choices=["plane", "sphere", "tube"])
     p.add_argument("--camera", default="30,180", help="θ,φ of the viewer in degrees (default 30,180)")
     p.add_argument("--sun", help="θ,φ,STRENGTH of a sun light (direction it comes from)")
-    p.add_argument("--point-at-camera", type=float, metavar="STRENGTH", help="point light of STRENGTH W at the camera")
+    p.add_argument("--point-at-camera", metavar="STRENGTH", help="point light of STRENGTH W at the camera")
     p.add_argument("--hdri", help="equirectangular environment image")
     p.add_argument("--medium", help="surrounding medium for building tables: air, water or an index")
-    p.add_argument("--samples", type=int, default=64)
+    p.add_argument("--samples", default="64", help=f"Cycles samples per pixel, 1..{CYCLES_MAX_SAMPLES} (64)")
     p.add_argument("--resolution", default="128x128", help="WxH pixels")
-    p.add_argument("--lobes", type=int, default=8)
-    p.add_argument("--lobes-diffuse", type=int, default=2)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--lobes", default="8", help="diffraction lobes per shading point, 0..48 (8)")
+    p.add_argument("--lobes-diffuse", default="2", help="lobes after a diffuse bounce, 0..48 (2)")
+    p.add_argument("--seed", default="0", help=f"Cycles seed, 0..{CYCLES_MAX_SEED} (0)")
     p.add_argument("--material", default="structcolor", choices=["structcolor", "principled-glossy"])
     p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
-    p.add_argument("--direct-spectral-step", type=float, metavar="NM",
+    p.add_argument("--direct-spectral-step", metavar="NM",
                    help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
-    p.add_argument("--lobe-roughness", type=float, help="override the diffraction lobes' GGX α (default: the glossy α)")
+    p.add_argument("--lobe-roughness", help="override the diffraction lobes' GGX α, in (0, 1] (default: the glossy α)")
     p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     return p
@@ -203,21 +212,67 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _run(args: argparse.Namespace) -> int:
-    if args.samples < 1:
-        raise UserError(f"samples: {args.samples} must be >= 1")
+def _strength(value: str | float, name: str) -> float:
+    from ..precompute.validate import check_number
+
+    x = check_number(value, name, 0.0)
+    if x > MAX_STRENGTH:
+        raise UserError(f"{name}: {value} is larger than a light can hold ({MAX_STRENGTH:g})")
+    return x
+
+
+def check_options(args: argparse.Namespace) -> argparse.Namespace:
+    """Validate every option before anything is built or rendered (one line each, UserError).
+
+    Numbers are replaced by their parsed values; ``args.size`` is set to (W, H).
+    """
+    from ..precompute.validate import check_folder_target, check_number, check_output_file
+
+    args.samples = check_number(args.samples, "--samples", 1, CYCLES_MAX_SAMPLES, integer=True)
+    args.seed = check_number(args.seed, "--seed", 0, CYCLES_MAX_SEED, integer=True)
+    args.lobes = check_number(args.lobes, "--lobes", 0, 48, integer=True)
+    args.lobes_diffuse = check_number(args.lobes_diffuse, "--lobes-diffuse", 0, 48, integer=True)
     try:
         w, h = (int(x) for x in args.resolution.lower().split("x"))
     except ValueError:
-        raise UserError(f"resolution: '{args.resolution}' is not WxH") from None
+        raise UserError(f"--resolution: '{args.resolution}' is not WxH") from None
     if not (1 <= w <= 16384 and 1 <= h <= 16384):
-        raise UserError(f"resolution: {w}x{h} is out of range")
-    cam = _floats(args.camera, (2,), "camera")
-    sun = _floats(args.sun, (2, 3), "sun") if args.sun else None
-    if cam[0] >= 90 or (sun and sun[0] >= 90):
-        raise UserError("camera/sun: θ must be below 90° (measured from the normal)")
-    if Path(args.output).suffix.lower() not in (".png", ".exr"):
-        raise UserError(f"output: '{args.output}' must end in .png or .exr")
+        raise UserError(f"--resolution: {w}x{h} is outside 1x1..16384x16384")
+    args.size = (w, h)
+    args.camera = _floats(args.camera, (2,), "--camera")
+    if args.sun is not None:
+        if len(args.sun.split(",")) != 3:  # no hidden default strength
+            raise UserError(f"--sun: '{args.sun}' needs θ,φ,STRENGTH in degrees and W/m² (e.g. 45,180,3)")
+        args.sun = _floats(args.sun, (3,), "--sun")
+        _strength(args.sun[2], "--sun strength")
+    for what, theta in (("--camera", args.camera[0]), ("--sun", args.sun[0] if args.sun else 0.0)):
+        if not 0.0 <= theta < 90.0:
+            raise UserError(f"{what}: θ = {theta:g}° is outside [0, 90) (measured from the normal)")
+    if args.point_at_camera is not None:
+        args.point_at_camera = _strength(args.point_at_camera, "--point-at-camera")
+    if args.lobe_roughness is not None:
+        args.lobe_roughness = check_number(args.lobe_roughness, "--lobe-roughness", 0.0, 1.0, lo_open=True)
+    if args.direct_spectral_step is not None:
+        args.direct_spectral_step = check_number(args.direct_spectral_step, "--direct-spectral-step")
+    check_output_file(args.output, "-o", (".png", ".exr"))
+    if args.cache is not None:
+        check_folder_target(args.cache, "--cache")
+    if args.hdri is not None:
+        from .scene_setup import load_image
+
+        load_image(args.hdri, "--hdri")
+    if args.medium is not None:
+        from ..precompute.params import parse_medium
+
+        parse_medium(args.medium)
+    if args.source is not None and not Path(args.source).exists():
+        raise UserError(f"{args.source}: no such file or folder")
+    return args
+
+
+def _run(args: argparse.Namespace) -> int:
+    check_options(args)
+    cam, sun, (w, h) = args.camera, args.sun, args.size
     table_dir = prepare_tables(args.source, args.medium, args.cache)
     from ..precompute.tables import verify_tables
 
@@ -231,12 +286,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.denoise:
         scene.cycles.use_denoising = True
         scene.cycles.denoiser = "OPENIMAGEDENOISE"
-    if args.lobe_roughness is not None and not (0.0 < args.lobe_roughness <= 1.0):
-        raise UserError(f"lobe-roughness: {args.lobe_roughness} is outside (0, 1]")
     obj = ss.add_mesh(scene, args.mesh)
     cam_ob = ss.add_camera(scene, cam[0], cam[1], args.mesh)
     if sun:
-        ss.add_sun(scene, sun[0], sun[1], sun[2] if len(sun) == 3 else 3.0)
+        ss.add_sun(scene, sun[0], sun[1], sun[2])
     if args.point_at_camera is not None:
         ss.add_point(scene, cam_ob.location.copy(), args.point_at_camera)
     ss.set_world(scene, args.hdri)

@@ -9,6 +9,7 @@ of an orthographic camera, so every pixel sees the same (ωi, ωo) pair.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import bmesh
@@ -150,22 +151,38 @@ def add_point(scene: bpy.types.Scene, location: Vector, power_w: float) -> bpy.t
     return ob
 
 
+def load_image(path: str, what: str = "image") -> bpy.types.Image:
+    """An image Blender can read, with pixels (else one-line :class:`UserError`); Blender's log is captured."""
+    from ..precompute.errors import native_output_captured
+
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"{what}: '{path}': no such file" if not p.exists() else f"{what}: '{path}' is not a file")
+    if not os.access(p, os.R_OK):
+        raise UserError(f"{what}: '{path}': permission denied")
+    try:
+        with native_output_captured():
+            img = bpy.data.images.load(str(p.resolve()), check_existing=True)
+            size = tuple(img.size)
+    except RuntimeError as exc:
+        raise UserError(f"{what}: '{path}': cannot load ({exc})") from exc
+    if size[0] == 0 or size[1] == 0:
+        bpy.data.images.remove(img)
+        raise UserError(f"{what}: '{path}' is not an image Blender can read")
+    return img
+
+
 def set_world(scene: bpy.types.Scene, hdri: str | None = None, strength: float = 1.0) -> None:
     """No world (black) without ``hdri``; else an equirectangular environment."""
     if hdri is None:
         scene.world = None
         return
-    p = Path(hdri)
-    if not p.is_file():
-        raise UserError(f"hdri: {hdri}: no such file")
+    image = load_image(hdri, "hdri")
     world = bpy.data.worlds.new("world")
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
     env = nt.nodes.new("ShaderNodeTexEnvironment")
-    try:
-        env.image = bpy.data.images.load(str(p.resolve()))
-    except RuntimeError as exc:
-        raise UserError(f"hdri: {hdri}: cannot load ({exc})") from exc
+    env.image = image
     nt.links.new(env.outputs["Color"], bg.inputs["Color"])
     bg.inputs["Strength"].default_value = strength
     scene.world = world

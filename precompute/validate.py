@@ -1,0 +1,97 @@
+"""Range checks for options and parameters: one line naming the parameter and what is wrong.
+
+Used by the command line (render, brdf, demo) and wherever a number comes
+from a user; pure Python, no NumPy needed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+from .errors import UserError
+
+__all__ = ["check_number", "check_output_file", "check_folder_target"]
+
+
+def _fmt(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+def check_number(
+    value: str | float | int,
+    name: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    integer: bool = False,
+    lo_open: bool = False,
+    unit: str = "",
+) -> float | int:
+    """``value`` (text or number) as a finite number within ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).
+
+    Raises
+    ------
+    UserError
+        ``"{name}: ..."`` when it is not a number, not finite, not whole
+        (``integer``) or out of range; the message gives the range.
+    """
+    text = str(value).strip()
+    try:
+        x = float(text) if not isinstance(value, (int, float)) or isinstance(value, bool) else float(value)
+    except ValueError:
+        raise UserError(f"{name}: '{text}' is not a number") from None
+    if not math.isfinite(x):
+        raise UserError(f"{name}: {text} must be a finite number")
+    if integer:
+        if x != math.floor(x):
+            raise UserError(f"{name}: {text} must be a whole number")
+    u = f" {unit}" if unit else ""
+    below = lo is not None and (x <= lo if lo_open else x < lo)
+    above = hi is not None and x > hi
+    if below or above:
+        if lo is not None and hi is not None:
+            rng = f"{'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}]"
+            raise UserError(f"{name}: {text}{u} is outside {rng}")
+        if below:
+            raise UserError(f"{name}: {text}{u} must be {'>' if lo_open else '>='} {_fmt(lo)}")
+        raise UserError(f"{name}: {text}{u} must be <= {_fmt(hi)}")
+    return int(x) if integer else x
+
+
+def _first_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_folder_target(path: str | os.PathLike, name: str) -> Path:
+    """A folder we may create or write into: an existing folder we can write, or creatable under one."""
+    p = Path(path).expanduser()
+    if p.exists():
+        if not p.is_dir():
+            raise UserError(f"{name}: '{p}' is a file, not a folder")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise UserError(f"{name}: cannot write in '{p}' (permission denied)")
+        return p
+    base = _first_existing(p.parent)
+    if not base.is_dir():
+        raise UserError(f"{name}: cannot create '{p}': '{base}' is a file")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise UserError(f"{name}: cannot create '{p}' in '{base}' (permission denied)")
+    return p
+
+
+def check_output_file(path: str | os.PathLike, name: str, suffixes: tuple[str, ...]) -> Path:
+    """An output file path we can write: a known suffix, not a folder, its folder writable or creatable."""
+    p = Path(path).expanduser()
+    if p.suffix.lower() not in suffixes:
+        raise UserError(f"{name}: '{path}' must end in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise UserError(f"{name}: '{path}' is a folder; give a file name ending in {' or '.join(suffixes)}")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UserError(f"{name}: cannot overwrite '{path}' (permission denied)")
+    check_folder_target(p.parent if str(p.parent) else Path("."), name)
+    return p
