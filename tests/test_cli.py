@@ -78,7 +78,7 @@ def test_slice_png(table_dir, tmp_path):
         (("build", "-o", "/tmp/x", "--period-mean", "10nm"), "period-mean"),
         (("build", "-o", "/tmp/x", "--medium", "oil"), "medium"),
         (("brdf", "/tmp", "--wi", "100,0", "--wo", "0,0"), "--wi"),
-        (("brdf", "/tmp/definitely-not-tables", "--wi", "10,0", "--wo", "0,0"), "manifest"),
+        (("brdf", "/tmp/definitely-not-tables", "--wi", "10,0", "--wo", "0,0"), "not a structcolor table folder (no such folder)"),
         (("frobnicate",), "invalid choice"),
     ],
 )
