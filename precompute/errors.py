@@ -11,6 +11,7 @@ import contextlib
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 
 __all__ = ["UserError", "native_output_captured", "library_logs_captured"]
@@ -23,10 +24,24 @@ class UserError(ValueError):
         super().__init__(" ".join(str(message).split()))
 
 
+#: fds 1 and 2 are process-wide: one capture at a time (the add-on reads tables from a worker thread too),
+#: or a second capture would save the first one's sink as "the terminal" and never give it back.
+_CAPTURE_LOCK = threading.RLock()
+
+
 class CapturedOutput:
     """Text a native library printed while :func:`native_output_captured` was active."""
 
     text: str = ""
+
+
+def _flush() -> None:
+    for stream in (sys.stdout, sys.stderr):  # None in some embedded interpreters
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):
+            pass
 
 
 @contextlib.contextmanager
@@ -38,20 +53,15 @@ def native_output_captured() -> Iterator[CapturedOutput]:
     so nothing of ours is swallowed.
     """
     out = CapturedOutput()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    with tempfile.TemporaryFile() as sink:
+    with _CAPTURE_LOCK, tempfile.TemporaryFile() as sink:
+        _flush()
+        saved = [os.dup(1), os.dup(2)]
         try:
             os.dup2(sink.fileno(), 1)
             os.dup2(sink.fileno(), 2)
             yield out
         finally:
-            try:
-                sys.stdout.flush()
-                sys.stderr.flush()
-            except (OSError, ValueError):
-                pass
+            _flush()
             os.dup2(saved[0], 1)
             os.dup2(saved[1], 2)
             for fd in saved:

@@ -251,3 +251,32 @@ def test_render_rebuilds_a_damaged_cache_entry(tmp_path, monkeypatch):
     (folder / "alias.exr").write_bytes(b"junk")
     again = render_cli.prepare_tables(None, None, str(cache))
     assert again == folder and verify_tables(folder)
+
+
+def test_addon_rebuilds_a_damaged_cache_folder(tmp_path, monkeypatch):
+    """The add-on's cache hit verifies the folder: a damaged one is rebuilt from the scan it knows."""
+    pytest.importorskip("bpy")
+    from structcolor.addon import jobs
+
+    monkeypatch.setattr(jobs, "cache_root", lambda: tmp_path)
+    hf = egg_sac_like(size_px=128, extent_m=6e-6)
+    folder = jobs.build_sync(hf, TINY, 500.0)
+    good = (folder / "direct.exr").read_bytes()
+    (folder / "direct.exr").write_bytes(b"")
+    assert jobs.build_sync(hf, TINY, 500.0) == folder
+    assert (folder / "direct.exr").read_bytes() == good and verify_tables(folder)
+
+
+def test_native_output_is_captured_into_the_error(tmp_path, capfd):
+    """A damaged EXR whose hash was recorded (a foreign writer): OpenEXR's own lines stay off the terminal."""
+    from structcolor.precompute.tables import read_exr
+
+    src = tmp_path / "ok.exr"
+    _write_exr(src, np.ones((64, 64, 3)))
+    b = src.read_bytes()
+    (tmp_path / "cut.exr").write_bytes(b[: len(b) // 2])
+    with pytest.raises(UserError) as err:
+        read_exr(tmp_path / "cut.exr")
+    out, errtext = capfd.readouterr()
+    assert out == "" and errtext == ""
+    assert "cut.exr" in str(err.value) and "\n" not in str(err.value)
