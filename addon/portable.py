@@ -257,7 +257,8 @@ def unpack_root() -> Path:
 def _write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary sibling and a rename (farm processes may race)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{os.urandom(4).hex()}")
+    fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY | getattr(os, "O_BINARY", 0), 0o666)  # the user's umask
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -291,7 +292,7 @@ def extract_packed(key: str, dest: Path | None = None) -> Path | None:
                 return None
             data = src.read_bytes()
         target = dest / name
-        if not (target.is_file() and target.stat().st_size == len(data)):
+        if not (target.is_file() and target.stat().st_size == len(data) and target.read_bytes() == data):
             _write_atomic(target, data)
     _write_atomic(dest / "manifest.json", json.dumps(manifest, indent=2).encode())
     return dest
@@ -399,7 +400,8 @@ def _source_dir(mat) -> tuple[Path, dict]:
 
 
 def _copy_folder(src: Path, dest: Path, manifest: dict) -> None:
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.tmp-", dir=dest.parent))
+    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}-{os.urandom(4).hex()}")
+    os.mkdir(tmp, 0o777)  # the user's umask (mkdtemp would force 0700)
     try:
         for name in _file_names(manifest) + ["manifest.json"]:
             shutil.copy2(src / name, tmp / name)

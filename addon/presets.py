@@ -148,7 +148,6 @@ def save_preset(settings, name: str, description: str = "", overwrite: bool = Fa
     if path.exists() and not overwrite:
         raise UserError(f"preset '{name}' exists ({path}); tick Overwrite to replace it")
     data = {"name": name, "description": description or "User preset", "values": preset_values(settings)}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)
-    return path
+    from ..precompute.atomic import atomic_write
+
+    return atomic_write(path, json.dumps(data, indent=2))

@@ -182,18 +182,21 @@ def render_scene(scene, output: str) -> dict[str, object]:
             bpy.ops.render.render(write_still=True)
             seconds = time.perf_counter() - t0
         rgb = _read_exr_rgb(exr)
-        if out.suffix.lower() == ".exr":
-            import shutil
+        from ..precompute.atomic import atomic_file
 
-            shutil.copyfile(exr, out)
-        else:
-            img = bpy.data.images.load(exr)
-            img.colorspace_settings.name = "Linear Rec.709"
-            scene.render.image_settings.file_format = "PNG"
-            scene.render.image_settings.color_depth = "8"
-            scene.render.image_settings.color_mode = "RGB"
-            img.save_render(str(out), scene=scene)
-            bpy.data.images.remove(img)
+        with atomic_file(out, suffix=out.suffix) as part:  # a killed render leaves no half image
+            if out.suffix.lower() == ".exr":
+                import shutil
+
+                shutil.copyfile(exr, part)
+            else:
+                img = bpy.data.images.load(exr)
+                img.colorspace_settings.name = "Linear Rec.709"
+                scene.render.image_settings.file_format = "PNG"
+                scene.render.image_settings.color_depth = "8"
+                scene.render.image_settings.color_mode = "RGB"
+                img.save_render(str(part), scene=scene)
+                bpy.data.images.remove(img)
     stats = image_stats(rgb)
     return {"seconds": seconds, **stats, "output": str(out)}
 

@@ -68,10 +68,7 @@ def write_png(path: str | os.PathLike, image: NDArray[np.uint8]) -> None:
     """Write an 8-bit RGB image atomically (temporary file, then rename)."""
     from PIL import Image
 
-    tmp = f"{os.fspath(path)}.tmp-{os.getpid()}.png"
-    try:
+    from .atomic import atomic_file
+
+    with atomic_file(path, suffix=".png") as tmp:
         Image.fromarray(image, mode="RGB").save(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
