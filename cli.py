@@ -355,3 +355,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("structcolor: interrupted\n")
         return 130
+    except BrokenPipeError:  # `structcolor brdf ... | head`: the reader left; no traceback
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141

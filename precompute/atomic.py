@@ -71,8 +71,11 @@ def _fsync_dir(path: Path) -> None:
 
 
 def _fsync_file(path: Path) -> None:
-    with open(path, "rb") as f:
-        os.fsync(f.fileno())
+    try:
+        with open(path, "rb") as f:
+            os.fsync(f.fileno())
+    except OSError:  # Windows cannot fsync a read-only handle; the rename still orders the write
+        pass
 
 
 @contextlib.contextmanager

@@ -663,7 +663,10 @@ def _rebuild_hint(d: Path, manifest: dict | None) -> str:
 def read_manifest(folder: str | os.PathLike) -> dict:
     """The manifest of a table folder, with one-line errors for a missing or damaged one (no schema check)."""
     d = Path(folder)
-    recover_folder(d)
+    try:
+        recover_folder(d)  # a replacement a killed build left half-done
+    except OSError:
+        pass  # read-only location: read what is there
     mpath = d / "manifest.json"
     if not mpath.is_file():
         what = "no such folder" if not d.exists() else "not a folder" if not d.is_dir() else "no manifest.json"

@@ -71,3 +71,10 @@ def test_lobe_cost_bench_variants_still_apply():
             rows.update(json.loads(line))
     assert set(rows) == {"shipped", "unshared", "extra-read", "no-closures"}
     assert all(v["ratio"] > 0 for v in rows.values())
+
+
+def test_table_io_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "table_io.py"), "--resolutions", "64", "--repeats", "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    row = json.loads((tmp_path / "table_io.json").read_text())["rows"][0]
+    assert row["resolution"] == 64 and row["write_ratio"] > 0 and row["load_ratio"] > 0 and row["cache_hit_s"] > 0
