@@ -202,9 +202,10 @@ def load_scan_or_default(file: str | None, channel: str | None = None, pixel_siz
 
 def cmd_build(args: argparse.Namespace) -> int:
     """Build a table folder from a scan (cached: unchanged inputs are not rebuilt)."""
-    from .precompute.tables import build_tables, cache_key, tables_up_to_date, verify_tables, write_tables
+    from .precompute.tables import build_tables, cache_key, check_table_target, tables_up_to_date, verify_tables, write_tables
 
     t0 = time.perf_counter()
+    check_table_target(args.output, "-o")  # before the build, not after it
     params = build_params_from_args(args)
     hf = load_scan_or_default(args.file, args.channel, args.pixel_size)
     key = cache_key(hf.content_hash(), params)

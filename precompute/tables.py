@@ -55,6 +55,7 @@ __all__ = [
     "read_manifest",
     "verify_tables",
     "tables_up_to_date",
+    "check_table_target",
     "TABLE_FILES",
     "cache_key",
     "UNITS",
@@ -607,6 +608,22 @@ def read_exr(path: str | os.PathLike, channel: str | None = None) -> NDArray[np.
     raise UserError(f"{name}: channels {keys}, expected {' or '.join(want)}")
 
 
+def check_table_target(out_dir: str | os.PathLike, name: str = "output folder") -> None:
+    """Refuse an output that :func:`write_tables` must not replace: a file, or a folder of something else.
+
+    A new path (its parent writable or creatable), an empty folder or a
+    table folder (even a damaged one) are fine.
+    """
+    from .validate import check_folder_target
+
+    out = Path(out_dir)
+    if out.is_symlink() and not out.exists():
+        raise UserError(f"{name}: '{out}' is a broken link")
+    check_folder_target(out, name)
+    if out.is_dir() and not (out / "manifest.json").exists() and any(out.iterdir()):
+        raise UserError(f"{name}: '{out}' is a folder that does not hold structcolor tables; refusing to replace it (choose a new or empty folder)")
+
+
 def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
     """Write a table folder crash-safely (:func:`.atomic.replace_folder`); returns it resolved.
 
@@ -640,13 +657,7 @@ def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, allow_nan=False), encoding="utf-8")
         fault_point("file:manifest.json")
 
-    def check_existing(out: Path) -> None:
-        if not out.is_dir():
-            raise UserError(f"{out}: exists and is not a folder; choose another output folder")
-        if not (out / "manifest.json").is_file() and any(out.iterdir()):
-            raise UserError(f"{out}: a folder that does not hold structcolor tables; refusing to replace it (choose a new or empty folder)")
-
-    out = replace_folder(out_dir, fill, check_existing)
+    out = replace_folder(out_dir, fill, check_table_target)
     tables.manifest["files"], tables.manifest["integrity"] = manifest["files"], manifest["integrity"]
     return out
 

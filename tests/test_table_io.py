@@ -122,9 +122,13 @@ def test_refuses_to_replace_a_folder_that_is_not_tables(source, tmp_path):
     assert (mine / "holiday.jpg").read_bytes() == b"x"
     a_file = tmp_path / "file"
     a_file.write_text("keep")
-    with pytest.raises(UserError, match="not a folder"):
+    with pytest.raises(UserError, match="is a file, not a folder"):
         _write_marked(source, a_file, NEW)
     assert a_file.read_text() == "keep"
+    from structcolor.cli import main
+
+    assert main(["build", "-o", str(mine)]) == 2  # refused before the build, not after it
+    assert main(["build", "-o", str(a_file / "sub")]) == 2
 
 
 def test_folders_and_files_follow_the_umask(source, tmp_path):
