@@ -113,7 +113,7 @@ def test_concurrent_builds_of_one_folder_all_succeed(source, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
-def test_refuses_to_replace_a_folder_that_is_not_tables(source, tmp_path):
+def test_refuses_to_replace_a_folder_that_is_not_tables(source, tmp_path, monkeypatch):
     mine = tmp_path / "photos"
     mine.mkdir()
     (mine / "holiday.jpg").write_bytes(b"x")
@@ -126,7 +126,9 @@ def test_refuses_to_replace_a_folder_that_is_not_tables(source, tmp_path):
         _write_marked(source, a_file, NEW)
     assert a_file.read_text() == "keep"
     from structcolor.cli import main
+    from structcolor.precompute import tables as tables_module
 
+    monkeypatch.setattr(tables_module, "build_tables", lambda *a, **k: pytest.fail("built before checking -o"))
     assert main(["build", "-o", str(mine)]) == 2  # refused before the build, not after it
     assert main(["build", "-o", str(a_file / "sub")]) == 2
 
