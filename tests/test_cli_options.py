@@ -185,3 +185,34 @@ def test_path_checks(tmp_path):
     assert check_output_file(tmp_path / "a" / "b.png", "-o", (".png",)).name == "b.png"
     with pytest.raises(UserError, match="is a folder"):
         check_output_file(tmp_path, "-o", ("",))
+
+
+# --- readers' messages ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        (bytes(range(256)) * 4, "no NumPy header"),  # numpy would call it a pickle and mention allow_pickle
+        (None, "holds Python objects"),
+    ],
+)
+def test_random_npy_says_what_it_is(capsys, tmp_path, content, needle):
+    path = tmp_path / "h.npy"
+    if content is None:
+        np.save(path, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    else:
+        path.write_bytes(content)
+    err = _one_line(capsys, ["info", path, "--pixel-size", "5nm"], needle, "structcolor")
+    assert "allow_pickle" not in err
+
+
+def test_tifffile_log_lines_are_captured(capfd, afm_dir, tmp_path):
+    """A cut Park TIFF: tifffile logs several warnings on its way to the error; only our one line is printed."""
+    data = (afm_dir / "nanoscopeAFM__Park_20210916_034.tiff").read_bytes()
+    cut = tmp_path / "cut.tiff"
+    cut.write_bytes(data[:2000])
+    assert main(["info", str(cut)]) == 2
+    out, err = capfd.readouterr()
+    assert err.count("\n") == 1 and err.startswith("structcolor: cut.tiff:"), err
+    assert "TiffTag" not in err
