@@ -207,12 +207,18 @@ def test_random_npy_says_what_it_is(capsys, tmp_path, content, needle):
     assert "allow_pickle" not in err
 
 
-def test_tifffile_log_lines_are_captured(capfd, afm_dir, tmp_path):
-    """A cut Park TIFF: tifffile logs several warnings on its way to the error; only our one line is printed."""
+def test_tifffile_log_lines_are_captured(afm_dir, tmp_path):
+    """A cut Park TIFF: tifffile logs several warnings on its way to the error; only our one line is printed.
+
+    A subprocess: in-process, pytest's logging plugin would swallow the records and the test could not fail.
+    """
+    import subprocess
+    from pathlib import Path
+
     data = (afm_dir / "nanoscopeAFM__Park_20210916_034.tiff").read_bytes()
     cut = tmp_path / "cut.tiff"
     cut.write_bytes(data[:2000])
-    assert main(["info", str(cut)]) == 2
-    out, err = capfd.readouterr()
-    assert err.count("\n") == 1 and err.startswith("structcolor: cut.tiff:"), err
-    assert "TiffTag" not in err
+    cli = Path(__file__).resolve().parents[1] / "structcolor"
+    r = subprocess.run([str(cli), "info", str(cut)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("structcolor: cut.tiff:"), r.stderr
