@@ -48,18 +48,23 @@ def _flush() -> None:
 def native_output_captured() -> Iterator[CapturedOutput]:
     """Route what C/C++ libraries print on fds 1 and 2 (e.g. OpenEXR's warnings) into ``.text``.
 
-    The text is for the one-line error that follows a failure; on success it
-    is dropped.  Python-level ``sys.stdout``/``sys.stderr`` are flushed first
-    so nothing of ours is swallowed.
+    Python-level ``sys.stdout``/``sys.stderr`` are captured too (some bindings
+    print through them).  The text is for the one-line error that follows a
+    failure; on success it is dropped.  Streams are flushed first so nothing
+    printed before is swallowed.
     """
+    import io
+
     out = CapturedOutput()
+    py = io.StringIO()  # bindings that print through Python's sys.stdout (pybind11's py::print)
     with _CAPTURE_LOCK, tempfile.TemporaryFile() as sink:
         _flush()
         saved = [os.dup(1), os.dup(2)]
         try:
             os.dup2(sink.fileno(), 1)
             os.dup2(sink.fileno(), 2)
-            yield out
+            with contextlib.redirect_stdout(py), contextlib.redirect_stderr(py):
+                yield out
         finally:
             _flush()
             os.dup2(saved[0], 1)
@@ -67,7 +72,7 @@ def native_output_captured() -> Iterator[CapturedOutput]:
             for fd in saved:
                 os.close(fd)
             sink.seek(0)
-            out.text = sink.read().decode("utf-8", "replace").strip()
+            out.text = (py.getvalue() + sink.read().decode("utf-8", "replace")).strip()
 
 
 @contextlib.contextmanager

@@ -278,7 +278,7 @@ def test_native_output_is_captured_into_the_error(tmp_path, capfd):
     from structcolor.precompute.tables import read_exr
 
     src = tmp_path / "ok.exr"
-    _write_exr(src, np.ones((64, 64, 3)))
+    _write_exr(src, np.random.default_rng(0).random((64, 64, 3)))  # incompressible: the cut falls in the pixels
     b = src.read_bytes()
     (tmp_path / "cut.exr").write_bytes(b[: len(b) // 2])
     with pytest.raises(UserError) as err:
