@@ -154,6 +154,8 @@ def build_params_from_args(args: argparse.Namespace):
         kw["period_mean_m"] = parse_length_m(args.period_mean, "--period-mean")
     if getattr(args, "period_std", None):
         kw["period_std_m"] = parse_length_m(args.period_std, "--period-std", positive=False)
+        if kw["period_std_m"] < 0:  # negative values now reach here as values, not as unknown options
+            raise UserError(f"--period-std: '{args.period_std}' must be a length >= 0")
     if getattr(args, "filter", None):
         kw["filter"] = args.filter
     if getattr(args, "layers_sigma", None) is not None:

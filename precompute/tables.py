@@ -668,7 +668,7 @@ def _rebuild_hint(d: Path, manifest: dict | None) -> str:
         src = manifest["scan"].get("source")
     if isinstance(src, str) and src and not src.startswith(("synthetic", "<")):
         return f"rebuild it: structcolor build {shlex.quote(src)} -o {shlex.quote(str(d))} (with the options it was built with)"
-    return f"rebuild it: structcolor build SCAN -o {shlex.quote(str(d))}"
+    return f"rebuild it: structcolor build [SCAN] -o {shlex.quote(str(d))} (with the options it was built with)"
 
 
 def read_manifest(folder: str | os.PathLike) -> dict:
@@ -713,7 +713,7 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "band.period_mean_m": lambda v: _number(v) and v > 0,
     "band.period_std_m": lambda v: _number(v) and v >= 0,
     "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),
-    "medium": lambda v: isinstance(v, dict),
+    "medium.reachable_nm": lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)),
     "diffraction_visible": lambda v: isinstance(v, bool),
     **{f"files.{role}": (lambda v: isinstance(v, str) and v.endswith(".exr") and Path(v).name == v) for role in TABLE_FILES},
 }
