@@ -111,15 +111,35 @@ def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
 
 
 @contextlib.contextmanager
-def folder_lock(out: str | os.PathLike) -> Iterator[None]:
-    """Exclusive lock for replacing the folder ``out``; waits for the holder.
+def folder_lock(out: str | os.PathLike, shared: bool = False) -> Iterator[None]:
+    """Lock for replacing the folder ``out`` (exclusive) or reading it (``shared``); waits for the holder.
 
     POSIX: ``flock`` on the parent folder itself (nothing is left behind; the
     writes of other folders in the same parent wait too, a matter of
-    milliseconds).  Windows: ``msvcrt.locking`` on ``.out.lock`` beside it.
-    The lock dies with its process, so a killed build never blocks the next.
+    milliseconds); readers share the lock, so a reader never sees a folder
+    half-way through a swap.  Windows: ``msvcrt.locking`` on ``.out.lock``
+    beside it, for writers only.  The lock dies with its process, so a killed
+    build never blocks the next.  ``flock`` locks are per open file: a
+    process holding the shared lock must not ask for the exclusive one.
     """
     out = Path(out)
+    if shared:
+        try:
+            import fcntl
+        except ImportError:  # Windows: readers do not lock
+            yield
+            return
+        try:
+            fd = os.open(out.parent, os.O_RDONLY)
+        except OSError:  # no parent folder (nothing to read) or not ours to open
+            yield
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH)
+            yield
+        finally:
+            os.close(fd)
+        return
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         import fcntl

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
-from .atomic import fault_point, recover_folder, replace_folder
+from .atomic import fault_point, folder_lock, recover_folder, replace_folder
 from .brdf import blinn_phong_to_beckmann, r0_from_ior
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
@@ -671,13 +671,18 @@ def _rebuild_hint(d: Path, manifest: dict | None) -> str:
     return f"rebuild it: structcolor build [SCAN] -o {shlex.quote(str(d))} (with the options it was built with)"
 
 
-def read_manifest(folder: str | os.PathLike) -> dict:
-    """The manifest of a table folder, with one-line errors for a missing or damaged one (no schema check)."""
-    d = Path(folder)
+def _recover(d: Path) -> None:
     try:
         recover_folder(d)  # a replacement a killed build left half-done
     except OSError:
         pass  # read-only location: read what is there
+
+
+def read_manifest(folder: str | os.PathLike, recover: bool = True) -> dict:
+    """The manifest of a table folder, with one-line errors for a missing or damaged one (no schema check)."""
+    d = Path(folder)
+    if recover:
+        _recover(d)
     mpath = d / "manifest.json"
     if not mpath.is_file():
         what = "no such folder" if not d.exists() else "not a folder" if not d.is_dir() else "no manifest.json"
@@ -759,7 +764,13 @@ def _expected_shape(role: str, manifest: dict) -> tuple[int, ...]:
 def _verified(folder: str | os.PathLike) -> tuple[dict, dict[str, NDArray[np.float32]]]:
     """Manifest and arrays of a table folder that passed every check of :func:`verify_tables`."""
     d = Path(folder)
-    manifest = read_manifest(d)
+    _recover(d)
+    with folder_lock(d, shared=True):  # a build waits: the manifest and its files are read from one folder
+        return _verified_locked(d)
+
+
+def _verified_locked(d: Path) -> tuple[dict, dict[str, NDArray[np.float32]]]:
+    manifest = read_manifest(d, recover=False)  # recovering takes the exclusive lock: not while we share it
     _check_manifest(d, manifest)
     integ = manifest["integrity"]
     arrays: dict[str, NDArray[np.float32]] = {}

@@ -113,6 +113,29 @@ def test_concurrent_builds_of_one_folder_all_succeed(source, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+def test_reader_during_a_swap_waits_and_sees_the_new_tables(source, tmp_path):
+    """A reader arriving between a build's two renames waits for the build, then reads the new folder."""
+    import threading
+
+    target = tmp_path / "out"
+    _write_marked(source, target, OLD)
+    new = _write_marked(source, tmp_path / "new", NEW)
+    staged = tmp_path / ".out.tmp-staged"
+    os.replace(new, staged)
+    result: dict = {}
+    with folder_lock(target):  # what replace_folder holds while it swaps
+        os.replace(target, tmp_path / ".out.old")  # step 2 done, step 3 not yet
+        reader = threading.Thread(target=lambda: result.update(t=load_tables(target)))
+        reader.start()
+        reader.join(timeout=0.5)  # it cannot finish while the lock is held, whatever the timing
+        assert reader.is_alive() and not result
+        os.replace(staged, target)
+        shutil.rmtree(tmp_path / ".out.old")
+    reader.join(timeout=60)
+    assert result["t"].manifest["seconds"] == NEW
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
 def test_refuses_to_replace_a_folder_that_is_not_tables(source, tmp_path, monkeypatch):
     mine = tmp_path / "photos"
     mine.mkdir()
