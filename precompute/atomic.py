@@ -8,7 +8,8 @@ Folder protocol for ``out`` (all under an exclusive lock, :func:`folder_lock`)::
 
     0  recover: a leftover ``.out.old`` with no ``out`` is moved back (a kill
        between the two renames); with ``out`` present it is deleted; every
-       ``.out.tmp-*`` is deleted (a kill while filling it)
+       ``.out.tmp-*`` is deleted (a kill while filling it); the older
+       protocol's ``.out.old-<pid>`` counts as ``.out.old``
     1  fill ``.out.tmp-<pid>-<token>`` and fsync each file
     2  rename ``out`` -> ``.out.old``            (only when replacing)
     3  rename ``.out.tmp-…`` -> ``out``
@@ -172,6 +173,14 @@ def _old(out: Path) -> Path:
 
 def _recover_locked(out: Path) -> None:
     old = _old(out)
+    # Before this protocol a build named its old copy ``.out.old-<pid>``: treat the newest as ours.
+    legacy = sorted(out.parent.glob(f".{out.name}.old-*"), key=lambda p: p.stat().st_mtime)
+    for stale in legacy[:-1]:
+        shutil.rmtree(stale, ignore_errors=True)
+    if legacy and not old.exists():
+        os.replace(legacy[-1], old)
+    elif legacy:
+        shutil.rmtree(legacy[-1], ignore_errors=True)
     if old.exists():
         if out.exists():
             shutil.rmtree(old, ignore_errors=True)  # killed after the new folder was in place
@@ -187,7 +196,8 @@ def recover_folder(out: str | os.PathLike) -> None:
     out = Path(out)
     if not out.parent.is_dir():
         return
-    if not _old(out).exists() and not any(out.parent.glob(f".{out.name}.tmp-*")):
+    leftovers = (f".{out.name}.tmp-*", f".{out.name}.old-*")
+    if not _old(out).exists() and not any(p for pat in leftovers for p in out.parent.glob(pat)):
         return
     with folder_lock(out):
         _recover_locked(out)

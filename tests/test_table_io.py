@@ -102,6 +102,17 @@ def test_kill_leaves_stale_temporary_that_the_next_build_removes(source, tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+def test_the_old_protocols_leftovers_are_recovered(source, tmp_path):
+    """What the issue found after a kill under the previous write_tables: no folder, the old tables hidden
+    in ``.out.old-PID``, a half ``.out.tmp-*``.  The next read brings the old tables back and clears the rest."""
+    _write_marked(source, tmp_path / "x", OLD)
+    os.replace(tmp_path / "x", tmp_path / ".out.old-4242")
+    (tmp_path / ".out.tmp-abc").mkdir()
+    (tmp_path / ".out.tmp-abc" / "spectrum.exr").write_bytes(b"half")
+    assert _marker(tmp_path / "out") == OLD
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
 def test_concurrent_builds_of_one_folder_all_succeed(source, tmp_path):
     """Three builds released together into the same folder: all exit 0, one complete folder remains."""
     target = tmp_path / "out"
