@@ -279,11 +279,13 @@ def cmd_slice(args: argparse.Namespace) -> int:
     theta, phi = _angles(args.wi, "--wi")
     if args.size < 8 or args.size > 4096:
         raise UserError(f"--size: {args.size} is outside 8..4096")
-    out = Path(args.output)
-    if out.suffix.lower() != ".png":
-        raise UserError(f"-o: '{out}' must end in .png")
+    from .precompute.validate import check_output_file
+
+    out = check_output_file(args.output, "-o", (".png",))
     tables = load_tables(args.dir)
-    write_png(out, slice_image(tables, theta, phi, args.size))
+    image = slice_image(tables, theta, phi, args.size)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_png(out, image)
     _emit({"output": str(out.resolve())}, args.json)
     return 0
 
@@ -358,8 +360,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("structcolor: interrupted\n")
         return 130
-    except BrokenPipeError:  # `structcolor brdf ... | head`: the reader left; no traceback
-        import os
+    except OSError as exc:  # the system refused (disk full, read-only, permissions): one line, not a traceback
+        if isinstance(exc, BrokenPipeError):
+            import os
 
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `... | head`: the reader left
+            return 141
+        where = f"{exc.filename}: " if exc.filename else ""
+        sys.stderr.write(f"structcolor: {where}{exc.strerror or exc}\n")
+        return 1

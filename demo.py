@@ -29,7 +29,9 @@ def main(argv: list[str]) -> int:
     from .precompute.tables import build_tables, cache_key, load_tables, tables_up_to_date, write_tables
     from .cli import load_scan_or_default
 
-    out = Path(args.output)
+    from .precompute.validate import check_folder_target
+
+    out = check_folder_target(args.output, "-o")
     out.mkdir(parents=True, exist_ok=True)
     hf = load_scan_or_default(args.file)
     # The paper's egg-sac-in-water preset; a user's file gets its detected period.

@@ -222,3 +222,29 @@ def test_tifffile_log_lines_are_captured(afm_dir, tmp_path):
     r = subprocess.run([str(cli), "info", str(cut)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and r.stderr.startswith("structcolor: cut.tiff:"), r.stderr
+
+
+def test_output_paths_of_slice_build_and_demo_are_checked_first(capsys, tables, tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    _one_line(capsys, ["slice", tables, "--wi", "60,180", "-o", a_file / "s.png"], f"-o: '{a_file}' is a file", "structcolor")
+    _one_line(capsys, ["slice", tables, "--wi", "60,180", "-o", tmp_path], "must end in .png", "structcolor")
+    _one_line(capsys, ["build", "-o", a_file], f"-o: '{a_file}' is a file, not a folder", "structcolor")
+    _one_line(capsys, ["demo", "-o", a_file], f"-o: '{a_file}' is a file, not a folder", "structcolor")
+    assert main(["slice", str(tables), "--wi", "60,180", "-o", str(tmp_path / "new" / "s.png"), "--size", "8"]) == 0
+    assert (tmp_path / "new" / "s.png").is_file()
+
+
+def test_a_refusing_system_is_one_line(capsys, tables, tmp_path, monkeypatch):
+    """Disk full while writing: one line naming the file, exit 1 (not bad input), no traceback."""
+    import errno
+
+    from structcolor.precompute import slices
+
+    def full(path, image):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(slices, "write_png", full)
+    assert main(["slice", str(tables), "--wi", "60,180", "-o", str(tmp_path / "s.png"), "--size", "8"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err and "s.png" in err
