@@ -320,3 +320,49 @@ def test_native_output_is_captured_into_the_error(tmp_path, capfd):
     out, errtext = capfd.readouterr()
     assert out == "" and errtext == ""
     assert "cut.exr" in str(err.value) and "\n" not in str(err.value)
+
+
+def _leaves(obj, path=()):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _leaves(v, (*path, k))
+    elif isinstance(obj, list) and obj:
+        for i, v in enumerate(obj):
+            yield from _leaves(v, (*path, i))
+    yield path
+
+
+def test_every_manifest_entry_damaged_gives_one_line_or_works(source, tmp_path, capsys):
+    """Each entry of the manifest (every leaf and every branch) replaced by null, text, a list or a
+    negative number: loading gives the tables or one line naming the file, never a traceback; where it
+    loads and the entry is one the BRDF reads from, ``brdf`` runs to finite numbers."""
+    from structcolor.cli import main
+
+    base = _manifest(source)
+    d = tmp_path / "t"
+    shutil.copytree(source, d)
+    seen = {"loaded": 0, "refused": 0, "brdf": 0}
+    for path in [p for p in _leaves(base) if p]:
+        for bad in (None, "x", [], -1):
+            m = json.loads(json.dumps(base))
+            node = m
+            for k in path[:-1]:
+                node = node[k]
+            node[path[-1]] = bad
+            (d / "manifest.json").write_text(json.dumps(m))
+            try:
+                load_tables(d)
+            except UserError as exc:
+                msg = str(exc)
+                assert "\n" not in msg and ("manifest.json:" in msg or ".exr:" in msg), (path, bad, msg)
+                seen["refused"] += 1
+                continue
+            seen["loaded"] += 1
+            if path[0] in ("shading", "grid", "normalisation", "direct", "files", "wavelengths_nm"):
+                rc = main(["brdf", str(d), "--wi", "60,180", "--wo", "30,180", "--wavelengths", "380:780:100", "--json"])
+                out, err = capsys.readouterr()
+                assert rc == 0, (path, bad, err)
+                assert np.all(np.isfinite(json.loads(out)["rgb_per_sr"]))
+                seen["brdf"] += 1
+    # both outcomes happen: entries that matter and entries that do not
+    assert seen["refused"] > 100 and seen["loaded"] > 50 and seen["brdf"] > 5, seen
