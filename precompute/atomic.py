@@ -136,7 +136,10 @@ def folder_lock(out: str | os.PathLike, shared: bool = False) -> Iterator[None]:
             yield
             return
         try:
-            fcntl.flock(fd, fcntl.LOCK_SH)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH)
+            except OSError:  # no flock on folders here: read unlocked (writers use a lock file)
+                pass
             yield
         finally:
             os.close(fd)
@@ -161,7 +164,12 @@ def folder_lock(out: str | os.PathLike, shared: bool = False) -> Iterator[None]:
         return
     fd = os.open(out.parent, os.O_RDONLY)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:  # a file system without flock on folders (some network mounts): a lock file
+            os.close(fd)
+            fd = os.open(out.with_name(f".{out.name}.lock"), os.O_CREAT | os.O_RDWR, 0o666)
+            fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)  # releases the lock
