@@ -5,10 +5,8 @@ Prints where everything was written.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-from pathlib import Path
 
 from .precompute.errors import UserError
 
