@@ -285,7 +285,10 @@ def test_render_rebuilds_a_damaged_cache_entry(tmp_path, monkeypatch):
     pytest.importorskip("bpy")
     from structcolor.addon import render_cli
 
+    from structcolor.precompute import synthetic
+
     monkeypatch.setattr(render_cli, "_default_params", lambda: TINY)
+    monkeypatch.setattr(synthetic, "egg_sac_like", lambda: egg_sac_like(size_px=128, extent_m=6e-6))  # a small default scan
     cache = tmp_path / "cache"
     folder = render_cli.prepare_tables(None, None, str(cache))
     (folder / "alias.exr").write_bytes(b"junk")
