@@ -64,8 +64,9 @@ __all__ = [
 
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
-#: 3: the manifest records each file's size and SHA-256 ("integrity").
-TABLES_FORMAT = 3
+#: 5: the manifest records each file's size and SHA-256 ("integrity", issue 19; 3 and 4 are
+#: taken by issues 12 and 14).
+TABLES_FORMAT = 5
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
 #: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the

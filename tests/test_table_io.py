@@ -20,6 +20,7 @@ from structcolor.precompute.params import BuildParams
 from structcolor.precompute.synthetic import egg_sac_like
 from structcolor.precompute.tables import (
     TABLE_FILES,
+    TABLES_FORMAT,
     _write_exr,
     build_tables,
     load_tables,
@@ -229,7 +230,9 @@ CASES = {
     "wrong-size spectrum": (lambda d: _rewrite_table(d, "spectrum", np.ones((8, 8))), "spectrum.exr", "shape"),
     "wrong channels": (lambda d: _rewrite_table(d, "spectrum", np.ones((32, 32, 3))), "spectrum.exr", "channels"),
     "format 1": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=1)), "manifest.json", "format 1"),
-    "format 4": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=4)), "manifest.json", "format 4"),
+    "older format": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=TABLES_FORMAT - 1)), "manifest.json", f"format {TABLES_FORMAT - 1},"),
+    "newer format": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=TABLES_FORMAT + 1)), "manifest.json", f"format {TABLES_FORMAT + 1},"),
+    "format as text": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=str(TABLES_FORMAT))), "manifest.json", "format '"),
     "format None": (lambda d: _edit_manifest(d, lambda m: m.pop("structcolor_tables")), "manifest.json", "format None"),
     "no grid": (lambda d: _edit_manifest(d, lambda m: m.pop("grid")), "manifest.json", "'grid.resolution' is missing"),
     "grid is a string": (lambda d: _edit_manifest(d, lambda m: m.update(grid="x")), "manifest.json", "grid.resolution"),
@@ -237,7 +240,7 @@ CASES = {
     "file name with a path": (lambda d: _edit_manifest(d, lambda m: m["files"].update(alias="../x.exr")), "manifest.json", "files.alias"),
     "no hashes": (lambda d: _edit_manifest(d, lambda m: m.pop("integrity")), "manifest.json", "content hash"),
     "manifest a list": (lambda d: (d / "manifest.json").write_text("[1, 2]"), "manifest.json", "not a JSON object"),
-    "manifest truncated": (lambda d: (d / "manifest.json").write_text('{"structcolor_tables": 3, "gr'), "manifest.json", "damaged manifest"),
+    "manifest truncated": (lambda d: (d / "manifest.json").write_text('{"structcolor_tables": 5, "gr'), "manifest.json", "damaged manifest"),
     "manifest not UTF-8": (lambda d: (d / "manifest.json").write_bytes(b"\xff\xfe{}"), "manifest.json", "damaged manifest"),
     "no manifest": (lambda d: (d / "manifest.json").unlink(), "tables", "no manifest.json"),
 }
