@@ -1,23 +1,75 @@
-"""Dominant period and orientation of a scan, from its 2-D spectrum peak.
+"""Dominant period and orientation of a real AFM scan, with a confidence.
 
-The low-frequency background (tilt residue, bumps, 1/f roughness) dominates
-raw AFM spectra, so the power is whitened by its radial median before the
-peak is taken, and frequencies below a few scan fundamentals are ignored.
+Real instrument scans are not clean gratings: a 1/f roughness background,
+scan-line offsets (a ridge of power along f_x = 0), tilt residue, particles
+and pits dominate their spectra.  The method (see DESIGN.md §1, "Period
+detection on real scans"):
+
+1. Level the plane, fill holes, subtract the mean; Hann window (its main lobe
+   is ±2 bins, so a coarse grating with 2-4 periods in the scan keeps its
+   fundamental apart from DC, unlike Blackman-Harris' ±4).
+2. Search only between ``MIN_PERIODS`` periods per scan (low limit) and
+   ``MIN_PIXELS_PER_PERIOD`` pixels per period (high limit): nothing finer is
+   resolved, nothing coarser is a period.
+3. Background: a smooth curve of |f| (robust cubic in log-log through the
+   ring medians, positive outliers clipped), so a broad true peak is measured
+   against the trend of the neighbouring radii, not against its own ring.
+   The axis bands (|k_x| <= 2 or |k_y| <= 2 bins: scan-line offsets and
+   row/column artefacts) get a background of their own, so a broadband line
+   artefact is normalised away while a sharp grating on an axis still shows.
+4. Two candidates: the strongest 3x3-smoothed 2-D peak over the background
+   (gratings, lattices: gives the orientation) and the strongest ring-median
+   excess (isotropic quasi-periodic patterns: labyrinths, pits with
+   liquid-like order, the egg-sac kind of ridges).  Each has a prominence
+   (peak over background) and a significance (log-excess over the scatter of
+   the same statistic in the band); the answer is the candidate that passes
+   both thresholds, else ``nan`` with a reason.
+
+The period is refined by parabolic interpolation of the peak.  A lattice
+reports its strongest row spacing (the diffraction period), not the
+nearest-neighbour distance.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from .filters import blackman_harris
 from .heightfield import HeightField, filled, level_plane
 
-__all__ = ["Periodicity", "detect_period"]
+__all__ = ["Periodicity", "detect_period", "MIN_PIXELS_PER_PERIOD", "MIN_PERIODS"]
 
-#: Frequencies below this many fundamentals (1/scan size) are background.
-MIN_FUNDAMENTALS = 4
+#: Upper frequency limit: a period must span at least this many pixels.
+MIN_PIXELS_PER_PERIOD = 4.0
+#: Lower frequency limit: at least this many periods must fit in the scan.
+MIN_PERIODS = 2.0
+#: Axis band half-width in bins (the Hann main lobe).
+AXIS_BINS = 2
+#: ...widened to a wedge of this slope (about ±6°) for lines that drift along X.
+AXIS_WEDGE = 0.1
+#: A 2-D peak must carry this many times the background power (3x3 mean).
+GRATING_MIN_PROMINENCE = 8.0
+
+
+#: Width (factor either side of the candidate) of the band kept for the profile check.
+BANDPASS_FACTOR = 2.0
+#: The autocorrelation side peak is sought within this factor of the candidate period.
+ACF_WINDOW = 1.35
+#: The band-passed profile's autocorrelation at one period must reach this (a grating ~0.9).
+ACF_MIN_GRATING = 0.2
+#: ...and the angle-averaged one for an isotropic pattern (a labyrinth ~0.2-0.4).
+ACF_MIN_RING = 0.14
+#: First maximum of J0(2πx) after its first zero, x = 7.0156/(2π).
+J0_FIRST_MAX = 7.0155867 / (2.0 * math.pi)
+#: At most this many 2-D peaks are checked on their profile.
+MAX_CANDIDATES = 8
+#: A ring's median must exceed the radial trend by this factor.
+RING_MIN_PROMINENCE = 1.6
+#: ...and this many robust standard deviations of the ring residuals.
+RING_MIN_SIGNIFICANCE = 5.0
 
 
 @dataclass(frozen=True)
@@ -27,64 +79,364 @@ class Periodicity:
     Attributes
     ----------
     period_m
-        Dominant period (metres); ``nan`` when the scan has no peak.
+        Dominant period (metres); ``nan`` when no period is found with
+        confidence (see ``reason``).
     orientation_deg
         Direction of the dominant wave vector (across the ridges) from +X,
-        counter-clockwise towards +Y, in [-90, 90).
+        counter-clockwise towards +Y, in [-90, 90); ``nan`` with no period.
+        For a ring (isotropic) answer it is the ring's strongest direction.
     prominence
-        Peak power over the radial median at that radius (≫ 1 for gratings).
+        Peak power over the background at its radius (> 1 is an excess).
+    confidence
+        In [0, 1]: 1 when the winning candidate clears both of its thresholds
+        by a factor of two, 0.5 at the thresholds, lower below them.
+    kind
+        ``"grating"`` (a 2-D peak), ``"ring"`` (an isotropic excess) or ``"none"``.
+    reason
+        Why there is no period (empty when there is one).
+    autocorrelation
+        The band-passed profile's autocorrelation at one period (1 for a perfect
+        grating): how much the scan repeats itself at ``period_m``.
     """
 
     period_m: float
     orientation_deg: float
     prominence: float
+    confidence: float = 0.0
+    kind: str = "none"
+    reason: str = ""
+    autocorrelation: float = 0.0
+
+    @property
+    def found(self) -> bool:
+        """True when a period was detected with confidence."""
+        return math.isfinite(self.period_m)
+
+
+_DEBUG: dict = {}
+
+
+def _none(reason: str, prominence: float = 0.0, confidence: float = 0.0) -> Periodicity:
+    return Periodicity(float("nan"), float("nan"), float(prominence), float(confidence), "none", reason)
+
+
+def _hann(n: int) -> NDArray[np.float64]:
+    return 0.5 - 0.5 * np.cos(2.0 * np.pi * (np.arange(n) + 0.5) / n)
+
+
+def _smooth(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """5x5 binomial smoothing with wrap-around (the spectrum is periodic).
+
+    Averaging ~12 bins takes a noise speck from ~10x its ring (the maximum of
+    10^4 exponential samples) down to < 3x, while a grating peak (a few bins
+    wide after the window) or a broad quasi-periodic blob keeps its contrast.
+    """
+    k = np.array([1.0, 4.0, 6.0, 4.0, 1.0]) / 16.0
+    out = np.zeros_like(a)
+    for i, w in enumerate(k):
+        out += w * np.roll(a, i - 2, axis=0)
+    tmp = out
+    out = np.zeros_like(a)
+    for i, w in enumerate(k):
+        out += w * np.roll(tmp, i - 2, axis=1)
+    return out
+
+
+def _ring_median(values: NDArray[np.float64], ring: NDArray[np.int64], nring: int) -> NDArray[np.float64]:
+    """Median of ``values`` per ring index (nan where a ring is empty)."""
+    order = np.argsort(ring, kind="stable")
+    r, v = ring[order], values[order]
+    starts = np.searchsorted(r, np.arange(nring))
+    ends = np.searchsorted(r, np.arange(nring), side="right")
+    out = np.full(nring, np.nan)
+    for i in np.nonzero(ends > starts)[0]:
+        out[i] = np.median(v[starts[i] : ends[i]])
+    return out
+
+
+def _bandpassed(h: NDArray[np.float64], pixel: tuple[float, float], f0: float) -> NDArray[np.float64]:
+    """The levelled scan restricted to |f| in [f0/BANDPASS_OCTAVES, f0*BANDPASS_OCTAVES]: the pattern, not the 1/f background."""
+    ny, nx = h.shape
+    fy = np.fft.fftfreq(ny, pixel[0])
+    fx = np.fft.rfftfreq(nx, pixel[1])
+    fr = np.hypot(fy[:, None], fx[None, :])
+    keep = (fr >= f0 / BANDPASS_FACTOR) & (fr <= f0 * BANDPASS_FACTOR)
+    return np.fft.irfft2(np.fft.rfft2(h) * keep, s=h.shape)
+
+
+def profile_autocorrelation(
+    h: NDArray[np.float64], pixel: tuple[float, float], angle_deg: float, max_lag_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Autocorrelation of the scan's profile along a direction.
+
+    The heights are averaged along the lines perpendicular to ``angle_deg``
+    (the wave vector's direction), which leaves the profile across the ridges
+    (projection-slice: a lattice's rows collapse onto their spacing); its
+    normalised autocorrelation is returned at lags 0 .. ``max_lag_m``.
+
+    Returns
+    -------
+    lags_m, acf
+        ``acf[0] == 1``; a periodic profile has a side maximum at its period.
+    """
+    ny, nx = h.shape
+    dy, dx = pixel
+    step = min(dy, dx)
+    t = math.radians(angle_deg)
+    s = (np.arange(nx) * dx * math.cos(t))[None, :] + (np.arange(ny) * dy * math.sin(t))[:, None]
+    b = np.rint((s - s.min()) / step).astype(np.int64).ravel()
+    n = np.bincount(b)
+    p = np.bincount(b, weights=h.ravel()) / np.maximum(n, 1)
+    w = n.astype(np.float64)  # lines of the rotated grid hold different pixel counts
+    p = p - float(np.sum(w * p) / np.sum(w))
+    m = len(p)
+    nfft = 1 << int(math.ceil(math.log2(2 * m)))
+    num = np.fft.irfft(np.abs(np.fft.rfft(w * p, nfft)) ** 2, nfft)[:m]
+    cnt = np.fft.irfft(np.abs(np.fft.rfft(w, nfft)) ** 2, nfft)[:m]
+    nlag = min(m - 1, int(max_lag_m / step) + 1)
+    # Unbiased (per overlapping pair) so a coarse grating's far lags are not shrunk.
+    acf = num[: nlag + 1] / np.maximum(cnt[: nlag + 1], 1.0)
+    acf = acf / acf[0] if acf[0] > 0 else acf
+    return np.arange(nlag + 1) * step, acf
+
+
+def radial_autocorrelation(
+    h: NDArray[np.float64], pixel: tuple[float, float], max_lag_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Angle-averaged autocorrelation of the scan (isotropic patterns)."""
+    ny, nx = h.shape
+    dy, dx = pixel
+    step = min(dy, dx)
+    num = np.fft.irfft2(np.abs(np.fft.rfft2(h, s=(2 * ny, 2 * nx))) ** 2, s=(2 * ny, 2 * nx))
+    one = np.ones_like(h)
+    cnt = np.fft.irfft2(np.abs(np.fft.rfft2(one, s=(2 * ny, 2 * nx))) ** 2, s=(2 * ny, 2 * nx))
+    acf2 = num / np.maximum(cnt, 1.0)
+    ly = np.fft.fftfreq(2 * ny, 1.0 / (2 * ny)) * dy
+    lx = np.fft.fftfreq(2 * nx, 1.0 / (2 * nx)) * dx
+    r = np.hypot(ly[:, None], lx[None, :])
+    ok = (cnt >= 0.25 * h.size) & (r <= max_lag_m)
+    b = np.rint(r[ok] / step).astype(np.int64)
+    prof = np.bincount(b, weights=acf2[ok]) / np.maximum(np.bincount(b), 1)
+    prof = prof / prof[0] if prof[0] > 0 else prof
+    return np.arange(len(prof)) * step, prof
+
+
+def _side_peak(lags: NDArray[np.float64], acf: NDArray[np.float64], lag: float) -> tuple[float, float]:
+    """Position and height of the autocorrelation's side maximum near ``lag``.
+
+    Only an interior local maximum within a factor ``ACF_WINDOW`` of ``lag``
+    counts (an autocorrelation still falling or rising through the window is
+    no repeat); ``(nan, 0)`` when there is none.
+    """
+    sel = (lags >= lag / ACF_WINDOW) & (lags <= lag * ACF_WINDOW)
+    idx = np.nonzero(sel)[0]
+    if len(idx) < 3:
+        return float("nan"), 0.0
+    j = int(idx[np.argmax(acf[idx])])
+    if j in (idx[0], idx[-1]) or j == 0 or j >= len(acf) - 1:
+        return float("nan"), 0.0
+    dj = _parabolic(acf[j - 1], acf[j], acf[j + 1]) if 0 < j < len(acf) - 1 else 0.0
+    step = lags[1] - lags[0]
+    return float(lags[j] + dj * step), float(acf[j])
+
+
+def _swing(lags: NDArray[np.float64], acf: NDArray[np.float64], f0: float) -> float:
+    """Rise of the angle-averaged autocorrelation from its trough to its side peak.
+
+    A ring of radius f0 correlates as J0(2π f0 r): trough -0.40 at r = 0.61/f0,
+    side peak +0.30 at 1.117/f0 (swing 0.70); liquid-like order (pits,
+    labyrinths) keeps a clear trough and a weak side peak.
+    """
+    trough = (lags >= 0.3 / f0) & (lags <= 0.9 / f0)
+    peak = (lags >= 0.9 / f0) & (lags <= 1.5 / f0)
+    if not trough.any() or not peak.any():
+        return 0.0
+    return float(np.max(acf[peak]) - np.min(acf[trough]))
+
+
+def _neighbour_max(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Maximum over the 3x3 neighbourhood (wrap-around)."""
+    out = a.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy or dx:
+                out = np.maximum(out, np.roll(np.roll(a, dy, axis=0), dx, axis=1))
+    return out
+
+
+def _refine(smooth: NDArray[np.float64], iy: int, ix: int, kx: NDArray[np.int64], ky: NDArray[np.int64],
+            size_x: float, size_y: float) -> tuple[float, float]:
+    """Sub-bin |f| and wave-vector angle (degrees, [-90, 90)) of a spectral peak."""
+    ny, nx = smooth.shape
+
+    def at(y: int, x: int) -> float:
+        return float(np.log(max(smooth[y % ny, x % nx], 1e-300)))
+
+    ddy = _parabolic(at(iy - 1, ix), at(iy, ix), at(iy + 1, ix))
+    ddx = _parabolic(at(iy, ix - 1), at(iy, ix), at(iy, ix + 1))
+    fx, fy = (kx[ix] + ddx) / size_x, (ky[iy] + ddy) / size_y
+    return math.hypot(fx, fy), (math.degrees(math.atan2(fy, fx)) + 90.0) % 180.0 - 90.0
+
+
+def _parabolic(v_m: float, v_0: float, v_p: float) -> float:
+    """Sub-bin offset of a peak from three samples (in [-0.5, 0.5])."""
+    den = v_m - 2.0 * v_0 + v_p
+    if den >= 0 or not math.isfinite(den):
+        return 0.0
+    return float(np.clip(0.5 * (v_m - v_p) / den, -0.5, 0.5))
+
+
+def _confidence(prominence: float, threshold: float) -> float:
+    """0.5 at the threshold, 1 at its square (geometric scale), 0 at no excess."""
+    if prominence <= 1.0:
+        return 0.0
+    return float(min(1.0, 0.5 * math.log(prominence) / math.log(threshold)))
 
 
 def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
-    """Find the dominant spatial period of a height-field.
+    """Find the dominant spatial period of a scan, or say why there is none.
 
     Parameters
     ----------
     hf
         The scan (levelled here; the original is not changed).
     max_pixels
-        Scans larger than this per side are decimated by block averaging
-        first only when it keeps the peak below Nyquist; detection needs no
-        more resolution than the peak itself.
+        A central crop of at most this many pixels per side is analysed: the
+        period needs a few dozen periods, not every pixel.
+
+    Returns
+    -------
+    Periodicity
+        ``period_m`` is ``nan`` with a ``reason`` when the confidence is low.
     """
-    # Detection needs the peak, not every frequency: a central crop of at most
-    # max_pixels per side keeps the period resolved and the cost bounded.
     ny0, nx0 = hf.shape
     cy, cx = min(ny0, max_pixels), min(nx0, max_pixels)
     oy, ox = (ny0 - cy) // 2, (nx0 - cx) // 2
     crop = hf.replace(heights_m=hf.heights_m[oy : oy + cy, ox : ox + cx], valid=hf.valid[oy : oy + cy, ox : ox + cx])
     if not crop.valid.any():
-        return Periodicity(float("nan"), float("nan"), 0.0)
-    h = filled(level_plane(crop))
-    ny, nx = h.shape
-    if ny < 8 or nx < 8:
-        return Periodicity(float("nan"), float("nan"), 0.0)
-    h = (h - h.mean()) * blackman_harris(ny)[:, None] * blackman_harris(nx)[None, :]
-    power = np.abs(np.fft.rfft2(h)) ** 2
-    fy = np.fft.fftfreq(ny, hf.pixel_size_m[0])
-    fx = np.fft.rfftfreq(nx, hf.pixel_size_m[1])
-    fyy, fxx = np.meshgrid(fy, fx, indexing="ij")
+        return _none("the scan has no valid pixel")
+    ny, nx = crop.shape
+    if ny < 16 or nx < 16:
+        return _none(f"the scan is too small ({nx}x{ny} px) to find a period")
+    h0 = filled(level_plane(crop))
+    h0 = h0 - h0.mean()
+    h = h0
+    if not np.any(h):
+        return _none("the scan is flat")
+    dy, dx = crop.pixel_size_m
+    h = h * _hann(ny)[:, None] * _hann(nx)[None, :]
+    power = np.fft.fftshift(np.abs(np.fft.fft2(h)) ** 2)
+    # Frequencies in bins of the coarser axis step, so rings are round in metres.
+    ky = np.arange(ny) - ny // 2
+    kx = np.arange(nx) - nx // 2
+    kyy, kxx = np.meshgrid(ky, kx, indexing="ij")
+    fyy, fxx = kyy / (ny * dy), kxx / (nx * dx)
     fr = np.hypot(fxx, fyy)
-    f_min = MIN_FUNDAMENTALS / min(crop.size_m)
-    # Whiten by the radial geometric mean so a weak grating beats the 1/f background.
-    step = max(1.0 / crop.size_m[0], 1.0 / crop.size_m[1])
-    ring = (fr / step).astype(np.int64).ravel()
-    # Floor: rings of numerical zeros must not turn a leakage speck into a peak.
-    floor = 1e-6 * float(np.max(np.where(fr >= f_min, power, 0.0))) + 1e-300
-    logp = np.log(np.maximum(power, floor)).ravel()
-    counts = np.bincount(ring)
-    ring_mean = np.bincount(ring, weights=logp) / np.maximum(counts, 1)
-    background = np.exp(ring_mean[ring]).reshape(power.shape)
-    score = np.where(fr >= f_min, power / background, 0.0)
-    idx = np.unravel_index(int(np.argmax(score)), score.shape)
-    if score[idx] <= 0:
-        return Periodicity(float("nan"), float("nan"), 0.0)
-    f_peak = fr[idx]
-    ang = np.degrees(np.arctan2(fyy[idx], fxx[idx]))
-    ang = (ang + 90.0) % 180.0 - 90.0
-    return Periodicity(float(1.0 / f_peak), float(ang), float(score[idx]))
+    df = max(1.0 / (ny * dy), 1.0 / (nx * dx))
+    ring = np.rint(fr / df).astype(np.int64)
+    nring = int(ring.max()) + 1
+    f_lo = MIN_PERIODS / min(ny * dy, nx * dx)
+    f_hi = 1.0 / (MIN_PIXELS_PER_PERIOD * max(dy, dx))
+    k_lo, k_hi = int(math.ceil(f_lo / df - 1e-9)), int(math.floor(f_hi / df + 1e-9))
+    if k_hi - k_lo < 4:
+        return _none("the scan is too small to search between 2 periods and 4 px per period")
+    band = (ring >= k_lo) & (ring <= k_hi)
+    half = (kyy > 0) | ((kyy == 0) & (kxx > 0))  # a real field's spectrum is symmetric
+    # Scan-line offsets put power at all f_y near f_x = 0; lines that are not
+    # constant along X widen it into a narrow wedge.  Row/column artefacts do the
+    # same at f_y = 0.  These bands are searched against a background of their own.
+    on_fx0 = np.abs(kxx) <= np.maximum(AXIS_BINS, AXIS_WEDGE * np.abs(kyy))
+    on_fy0 = (np.abs(kyy) <= np.maximum(AXIS_BINS, AXIS_WEDGE * np.abs(kxx))) & ~on_fx0
+    off_axis = ~(on_fx0 | on_fy0)
+    smooth = _smooth(power)
+
+    # Background of the 2-D peak search: the ring median off the axes; along each
+    # axis band, the median of that band over a window of radii (a broadband line
+    # artefact is its own background there, a sharp grating on the axis is not).
+    background = np.zeros_like(power)
+    ks = np.arange(nring)
+    # Raw-power medians (/ln 2: the median of an exponential variable) are not
+    # pulled up by a peak that fills a few bins of a ring; smoothing would spread it.
+    off_med = _ring_median(power[off_axis], ring[off_axis], nring) / math.log(2.0)
+    good = np.isfinite(off_med)
+    off_med = np.interp(ks, ks[good], off_med[good])
+    background[off_axis] = off_med[ring[off_axis]]
+    for part in (on_fx0, on_fy0):
+        r, v = ring[part], power[part] / math.log(2.0)
+        bg = np.empty(nring)
+        for k in range(nring):
+            w = max(3, k // 4)
+            sel = (r >= k - w) & (r <= k + w)
+            bg[k] = np.median(v[sel]) if sel.any() else off_med[k]
+        background[part] = bg[ring[part]]
+    search = band & half & (background > 0)
+    if not search.any():
+        return _none("no spectral power in the searchable band")
+    score = np.where(search, smooth / np.where(background > 0, background, 1.0), 0.0)
+
+    # --- 2-D candidates (gratings, lattices, anisotropic ridges) ----------------------------
+    # Local maxima that stand out from their background, most excess power
+    # first (a tiny electrical-noise speck does not beat the pattern); each is
+    # checked on the profile across its ridges below, the first that repeats wins.
+    pixel = (dy, dx)
+    peaks = search & (score >= GRATING_MIN_PROMINENCE) & (smooth >= _neighbour_max(smooth))
+    order = np.argsort(-np.where(peaks, smooth - background, -np.inf), axis=None)[: int(peaks.sum())]
+    g_best: tuple[float, float, float, float, float] | None = None  # (conf, f, angle, prom, acf)
+    g_prom = float(np.max(score))
+    for idx in order[:MAX_CANDIDATES]:
+        iy, ix = np.unravel_index(int(idx), score.shape)
+        prom = float(score[iy, ix])
+        f, ang = _refine(smooth, iy, ix, kx, ky, nx * dx, ny * dy)
+        lags, acf = profile_autocorrelation(_bandpassed(h0, pixel, f), pixel, ang, ACF_WINDOW / f)
+        _, rep = _side_peak(lags, acf, 1.0 / f)
+        conf = min(_confidence(prom, GRATING_MIN_PROMINENCE), _confidence(1.0 + rep, 1.0 + ACF_MIN_GRATING)) if rep > 0 else 0.0
+        if g_best is None or conf > g_best[0]:
+            g_best = (conf, f, ang, prom, rep)
+        if conf >= 0.5:
+            break
+
+    # --- ring candidate (isotropic quasi-periodic: labyrinths, ordered pits) ---------------
+    # Ring mean of the off-axis power; a period is a bump that rises above the
+    # lowest level on both sides of it (topographic prominence in log power).
+    r_conf, r_prom, r_f, r_sig = 0.0, 1.0, float("nan"), 0.0
+    kb = np.arange(k_lo, k_hi + 1)
+    sums = np.bincount(ring[off_axis], weights=power[off_axis], minlength=nring)
+    cnts = np.bincount(ring[off_axis], minlength=nring)
+    kb = kb[cnts[kb] > 0]
+    if len(kb) >= 5:
+        prof = np.log(np.maximum(sums[kb] / cnts[kb], 1e-300))
+        left = np.minimum.accumulate(prof)
+        right = np.minimum.accumulate(prof[::-1])[::-1]
+        bump = prof - np.maximum(left, right)
+        d = np.diff(prof)
+        noise = max(1.4826 * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0), 1e-3)
+        j = int(np.argmax(bump))
+        r_prom = float(math.exp(bump[j]))
+        r_sig = float(bump[j] / noise)
+        dj = _parabolic(prof[j - 1], prof[j], prof[j + 1]) if 0 < j < len(prof) - 1 else 0.0
+        r_f = (kb[j] + dj) * df
+        r_conf = min(_confidence(r_prom, RING_MIN_PROMINENCE), 0.5 * r_sig / RING_MIN_SIGNIFICANCE)
+
+    if r_conf > 0 and r_f > 0:
+        lags, acf = radial_autocorrelation(_bandpassed(h0, pixel, r_f), pixel, ACF_WINDOW * J0_FIRST_MAX / r_f)
+        r_acf = _swing(lags, acf, r_f)
+        r_conf = min(r_conf, _confidence(1.0 + r_acf, 1.0 + ACF_MIN_RING)) if r_acf > 0 else 0.0
+    else:
+        r_acf = 0.0
+    g_conf, g_f, g_ang, g_prom_best, g_acf = g_best if g_best is not None else (0.0, float("nan"), float("nan"), g_prom, 0.0)
+    _DEBUG.clear()
+    _DEBUG.update(g=(1 / g_f, g_ang, g_prom_best, g_conf, 0, g_acf), r=(1 / r_f if r_f == r_f else r_f, r_prom, r_sig, r_conf, 0, r_acf))
+    if g_conf >= 0.5 and g_conf >= r_conf:
+        return Periodicity(1.0 / g_f, g_ang, g_prom_best, g_conf, "grating", "", g_acf)
+    if r_conf >= 0.5:
+        near = band & half & off_axis & (ring == int(round(r_f / df)))
+        k = int(np.argmax(np.where(near, smooth, -1.0)))
+        ang = (math.degrees(math.atan2(fyy.flat[k], fxx.flat[k])) + 90.0) % 180.0 - 90.0
+        return Periodicity(1.0 / r_f, ang, r_prom, r_conf, "ring", "", r_acf)
+    best = max(g_conf, r_conf)
+    return _none(
+        f"no clear period between {1e9 / f_hi:.4g} nm and {1e9 / f_lo:.4g} nm "
+        f"(strongest 2-D peak {g_prom:.1f}x its background, radial bump {r_prom:.2f}x, "
+        f"profile autocorrelation {max(g_acf, r_acf):.2f} at that period; confidence {best:.2f})",
+        prominence=g_prom, confidence=best,
+    )
