@@ -46,12 +46,14 @@ __all__ = ["Periodicity", "detect_period", "MIN_PIXELS_PER_PERIOD", "MIN_PERIODS
 MIN_PIXELS_PER_PERIOD = 4.0
 #: Lower frequency limit: at least this many periods must fit in the scan.
 MIN_PERIODS = 2.0
+#: Columns |k_x| <= this are never searched (scan-line offsets).
+SCAN_LINE_MASK_BINS = 1
 #: Axis band half-width in bins (the Hann main lobe).
 AXIS_BINS = 2
 #: ...widened to a wedge of this slope (about ±6°) for lines that drift along X.
 AXIS_WEDGE = 0.1
 #: A 2-D peak must carry this many times the background power (3x3 mean).
-GRATING_MIN_PROMINENCE = 8.0
+GRATING_MIN_PROMINENCE = 8.5
 
 
 #: Width (factor either side of the candidate) of the band kept for the profile check.
@@ -64,8 +66,12 @@ ACF_MIN_GRATING = 0.2
 ACF_MIN_RING = 0.14
 #: First maximum of J0(2πx) after its first zero, x = 7.0156/(2π).
 J0_FIRST_MAX = 7.0155867 / (2.0 * math.pi)
+#: Bins in the window that sets a 2-D peak's background.
+MIN_BACKGROUND_BINS = 64
 #: At most this many 2-D peaks are checked on their profile.
 MAX_CANDIDATES = 8
+#: Off-axis bins per independent sample of a ring mean (conjugate pairs x the window).
+RING_BINS_PER_SAMPLE = 4.0
 #: A ring's median must exceed the radial trend by this factor.
 RING_MIN_PROMINENCE = 1.6
 #: ...and this many robust standard deviations of the ring residuals.
@@ -113,7 +119,7 @@ class Periodicity:
         return math.isfinite(self.period_m)
 
 
-_DEBUG: dict = {}
+
 
 
 def _none(reason: str, prominence: float = 0.0, confidence: float = 0.0) -> Periodicity:
@@ -142,15 +148,26 @@ def _smooth(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def _ring_median(values: NDArray[np.float64], ring: NDArray[np.int64], nring: int) -> NDArray[np.float64]:
-    """Median of ``values`` per ring index (nan where a ring is empty)."""
+def _windowed_median(ring: NDArray[np.int64], values: NDArray[np.float64], nring: int,
+                     min_count: int, min_half: int) -> NDArray[np.float64]:
+    """Per ring k, the median of ``values`` over rings k-w..k+w.
+
+    ``w`` is at least ``min_half`` and k/4, and grows until the window holds
+    ``min_count`` values; nan where there are none at all.
+    """
     order = np.argsort(ring, kind="stable")
     r, v = ring[order], values[order]
-    starts = np.searchsorted(r, np.arange(nring))
-    ends = np.searchsorted(r, np.arange(nring), side="right")
+    edges = np.searchsorted(r, np.arange(nring + 1))
     out = np.full(nring, np.nan)
-    for i in np.nonzero(ends > starts)[0]:
-        out[i] = np.median(v[starts[i] : ends[i]])
+    for k in range(nring):
+        w = max(min_half, k // 4)
+        while True:
+            lo, hi = edges[max(k - w, 0)], edges[min(k + w + 1, nring)]
+            if hi - lo >= min_count or (k - w <= 0 and k + w >= nring - 1):
+                break
+            w += 1
+        if hi > lo:
+            out[k] = np.median(v[lo:hi])
     return out
 
 
@@ -354,22 +371,19 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
     # axis band, the median of that band over a window of radii (a broadband line
     # artefact is its own background there, a sharp grating on the axis is not).
     background = np.zeros_like(power)
-    ks = np.arange(nring)
     # Raw-power medians (/ln 2: the median of an exponential variable) are not
-    # pulled up by a peak that fills a few bins of a ring; smoothing would spread it.
-    off_med = _ring_median(power[off_axis], ring[off_axis], nring) / math.log(2.0)
-    good = np.isfinite(off_med)
-    off_med = np.interp(ks, ks[good], off_med[good])
-    background[off_axis] = off_med[ring[off_axis]]
+    # pulled up by a peak that fills a few bins; smoothing would spread it.
+    # Off the axes a ring is widened until it holds MIN_BACKGROUND_BINS (the
+    # first rings hold a handful, and a lattice peak would be its own median).
+    off_bg = _windowed_median(ring[off_axis], power[off_axis], nring, MIN_BACKGROUND_BINS, 0)
+    background[off_axis] = off_bg[ring[off_axis]] / math.log(2.0)
     for part in (on_fx0, on_fy0):
-        r, v = ring[part], power[part] / math.log(2.0)
-        bg = np.empty(nring)
-        for k in range(nring):
-            w = max(3, k // 4)
-            sel = (r >= k - w) & (r <= k + w)
-            bg[k] = np.median(v[sel]) if sel.any() else off_med[k]
-        background[part] = bg[ring[part]]
-    search = band & half & (background > 0)
+        bg = _windowed_median(ring[part], power[part], nring, MIN_BACKGROUND_BINS // 2, 3)
+        bg = np.where(np.isfinite(bg), bg, off_bg)
+        background[part] = bg[ring[part]] / math.log(2.0)
+    # Scan-line offsets are masked: the f_x = 0 column and its window neighbours
+    # (a grating exactly parallel to the scan lines looks the same; see DESIGN §1).
+    search = band & half & (background > 0) & (np.abs(kxx) > SCAN_LINE_MASK_BINS)
     if not search.any():
         return _none("no spectral power in the searchable band")
     score = np.where(search, smooth / np.where(background > 0, background, 1.0), 0.0)
@@ -410,9 +424,13 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
         bump = prof - np.maximum(left, right)
         d = np.diff(prof)
         noise = max(1.4826 * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0), 1e-3)
-        j = int(np.argmax(bump))
+        # A ring's own noise too (log of a mean of N/RING_BINS_PER_SAMPLE independent
+        # values: conjugate pairs, the window's correlation): the first rings hold few bins.
+        noise = np.maximum(noise, 1.0 / np.sqrt(np.maximum(cnts[kb], 1) / RING_BINS_PER_SAMPLE))
+        z = bump / noise
+        j = int(np.argmax(z))
         r_prom = float(math.exp(bump[j]))
-        r_sig = float(bump[j] / noise)
+        r_sig = float(z[j])
         dj = _parabolic(prof[j - 1], prof[j], prof[j + 1]) if 0 < j < len(prof) - 1 else 0.0
         r_f = (kb[j] + dj) * df
         r_conf = min(_confidence(r_prom, RING_MIN_PROMINENCE), 0.5 * r_sig / RING_MIN_SIGNIFICANCE)
@@ -424,9 +442,8 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
     else:
         r_acf = 0.0
     g_conf, g_f, g_ang, g_prom_best, g_acf = g_best if g_best is not None else (0.0, float("nan"), float("nan"), g_prom, 0.0)
-    _DEBUG.clear()
-    _DEBUG.update(g=(1 / g_f, g_ang, g_prom_best, g_conf, 0, g_acf), r=(1 / r_f if r_f == r_f else r_f, r_prom, r_sig, r_conf, 0, r_acf))
-    if g_conf >= 0.5 and g_conf >= r_conf:
+    # A ring at the same radius is the grating seen by angle: keep the orientation.
+    if g_conf >= 0.5 and (g_conf >= r_conf or abs(g_f / r_f - 1.0) < 0.25):
         return Periodicity(1.0 / g_f, g_ang, g_prom_best, g_conf, "grating", "", g_acf)
     if r_conf >= 0.5:
         near = band & half & off_axis & (ring == int(round(r_f / df)))
