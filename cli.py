@@ -111,6 +111,9 @@ def cmd_info(args: argparse.Namespace) -> int:
             "invalid_count": hf.invalid_count,
             "dominant_period_m": _finite(per.period_m),
             "dominant_orientation_deg": _finite(per.orientation_deg),
+            "period_kind": per.kind,
+            "period_confidence": round(per.confidence, 3),
+            "period_reason": per.reason or None,
         },
         args.json,
     )

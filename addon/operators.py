@@ -72,6 +72,8 @@ def load_scan_into(settings, report=None) -> bool:
         settings.scan_format = hf.format
         settings.scan_hash = hf.content_hash()
         settings.detected_prominence = float(period.prominence)
+        settings.detected_confidence = float(period.confidence)
+        settings.detected_reason = period.reason
         if period.period_m == period.period_m:  # not NaN
             settings.detected_period_nm = period.period_m * 1e9
             settings.detected_orientation_deg = float(period.orientation_deg)
@@ -83,8 +85,8 @@ def load_scan_into(settings, report=None) -> bool:
             settings.detected_orientation_deg = 0.0
             if settings.use_detected_period:
                 settings.use_detected_period = False
-                _report(report, "WARNING", f"{Path(hf.source).name or hf.format}: no periodic structure found; "
-                        "set Period Mean μ and Spread σ by hand")
+                _report(report, "WARNING", f"{Path(hf.source).name or hf.format}: {period.reason}; "
+                        "keeping the preset's Period Mean μ and Spread σ")
         settings.scan_loaded = True
         settings.tables_ready = False
         settings.status = f"read {hf.format} scan {hf.shape[1]}×{hf.shape[0]} px"

@@ -71,9 +71,11 @@ def draw_scan(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
               f"{s.scan_cols * s.scan_pixel_x_nm / 1000:.1f} × {s.scan_rows * s.scan_pixel_y_nm / 1000:.1f} µm")
     if s.detected_period_nm > 0:
         col.label(text=f"Detected period {s.detected_period_nm:.0f} nm at {s.detected_orientation_deg:.0f}°"
-                  f" (prominence {s.detected_prominence:.0f})")
+                  f" (confidence {s.detected_confidence:.2f})")
     else:
-        col.label(text="No periodic structure detected", icon="ERROR")
+        col.label(text="No clear period in the scan: the preset's band is kept", icon="INFO")
+        if s.detected_reason:
+            col.label(text=s.detected_reason.split(" (")[0])
     icon = previews.icon_id("height")
     if icon:
         layout.template_icon(icon_value=icon, scale=8.0)

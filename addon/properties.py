@@ -105,6 +105,8 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     detected_period_nm: FloatProperty(name="Detected Period", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
     detected_orientation_deg: FloatProperty(name="Detected Orientation", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
     detected_prominence: FloatProperty(name="Peak Prominence", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+    detected_confidence: FloatProperty(name="Period Confidence", default=0.0, options={"HIDDEN"})  # type: ignore[valid-type]
+    detected_reason: StringProperty(name="No-Period Reason", default="", options={"HIDDEN"})  # type: ignore[valid-type]
 
     # -- band-pass ------------------------------------------------------------
     use_detected_period: BoolProperty(name="Use Detected Period", default=True, update=_params_changed,

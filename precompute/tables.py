@@ -442,7 +442,7 @@ def build_tables(
         period = detect_period(hf)
     mu = params.period_mean_m if params.period_mean_m is not None else period.period_m
     if mu is None or not math.isfinite(mu):
-        raise UserError(f"{hf.source or hf.format}: no periodic structure found; give --period-mean")
+        raise UserError(f"{hf.source or hf.format}: {period.reason or 'no periodic structure found'}; give --period-mean")
     sigma = params.period_std_m if params.period_std_m is not None else 0.3 * mu
     spec = compute_spectrum(hf, params, mu, sigma, progress=lambda f, m: report(0.05 + 0.7 * f, m))
     f_lo, f_hi = spec.band_per_m
