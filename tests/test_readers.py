@@ -105,6 +105,38 @@ def test_nanoscope_z_scale_32bit() -> None:
     assert np.isclose(24.576 / 2**32, 0.00000000572205, rtol=1e-5)  # the V/LSB figure agrees
 
 
+def test_nanoscope_9x_int32_storage_with_2_bytes_per_pixel(tmp_path: Path) -> None:
+    """NanoScope 9.x: int32 storage (Data length = 4 x samps x lines) while Bytes/pixel is 2.
+
+    Built from di-5's own header by changing the Height Sensor channel's
+    ``Bytes/pixel: 4`` to ``2`` (same length, offsets unchanged), as 9.x
+    writes Height / Amplitude Error: heights = int32 / 2**16 x Z scale x sens.
+    """
+    src = _need("SurfaceTopography__di-5.di")
+    buf = bytearray(src.read_bytes())
+    end = buf.find(b"\\*File list end")
+    first = buf.find(b"\\Bytes/pixel: 4", buf.find(b"\\*Ciao image list"))
+    assert 0 < first < end
+    buf[first : first + 15] = b"\\Bytes/pixel: 2"
+    path = tmp_path / "nanoscope9.spm"
+    path.write_bytes(bytes(buf))
+    ref = read_scan(src)
+    hf = read_scan(path)
+    assert hf.channel == "Height Sensor" and hf.shape == ref.shape == (512, 512)
+    assert hf.metadata["storage_bytes"] == "4" and hf.metadata["bytes_per_pixel"] == "2"
+    # raw int32 / 2**16 (not 2**32) x 24.576 V x 842.6266 nm/V
+    assert _lsb_multiples(hf.heights_m, 24.576 * 842.6266 / 2**16 * NM)
+    np.testing.assert_allclose(hf.heights_m, ref.heights_m * 2.0**16, rtol=1e-12)
+
+
+def test_nanoscope_data_length_not_a_storage_width(tmp_path: Path) -> None:
+    src = _need("SurfaceTopography__di-5.di")
+    buf = src.read_bytes().replace(b"\\Data length: 1048576", b"\\Data length: 1048577", 1)
+    (tmp_path / "bad.spm").write_bytes(buf)
+    with pytest.raises(UserError, match=r"bad.spm: .*Data length 1048577 is not 2 or 4 bytes x 512x512"):
+        read_scan(tmp_path / "bad.spm")
+
+
 def test_gwyp_matches_gwyfile() -> None:
     gwyfile = pytest.importorskip("gwyfile")
     p = _need("SciFiDatasets__PTO_110_Virgin0001.gwy")

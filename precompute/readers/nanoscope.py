@@ -8,7 +8,10 @@ The file starts with a text header ``\\*File list`` ... ``\\*File list end``,
 in sections ``\\*Scanner list``, ``\\*Ciao scan list``, one ``\\*Ciao image
 list`` per channel (``Data offset``, ``Data length``, ``Bytes/pixel``,
 ``Samps/line``, ``Number of lines``, ``Scan Size: 1 1 ~m``, ``@2:Image Data``,
-``@2:Z scale``).  Data are little-endian signed integers of 2 or 4 bytes.
+``@2:Z scale``).  Data are little-endian signed integers of 2 or 4 bytes;
+NanoScope 9.x writes int32 for every channel (the storage width is
+``Data length / (Samps/line x Number of lines)``) while ``Bytes/pixel``
+(2 for e.g. Height, Amplitude Error) still sets the scaling.
 
 Z scaling, as Bruker's guide and Gwyddion do it::
 
@@ -172,10 +175,14 @@ def read_nanoscope(path: Path, channel: str | None = None, pixel_size_m=None) ->
         raise fail(path, FMT, "ASCII NanoScope export is not supported (no 'Data offset')")
     offset = int(_num(path, sec, "data offset"))
     length = int(_num(path, sec, "data length", bpp * nx * ny))
-    if length != bpp * nx * ny:
-        raise fail(path, FMT, f"channel '{name}': Data length {length} is not {bpp}x{nx}x{ny}")
+    # NanoScope 9.x stores every channel as int32 whatever its Bytes/pixel:
+    # the storage width is Data length / (Samps/line x Number of lines), while
+    # Bytes/pixel still sets the scaling below (raw / 2**(8*Bytes/pixel)).
+    if nx <= 0 or ny <= 0 or length % (nx * ny) or length // (nx * ny) not in (2, 4):
+        raise fail(path, FMT, f"channel '{name}': Data length {length} is not 2 or 4 bytes x {nx}x{ny}")
+    width = length // (nx * ny)
     need_bytes(path, FMT, buf, offset + length, f"channel '{name}'")
-    raw = np.frombuffer(buf, dtype="<i2" if bpp == 2 else "<i4", count=nx * ny, offset=offset)
+    raw = np.frombuffer(buf, dtype="<i2" if width == 2 else "<i4", count=nx * ny, offset=offset)
     # Scan size "1 1 ~m" (x y unit) or old "1769.08 nm" (square).
     ss = sec.get("scan size") or params.get("scan size")
     if ss is None:
@@ -189,7 +196,7 @@ def read_nanoscope(path: Path, channel: str | None = None, pixel_size_m=None) ->
     scale, unit = _z_scale(path, sec, params)
     z = raw.reshape(ny, nx).astype(np.float64) * (scale / 2.0 ** (8 * bpp))
     z = np.flipud(z)
-    meta = {"z_unit": unit, "bytes_per_pixel": str(bpp), "version": params.get("version", "")}
+    meta = {"z_unit": unit, "bytes_per_pixel": str(bpp), "storage_bytes": str(width), "version": params.get("version", "")}
     if unit != "m":
         meta["note"] = f"channel unit is '{unit}', not a length"
     return make_heightfield(z, (yreal / ny, xreal / nx), format=FMT, channel=name,
