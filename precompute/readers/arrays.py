@@ -1,6 +1,7 @@
 """Plain arrays without calibration: ``.npy``, whitespace text, uncalibrated TIFF.
 
-These carry no pixel size, so ``pixel_size_m`` is required; heights are taken
+These carry no pixel size, so ``pixel_size_m`` is required (except for an
+``x y z`` point list on a regular grid, whose coordinates give it); heights are taken
 as metres unless ``height_unit`` is given through the ``.npy`` side-car-free API
 (:func:`read_array`).
 """
@@ -37,8 +38,13 @@ def read_npy(path: Path, channel: str | None = None, pixel_size_m=None) -> Heigh
 
 
 def read_text_array(path: Path, channel: str | None = None, pixel_size_m=None) -> HeightField:
-    """Read a whitespace- or comma-separated matrix of heights in metres."""
-    pixel = _need_pixel(path, pixel_size_m)
+    """Read a whitespace- or comma-separated matrix of heights in metres.
+
+    Three columns of more than three rows are an ``x y z`` point list (metres):
+    gridded when the points fill a regular grid (any order; NaN heights become
+    invalid pixels), else refused.  One or two columns, or one row, are a line
+    profile and are refused: this tool needs a 2-D scan.
+    """
     try:
         arr = np.loadtxt(path, comments="#", delimiter=None, ndmin=2)
     except ValueError:
@@ -46,7 +52,40 @@ def read_text_array(path: Path, channel: str | None = None, pixel_size_m=None) -
             arr = np.loadtxt(path, comments="#", delimiter=",", ndmin=2)
         except ValueError as exc:
             raise UserError(f"{path.name}: not a numeric matrix ({exc})") from exc
+    rows, cols = arr.shape
+    if cols <= 2 or rows == 1:
+        raise UserError(f"{path.name}: a line profile, not a 2-D scan ({rows} rows x {cols} columns)")
+    if cols == 3 and rows > 3:
+        z, pixel = _grid_xyz(path, arr)
+        return make_heightfield(z, pixel, format="xyz", channel=channel or "Height", source=str(path))
+    pixel = _need_pixel(path, pixel_size_m)
     return make_heightfield(arr, pixel, format="text", channel=channel or "Height", source=str(path))
+
+
+def _grid_xyz(path: Path, arr: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
+    """Grid an ``x y z`` list that fills a regular grid; (z[rows=y, cols=x], (dy, dx))."""
+    x, y, z = arr[:, 0], arr[:, 1], arr[:, 2]
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise UserError(f"{path.name}: an x y z point list with non-finite coordinates")
+    xs, ix = np.unique(x, return_inverse=True)
+    ys, iy = np.unique(y, return_inverse=True)
+
+    def step(u: np.ndarray, what: str) -> float:
+        if len(u) < 2:
+            raise UserError(f"{path.name}: an x y z point list with a single {what}: a line profile, not a 2-D scan")
+        d = np.diff(u)
+        if not np.allclose(d, d[0], rtol=1e-6, atol=0):
+            raise UserError(f"{path.name}: an x y z point list whose {what} values are not evenly spaced; "
+                            "resample it onto a regular grid first")
+        return float(d[0])
+
+    dx, dy = step(xs, "x"), step(ys, "y")
+    if len(xs) * len(ys) != len(z) or len(np.unique(iy * len(xs) + ix)) != len(z):
+        raise UserError(f"{path.name}: an x y z point list that does not fill a regular "
+                        f"{len(xs)}x{len(ys)} grid ({len(z)} points); resample it first")
+    grid = np.full((len(ys), len(xs)), np.nan)
+    grid[iy, ix] = z
+    return grid, (dy, dx)
 
 
 register(
@@ -61,7 +100,7 @@ register(
 register(
     Reader(
         name="text",
-        suffixes=(".txt", ".csv", ".asc", ".dat"),
+        suffixes=(".txt", ".csv", ".asc", ".dat", ".xyz"),
         read=read_text_array,
         description="Text matrix (heights in metres; needs --pixel-size)",
     )

@@ -48,19 +48,53 @@ def _matrix(path: Path, fmt: str, lines: list[str]) -> np.ndarray:
         raise fail(path, fmt, "the matrix contains a non-number") from None
 
 
-def read_gwyddion_matrix(path: Path, channel: str | None = None, pixel_size_m=None) -> HeightField:
-    """Read a Gwyddion ASCII matrix export with its ``#`` header."""
-    fmt = "gwyddion-txt"
-    text = path.read_text(encoding="utf-8", errors="replace").splitlines()
-    head = {}
-    body = []
-    for ln in text:
+#: Gwyddion's export header keys (asciiexport.c writes them through gettext,
+#: so they follow the UI language): English and German (as in
+#: SurfaceTopography's gwyddion-export-german.txt: Kanal, Breite, Höhe).  A
+#: header in any other language falls back to the order Gwyddion writes:
+#: channel, width, height, value units.
+_GWY_KEYS = {
+    "channel": ("channel", "kanal"),
+    "width": ("width", "breite"),
+    "height": ("height", "höhe"),
+    "value units": ("value units",),
+}
+_LENGTH_VALUE = re.compile(r"^\s*[-+]?[\d.]+(?:[eE][-+]?\d+)?\s*\S+\s*$")
+
+
+def _gwy_header(lines: list[str]) -> tuple[dict[str, str], list[str]]:
+    """Header entries under their English keys, and the data lines."""
+    raw: list[tuple[str, str]] = []
+    body: list[str] = []
+    for ln in lines:
         if ln.startswith("#"):
             if ":" in ln:
                 k, v = ln[1:].split(":", 1)
-                head[k.strip().lower()] = v.strip()
+                raw.append((k.strip().lower(), v.strip()))
         else:
             body.append(ln)
+    head: dict[str, str] = {}
+    for k, v in raw:
+        for eng, names in _GWY_KEYS.items():
+            if k in names:
+                head.setdefault(eng, v)
+    if "width" not in head or "height" not in head:
+        # Unknown language: the first two "<number> <length unit>" entries are width, height.
+        lengths = [v for _, v in raw if _LENGTH_VALUE.match(v) and length_unit_m(v.split()[-1]) is not None
+                   and len(v.split()) == 2]
+        if len(lengths) >= 2:
+            head.setdefault("width", lengths[0])
+            head.setdefault("height", lengths[1])
+        if raw and "channel" not in head and not _LENGTH_VALUE.match(raw[0][1]):
+            head["channel"] = raw[0][1]
+    return head, body
+
+
+def read_gwyddion_matrix(path: Path, channel: str | None = None, pixel_size_m=None) -> HeightField:
+    """Read a Gwyddion ASCII matrix export with its ``#`` header (any UI language)."""
+    fmt = "gwyddion-txt"
+    text = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    head, body = _gwy_header(text)
     name = head.get("channel", "Height") or "Height"
     if channel is not None and channel.lower() not in (name.lower(), "height"):
         raise fail(path, fmt, f"no channel '{channel}' (channels: {name})")
@@ -125,7 +159,19 @@ def read_xei_text(path: Path, channel: str | None = None, pixel_size_m=None) -> 
 
 
 def _sniff_gwy_txt(head: bytes) -> bool:
-    return head.startswith(b"# Channel:") or (head.startswith(b"#") and b"# Width:" in head[:1024])
+    if head.startswith(b"# Channel:") or (head.startswith(b"#") and b"# Width:" in head[:1024]):
+        return True
+    if not head.startswith(b"#"):
+        return False
+    # A localised header: two or more "# Key: <number> <length unit>" lines up front.
+    lines = head[:1024].decode("utf-8", errors="replace").splitlines()[:8]
+    n = 0
+    for ln in lines:
+        if ln.startswith("#") and ":" in ln:
+            v = ln.split(":", 1)[1].strip()
+            if _LENGTH_VALUE.match(v) and len(v.split()) == 2 and length_unit_m(v.split()[-1]) is not None:
+                n += 1
+    return n >= 2
 
 
 def _sniff_xei(head: bytes) -> bool:

@@ -1,0 +1,78 @@
+"""Readers on the small public test files in tests/data/afm (see its MANIFEST.md).
+
+Expected values are read from the files themselves (their text headers or
+the numbers they hold), not from the readers' output.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from structcolor.precompute.errors import UserError
+from structcolor.precompute.readers import read_scan
+
+DATA = Path(__file__).resolve().parent / "data" / "afm"
+ROOT = Path(__file__).resolve().parents[1]
+UM, NM = 1e-6, 1e-9
+
+
+class TestGwyddionAscii:
+    @pytest.mark.parametrize("lang", ["english", "german"])
+    def test_localised_header(self, lang):
+        # "# Width: 12.34 µm" / "# Breite: 12.34 µm", "# Height: 5678.9 nm" / "# Höhe: 5678.9 nm"; 4 lines x 3 values
+        hf = read_scan(DATA / f"SurfaceTopography__gwyddion-export-{lang}.txt")
+        assert hf.format == "gwyddion-txt" and hf.channel == "My Channel Name"
+        assert hf.shape == (4, 3)
+        assert hf.pixel_size_m == pytest.approx((5678.9 * NM / 4, 12.34 * UM / 3))
+        np.testing.assert_array_equal(hf.heights_m[1], [-2.0, -3.0, -6.0])  # "# Value units: m"
+
+    def test_unknown_language_falls_back_to_gwyddions_order(self, tmp_path):
+        text = (DATA / "SurfaceTopography__gwyddion-export-english.txt").read_text(encoding="utf-8")
+        text = text.replace("# Channel", "# Canale").replace("# Width", "# Larghezza").replace("# Height", "# Altezza")
+        (tmp_path / "it.txt").write_text(text, encoding="utf-8")
+        hf = read_scan(tmp_path / "it.txt")
+        assert hf.format == "gwyddion-txt" and hf.channel == "My Channel Name"
+        assert hf.pixel_size_m == pytest.approx((5678.9 * NM / 4, 12.34 * UM / 3))
+
+
+class TestPointListsAndProfiles:
+    def test_xyz_on_a_regular_grid(self):
+        # x, y in 0..3 step 1, z = 1 except 2 at (x=1, y=1) and (x=1, y=2)
+        hf = read_scan(DATA / "SurfaceTopography__xyz-1.txt")
+        assert hf.format == "xyz" and hf.shape == (4, 4) and hf.pixel_size_m == (1.0, 1.0)
+        expected = np.ones((4, 4))
+        expected[1, 1] = expected[2, 1] = 2.0
+        np.testing.assert_array_equal(hf.heights_m, expected)
+
+    def test_xyz_order_does_not_matter(self):
+        a = read_scan(DATA / "SurfaceTopography__xyz-1.txt")
+        b = read_scan(DATA / "SurfaceTopography__xyz-1-different-order.txt")
+        np.testing.assert_array_equal(a.heights_m, b.heights_m)
+
+    def test_xyz_nan_is_an_invalid_pixel(self):
+        hf = read_scan(DATA / "SurfaceTopography__xyz-2.txt")  # "1 0 NaN", "2 1 NaN"
+        assert hf.invalid_count == 2 and not hf.valid[0, 1] and not hf.valid[1, 2]
+
+    def test_irregular_xyz_is_refused(self, tmp_path):
+        pts = np.array([[0, 0, 1], [1, 0, 1], [2.5, 0, 1], [0, 1, 1], [1, 1, 1], [2.5, 1, 1]], float)
+        np.savetxt(tmp_path / "irr.xyz", pts)
+        with pytest.raises(UserError, match="irr.xyz: an x y z point list whose x values are not evenly spaced"):
+            read_scan(tmp_path / "irr.xyz")
+        np.savetxt(tmp_path / "gap.xyz", pts[[0, 1, 3, 4, 5]] * [1, 1, 1] + [[0, 0, 0]] * 5)
+        with pytest.raises(UserError, match="gap.xyz: an x y z point list"):
+            read_scan(tmp_path / "gap.xyz")
+
+    @pytest.mark.parametrize("name", ["SurfaceTopography__single_column.txt", "SurfaceTopography__xy-3.txt"])
+    def test_line_profiles_are_refused(self, name):
+        with pytest.raises(UserError, match=f"{name}: a line profile, not a 2-D scan"):
+            read_scan(DATA / name, pixel_size_m=10 * NM)
+
+    def test_cli_line_profile_one_line_exit_2(self):
+        r = subprocess.run([str(ROOT / "structcolor"), "info", str(DATA / "SurfaceTopography__xy-3.txt"),
+                            "--pixel-size", "10nm"], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2
+        assert len(r.stderr.strip().splitlines()) == 1 and "a line profile, not a 2-D scan" in r.stderr
