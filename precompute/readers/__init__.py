@@ -54,16 +54,33 @@ def supported_suffixes() -> list[str]:
     return out
 
 
+#: Signature priority, explicit (not the import order): specific containers and
+#: magic numbers first, headers that a generic text could imitate later, plain
+#: arrays last.  A reader not named here comes after all that are.
+PRIORITY: tuple[str, ...] = (
+    "gwy", "gsf", "ibw", "nanoscope", "tiff", "h5-jpk", "wsxm", "nid", "mi",
+    "mdt", "sxm", "sur", "x3p",
+    "gwyddion-txt", "xei-txt",
+    "npy", "text",
+)
+
+
+def _ordered() -> list[Reader]:
+    rank = {n: i for i, n in enumerate(PRIORITY)}
+    return sorted(READERS, key=lambda r: rank.get(r.name, len(PRIORITY)))
+
+
 def _find_reader(path: Path) -> Reader:
     with open(path, "rb") as f:
         head = f.read(4096)
     if not head:
         raise UserError(f"{path.name}: the file is empty")
-    for r in READERS:
+    readers = _ordered()
+    for r in readers:
         if r.sniff is not None and r.sniff(head):
             return r
     name = path.name.lower()
-    for r in READERS:
+    for r in readers:
         if any(name.endswith(s) for s in r.suffixes):
             return r
     raise UserError(
@@ -125,6 +142,7 @@ def list_channels(path: str | os.PathLike) -> list[str]:
     return reader.channels(p)
 
 
-# Import order is signature priority: specific containers before generic arrays.
+# Each module registers its readers; the order of lookup is PRIORITY above.
 from . import gwy, gsf, ibw, nanoscope, tiff, jpk_hdf5, wsxm, nid, mi, ascii_matrix  # noqa: E402,F401
+from . import x3p  # noqa: E402,F401
 from . import arrays  # noqa: E402,F401  (registers .npy, text, TIFF arrays; last-resort suffixes)
