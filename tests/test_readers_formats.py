@@ -76,3 +76,54 @@ class TestPointListsAndProfiles:
                             "--pixel-size", "10nm"], capture_output=True, text=True, timeout=120)
         assert r.returncode == 2
         assert len(r.stderr.strip().splitlines()) == 1 and "a line profile, not a 2-D scan" in r.stderr
+
+
+class TestX3p:
+    """ISO 25178-72 x3p: a real Sensofar S neox bullet-land scan (x3ptools' sample-land.x3p)."""
+
+    PATH = DATA / "x3ptools__sample-land.x3p"
+
+    def test_grid_from_main_xml(self):
+        # main.xml: SizeX 918, SizeY 256, CX/CY Increment 2.58e-06 (m), CZ DataType D, Increment 1
+        hf = read_scan(self.PATH)
+        assert hf.format == "x3p" and hf.shape == (256, 918)
+        assert hf.pixel_size_m == pytest.approx((2.58e-6, 2.58e-6))
+        assert hf.metadata["instrument"] == "Sensofar Sneox1" and hf.metadata["z_data_type"] == "D"
+        v = hf.heights_m[hf.valid]
+        assert 0 < hf.invalid_count < hf.heights_m.size // 2  # NaN where the confocal had no return
+        assert 1e-6 < np.ptp(v) < 1e-3  # a bullet land's curvature: tens of micrometres
+
+    def _write(self, tmp_path, xml: str, data: bytes, name: str = "s.x3p") -> Path:
+        import zipfile
+
+        p = tmp_path / name
+        with zipfile.ZipFile(p, "w") as z:
+            z.writestr("main.xml", xml)
+            z.writestr("bindata/data.bin", data)
+        return p
+
+    XML = """<?xml version="1.0" encoding="UTF-8"?>
+<p:ISO5436_2 xmlns:p="http://www.opengps.eu/2008/ISO5436_2"><Record1><Revision>ISO5436 - 2000</Revision>
+<FeatureType>{feature}</FeatureType><Axes>
+<CX><AxisType>I</AxisType><DataType>D</DataType><Increment>5e-08</Increment><Offset>0</Offset></CX>
+<CY><AxisType>I</AxisType><DataType>D</DataType><Increment>4e-08</Increment><Offset>0</Offset></CY>
+<CZ><AxisType>A</AxisType><DataType>I</DataType><Increment>2e-09</Increment><Offset>1e-06</Offset></CZ>
+</Axes></Record1><Record3><MatrixDimension><SizeX>3</SizeX><SizeY>2</SizeY><SizeZ>1</SizeZ></MatrixDimension>
+<DataLink><PointDataLink>bindata/data.bin</PointDataLink></DataLink></Record3></p:ISO5436_2>"""
+
+    def test_integer_data_scaled_by_increment_and_offset(self, tmp_path):
+        """ISO 5436-2: z = raw * Increment + Offset; X fastest; namespaced main.xml at the root."""
+        raw = np.array([[0, 1, 2], [-3, 4, 500]], dtype="<i2")
+        hf = read_scan(self._write(tmp_path, self.XML.format(feature="SUR"), raw.tobytes()))
+        assert hf.shape == (2, 3) and hf.pixel_size_m == pytest.approx((4e-8, 5e-8))
+        np.testing.assert_allclose(hf.heights_m, raw * 2e-9 + 1e-6)
+
+    def test_profile_and_truncated_data_are_one_line_errors(self, tmp_path):
+        raw = np.zeros((2, 3), dtype="<i2").tobytes()
+        with pytest.raises(UserError, match=r"prf.x3p: x3p: feature type 'PRF' is not an areal surface"):
+            read_scan(self._write(tmp_path, self.XML.format(feature="PRF"), raw, "prf.x3p"))
+        with pytest.raises(UserError, match=r"cut.x3p: x3p: data file 'bindata/data.bin' has 10 bytes, 3x2 I values need 12"):
+            read_scan(self._write(tmp_path, self.XML.format(feature="SUR"), raw[:10], "cut.x3p"))
+        (tmp_path / "junk.x3p").write_bytes(b"PK\x03\x04 not really a zip")
+        with pytest.raises(UserError, match=r"junk.x3p: x3p: not a valid x3p"):
+            read_scan(tmp_path / "junk.x3p")
