@@ -127,3 +127,42 @@ class TestX3p:
         (tmp_path / "junk.x3p").write_bytes(b"PK\x03\x04 not really a zip")
         with pytest.raises(UserError, match=r"junk.x3p: x3p: not a valid x3p"):
             read_scan(tmp_path / "junk.x3p")
+
+
+class TestSur:
+    """Digital Surf .sur: an AFM scan of a CD stamper (surfalize's test_uncompressed.sur, first 160 lines)."""
+
+    PATH = DATA / "DERIVED__surfalize_cd_stamper_160lines.sur"
+
+    def test_grid_and_units_from_the_header(self):
+        # header: 512 points/line, 160 lines (cut from 512), dx 1.9570916e-05 mm, dy 1.9580209e-05 mm,
+        # dz 9.185743e-09 mm, int32, comment "China CD stamper bbw"
+        hf = read_scan(self.PATH)
+        assert hf.format == "sur" and hf.shape == (160, 512)
+        assert hf.pixel_size_m == pytest.approx((1.9580209e-08, 1.9570916e-08), rel=1e-6)
+        assert hf.metadata["comment"] == "China CD stamper bbw" and hf.metadata["z_unit"] == "mm"
+        q = hf.heights_m / (9.185742833039967e-09 * 1e-3)
+        assert np.allclose(q, np.round(q), atol=1e-6)  # integer multiples of dz
+        assert 100e-9 < np.ptp(hf.heights_m) < 2e-6  # pits of a CD stamper: a few hundred nm
+
+    def test_matches_surfacetopography(self):
+        import warnings
+
+        import SurfaceTopography as ST
+
+        hf = read_scan(self.PATH)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t = ST.open_topography(str(self.PATH)).topography()
+        assert t.unit == "mm" and t.nb_grid_pts == (512, 160)
+        np.testing.assert_allclose(hf.heights_m, np.asarray(t.heights()).T * 1e-3, rtol=0, atol=1e-15)
+        assert (t.physical_sizes[1] * 1e-3, t.physical_sizes[0] * 1e-3) == pytest.approx(hf.size_m, rel=1e-9)
+
+    def test_damaged_files(self, tmp_path):
+        buf = self.PATH.read_bytes()
+        (tmp_path / "cut.sur").write_bytes(buf[:100000])
+        with pytest.raises(UserError, match=r"cut.sur: sur: file is truncated: the 512x160 matrix needs"):
+            read_scan(tmp_path / "cut.sur")
+        (tmp_path / "z.sur").write_bytes(b"DSCOMPRESSED" + buf[12:])
+        with pytest.raises(UserError, match=r"z.sur: sur: compressed Digital Surf files are not supported"):
+            read_scan(tmp_path / "z.sur")
