@@ -166,3 +166,48 @@ class TestSur:
         (tmp_path / "z.sur").write_bytes(b"DSCOMPRESSED" + buf[12:])
         with pytest.raises(UserError, match=r"z.sur: sur: compressed Digital Surf files are not supported"):
             read_scan(tmp_path / "z.sur")
+
+
+class TestMdt:
+    """NT-MDT .mdt: a real Nova file (SciFiDatasets' test_mdt.mdt, its first two frames: text + MDA image)."""
+
+    PATH = DATA / "DERIVED__SciFiDatasets_test_mdt_2frames.mdt"
+
+    def test_mda_image_frame(self):
+        # MDA frame title "1F:Iprobe"; its XML comment: scshXSize 3.00083354418604 (µm),
+        # scshXPoints = scshYPoints = 256; measurand unit "nA", float64
+        hf = read_scan(self.PATH)
+        assert hf.format == "mdt" and hf.channel == "1F:Iprobe" and hf.shape == (256, 256)
+        assert hf.pixel_size_m == pytest.approx((3.00083354418604e-6 / 255,) * 2, rel=1e-9)
+        assert hf.metadata["z_unit"] == "nA" and "not a length" in hf.metadata["note"]
+        assert 0 < np.ptp(hf.heights_m) < 1e3  # probe current in nA
+
+    def test_matrix_ends_at_the_frame_end(self):
+        """The parsed matrix offset + 256*256 float64 lands within 4 bytes of the MDA frame's end."""
+        import struct
+
+        from structcolor.precompute.readers.mdt import _images
+
+        buf = self.PATH.read_bytes()
+        (im,) = _images(self.PATH, buf)
+        frame1 = 33 + struct.unpack_from("<I", buf, 33)[0]
+        frame_end = frame1 + struct.unpack_from("<I", buf, frame1)[0]
+        assert 0 <= frame_end - (im.offset + 256 * 256 * 8) <= 4
+
+    def test_scanned_frame_from_the_header_layout(self, tmp_path):
+        """A type-0 scanned frame built from the documented layout: z = offset + step * int16, bottom line first."""
+        import struct
+
+        raw = np.arange(12, dtype="<i2").reshape(3, 4) - 5
+        scales = struct.pack("<ffh", 0.0, 10.0, -1) + struct.pack("<ffh", 0.0, 20.0, -1) + struct.pack("<ffh", 1.0, 0.1, -1)
+        var = scales + bytes(77)
+        body = var + struct.pack("<HHHH", 0, 4, 3, 0) + raw.tobytes()
+        frame = struct.pack("<IHBBHHHHHHH", 22 + len(body), 0, 0, 1, 2024, 1, 1, 0, 0, 0, len(var)) + body
+        head = b"\x01\xb0\x93\xff" + struct.pack("<I", len(frame)) + bytes(4) + struct.pack("<H", 0) + bytes(19)
+        (tmp_path / "s.mdt").write_bytes(head + frame)
+        hf = read_scan(tmp_path / "s.mdt")
+        assert hf.shape == (3, 4) and hf.pixel_size_m == pytest.approx((20e-9, 10e-9))
+        np.testing.assert_allclose(hf.heights_m, np.flipud(1e-9 + 0.1e-9 * raw))
+        (tmp_path / "cut.mdt").write_bytes((head + frame)[:-6])
+        with pytest.raises(UserError, match=r"cut.mdt: mdt: file is truncated: frame 0 needs"):
+            read_scan(tmp_path / "cut.mdt")
