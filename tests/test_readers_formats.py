@@ -211,3 +211,50 @@ class TestMdt:
         (tmp_path / "cut.mdt").write_bytes((head + frame)[:-6])
         with pytest.raises(UserError, match=r"cut.mdt: mdt: file is truncated: frame 0 needs"):
             read_scan(tmp_path / "cut.mdt")
+
+
+class TestSxm:
+    """Nanonis .sxm built from the documented header keys (no real .sxm was found in the public
+    corpora searched: SciFiDatasets' NanonisReader file is not stored, nanonispy, nanonis-xarray,
+    nanonis_load, nanonis-data-browser, nanonis_reader, nanonis-sxm-thumbnail ship none)."""
+
+    def _write(self, tmp_path, scan_dir="up", order="MSBFIRST", cut=0):
+        nx, ny = 4, 3
+        z_fwd = np.arange(12, dtype=np.float64).reshape(ny, nx) * 1e-10
+        z_bwd = z_fwd + 5e-11
+        cur = np.full((ny, nx), 2e-12)
+        head = (
+            ":NANONIS_VERSION:\n2\n:SCANIT_TYPE:\n              FLOAT            " + order + "\n"
+            ":SCAN_PIXELS:\n       4       3\n:SCAN_RANGE:\n           4.000000E-8           6.000000E-8\n"
+            ":SCAN_DIR:\n" + scan_dir + "\n:DATA_INFO:\n"
+            "\tChannel\tName\tUnit\tDirection\tCalibration\tOffset\n"
+            "\t14\tZ\tm\tboth\t-1.000E-8\t0.000E+0\n"
+            "\t0\tCurrent\tA\tforward\t1.000E-9\t0.000E+0\n\n"
+            ":SCANIT_END:\n\n\n"
+        ).encode("latin-1")
+        dt = ">f4" if order == "MSBFIRST" else "<f4"
+        # stored as scanned: bottom line first when scanning up, backward lines right to left
+        store = lambda a: (a[::-1] if scan_dir == "up" else a)
+        data = b"".join(store(a).astype(dt).tobytes() for a in (z_fwd, z_bwd[:, ::-1], cur))
+        p = tmp_path / "scan.sxm"
+        p.write_bytes((head + b"\x1a\x04" + data)[: len(head) + 2 + len(data) - cut])
+        return p, z_fwd, z_bwd
+
+    @pytest.mark.parametrize("scan_dir", ["up", "down"])
+    @pytest.mark.parametrize("order", ["MSBFIRST", "LSBFIRST"])
+    def test_channels_orientation_and_units(self, tmp_path, scan_dir, order):
+        from structcolor.precompute.readers import list_channels
+
+        p, z_fwd, z_bwd = self._write(tmp_path, scan_dir, order)
+        assert list_channels(p) == ["Z (forward)", "Z (backward)", "Current (forward)"]
+        hf = read_scan(p)
+        assert hf.format == "sxm" and hf.channel == "Z (forward)" and hf.shape == (3, 4)
+        assert hf.pixel_size_m == pytest.approx((2e-8, 1e-8))
+        np.testing.assert_allclose(hf.heights_m, z_fwd, rtol=1e-6)
+        np.testing.assert_allclose(read_scan(p, channel="z (backward)").heights_m, z_bwd, rtol=1e-6)
+        assert "not a length" in read_scan(p, channel="Current (forward)").metadata["note"]
+
+    def test_truncated(self, tmp_path):
+        p, _, _ = self._write(tmp_path, cut=10)
+        with pytest.raises(UserError, match=r"scan.sxm: sxm: file is truncated: 3 images of 4x3 need"):
+            read_scan(p)

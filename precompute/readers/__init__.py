@@ -144,5 +144,5 @@ def list_channels(path: str | os.PathLike) -> list[str]:
 
 # Each module registers its readers; the order of lookup is PRIORITY above.
 from . import gwy, gsf, ibw, nanoscope, tiff, jpk_hdf5, wsxm, nid, mi, ascii_matrix  # noqa: E402,F401
-from . import mdt, sur, x3p  # noqa: E402,F401
+from . import mdt, sur, sxm, x3p  # noqa: E402,F401
 from . import arrays  # noqa: E402,F401  (registers .npy, text, TIFF arrays; last-resort suffixes)
