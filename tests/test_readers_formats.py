@@ -258,3 +258,26 @@ class TestSxm:
         p, _, _ = self._write(tmp_path, cut=10)
         with pytest.raises(UserError, match=r"scan.sxm: sxm: file is truncated: 3 images of 4x3 need"):
             read_scan(p)
+
+
+@pytest.mark.parametrize("name", ["x3ptools__sample-land.x3p", "DERIVED__surfalize_cd_stamper_160lines.sur",
+                                  "DERIVED__SciFiDatasets_test_mdt_2frames.mdt"])
+def test_damaged_copies_fail_with_one_line(name, tmp_path):
+    """Cut and byte-flipped copies of each new format: read, or a UserError naming the file; nothing else."""
+    buf = (DATA / name).read_bytes()
+    rng = np.random.default_rng(13)
+    cuts = sorted({int(c) for c in rng.integers(1, len(buf), 12)} | {1, 33, 100, 511, 600})
+    copies = [buf[:c] for c in cuts]
+    for _ in range(12):
+        b = bytearray(buf)
+        for at in rng.integers(0, min(len(b), 4096), 8):
+            b[at] = int(rng.integers(0, 256))
+        copies.append(bytes(b))
+    for k, data in enumerate(copies):
+        p = tmp_path / f"c{k}{Path(name).suffix}"
+        p.write_bytes(data)
+        try:
+            read_scan(p)
+        except UserError as exc:
+            msg = str(exc)
+            assert msg.startswith(p.name) and "\n" not in msg, msg

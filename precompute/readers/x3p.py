@@ -18,6 +18,7 @@ from __future__ import annotations
 import posixpath
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -74,9 +75,14 @@ def _float(path: Path, root: ET.Element, where: str, default: float | None = Non
 def read_x3p(path: Path, channel: str | None = None, pixel_size_m=None) -> HeightField:
     """Read the surface of an ``.x3p`` file."""
     try:
-        zf = zipfile.ZipFile(path)
-    except zipfile.BadZipFile as exc:
+        return _read(path, channel)
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
+        # A damaged archive (bad CRC, cut member, unknown compression): one line.
         raise fail(path, FMT, f"not a valid x3p (ZIP) archive ({exc})") from None
+
+
+def _read(path: Path, channel: str | None) -> HeightField:
+    zf = zipfile.ZipFile(path)
     with zf:
         mains = sorted((n for n in zf.namelist() if posixpath.basename(n) == "main.xml" and "__MACOSX" not in n),
                        key=len)
