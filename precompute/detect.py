@@ -1,29 +1,37 @@
 """Dominant period and orientation of a real AFM scan, with a confidence.
 
 Real instrument scans are not clean gratings: a 1/f roughness background,
-scan-line offsets (a ridge of power along f_x = 0), tilt residue, particles
-and pits dominate their spectra.  The method (see DESIGN.md §1, "Period
-detection on real scans"):
+scan-line offsets (a ridge of power along f_x = 0), tilt residue, particles,
+pits and electrical-noise specks dominate their spectra.  The method (see
+DESIGN.md §1, "Period detection on real scans"; validated on every real file
+by ``bench/period_profiles.py``):
 
-1. Level the plane, fill holes, subtract the mean; Hann window (its main lobe
-   is ±2 bins, so a coarse grating with 2-4 periods in the scan keeps its
-   fundamental apart from DC, unlike Blackman-Harris' ±4).
-2. Search only between ``MIN_PERIODS`` periods per scan (low limit) and
-   ``MIN_PIXELS_PER_PERIOD`` pixels per period (high limit): nothing finer is
-   resolved, nothing coarser is a period.
-3. Background: a smooth curve of |f| (robust cubic in log-log through the
-   ring medians, positive outliers clipped), so a broad true peak is measured
-   against the trend of the neighbouring radii, not against its own ring.
-   The axis bands (|k_x| <= 2 or |k_y| <= 2 bins: scan-line offsets and
-   row/column artefacts) get a background of their own, so a broadband line
-   artefact is normalised away while a sharp grating on an axis still shows.
-4. Two candidates: the strongest 3x3-smoothed 2-D peak over the background
-   (gratings, lattices: gives the orientation) and the strongest ring-median
-   excess (isotropic quasi-periodic patterns: labyrinths, pits with
-   liquid-like order, the egg-sac kind of ridges).  Each has a prominence
-   (peak over background) and a significance (log-excess over the scatter of
-   the same statistic in the band); the answer is the candidate that passes
-   both thresholds, else ``nan`` with a reason.
+1. Level the plane, fill holes, subtract the mean; Hann window (main lobe
+   ±2 bins, so a coarse grating with 2-4 periods keeps its fundamental apart
+   from DC, unlike Blackman-Harris' ±4).
+2. Search only between ``MIN_PERIODS`` periods per scan and
+   ``MIN_PIXELS_PER_PERIOD`` pixels per period.  The scan-line columns
+   ``|k_x| <= SCAN_LINE_MASK_BINS`` are masked (a grating exactly parallel to
+   the scan lines is indistinguishable from line offsets).
+3. No whitening by a pixel's own ring: off the axes, a 2-D peak (5x5
+   binomial smoothing) is measured against the median of raw power over a
+   window of rings holding >= ``MIN_BACKGROUND_BINS`` bins; the axis bands
+   (within ``AXIS_BINS`` bins or a ±6° wedge of an axis: scan-line and
+   row/column artefacts) against their own median along the band.
+4. 2-D candidates (gratings, lattice row sets, anisotropic ridges): local
+   maxima with prominence >= ``GRATING_MIN_PROMINENCE``, most excess power
+   first; each must also (a) repeat: the profile across its ridges, band-passed
+   to an octave either side, has an autocorrelation side maximum within
+   ±35 % of the period of at least ``ACF_MIN_GRATING``, and (b) matter: its
+   direction carries >= ``MIN_PEAK_SHARE`` of the power in its octave.
+5. Ring candidate (isotropic order: labyrinths, ordered pits): the ring mean
+   of the off-axis power must rise above the lowest level on both sides by
+   ``RING_MIN_PROMINENCE`` and ``RING_MIN_SIGNIFICANCE`` ring noises, and the
+   angle-averaged autocorrelation must swing >= ``ACF_MIN_RING`` from its
+   trough to its side peak (a J0 pattern: trough at 0.61/f0, peak at 1.117/f0).
+6. Confidence is 0.5 at a threshold and 1 at its square (the weakest of a
+   candidate's tests); below 0.5 for every candidate the answer is ``nan``
+   with a reason that names the strongest evidence seen.
 
 The period is refined by parabolic interpolation of the peak.  A lattice
 reports its strongest row spacing (the diffraction period), not the
@@ -52,29 +60,31 @@ SCAN_LINE_MASK_BINS = 1
 AXIS_BINS = 2
 #: ...widened to a wedge of this slope (about ±6°) for lines that drift along X.
 AXIS_WEDGE = 0.1
-#: A 2-D peak must carry this many times the background power (3x3 mean).
+#: A 2-D peak must carry this many times the background power (smoothed).
 GRATING_MIN_PROMINENCE = 8.5
-
-
 #: Width (factor either side of the candidate) of the band kept for the profile check.
 BANDPASS_FACTOR = 2.0
 #: The autocorrelation side peak is sought within this factor of the candidate period.
 ACF_WINDOW = 1.35
 #: The band-passed profile's autocorrelation at one period must reach this (a grating ~0.9).
 ACF_MIN_GRATING = 0.2
-#: ...and the angle-averaged one for an isotropic pattern (a labyrinth ~0.2-0.4).
+#: Trough-to-peak swing of the angle-averaged one for a ring (AR labyrinth 0.18; a perfect ring 0.70).
 ACF_MIN_RING = 0.14
 #: First maximum of J0(2πx) after its first zero, x = 7.0156/(2π).
 J0_FIRST_MAX = 7.0155867 / (2.0 * math.pi)
 #: Bins in the window that sets a 2-D peak's background.
 MIN_BACKGROUND_BINS = 64
+#: A 2-D peak must carry this share of the power in its octave (a noise speck: ~1-8 %).
+MIN_PEAK_SHARE = 0.1
+#: Half-width of the sector around a peak's direction that its share is summed over.
+PEAK_SECTOR_DEG = 15.0
 #: At most this many 2-D peaks are checked on their profile.
 MAX_CANDIDATES = 8
 #: Off-axis bins per independent sample of a ring mean (conjugate pairs x the window).
 RING_BINS_PER_SAMPLE = 4.0
-#: A ring's median must exceed the radial trend by this factor.
+#: A ring's mean must rise above the lowest level on both sides by this factor.
 RING_MIN_PROMINENCE = 1.6
-#: ...and this many robust standard deviations of the ring residuals.
+#: ...and by this many ring noises (ring-to-ring jitter or counting noise, whichever is larger).
 RING_MIN_SIGNIFICANCE = 5.0
 
 
@@ -295,6 +305,24 @@ def _refine(smooth: NDArray[np.float64], iy: int, ix: int, kx: NDArray[np.int64]
     return math.hypot(fx, fy), (math.degrees(math.atan2(fy, fx)) + 90.0) % 180.0 - 90.0
 
 
+def _peak_share(power: NDArray[np.float64], background: NDArray[np.float64], fr: NDArray[np.float64],
+                ang_map: NDArray[np.float64], f: float, angle_deg: float, exclude: NDArray[np.bool_]) -> float:
+    """Share of the power in the annulus |f|/√2..|f|√2 that the peak's direction carries above background.
+
+    Summed over the sector within ``PEAK_SECTOR_DEG`` of the peak's direction
+    (both half-planes), unclipped, so noise averages to zero: a grating, a
+    lattice row set or a bundle of ridges with some orientation spread carries
+    tens of per cent; an electrical-noise speck, however sharp, a per cent.
+    ``exclude`` (the scan-line band, unless the peak lies in it) is left out.
+    """
+    ann = (fr >= f / math.sqrt(2.0)) & (fr <= f * math.sqrt(2.0))
+    total = float(power[ann].sum())
+    dang = np.abs((ang_map - angle_deg + 90.0) % 180.0 - 90.0)
+    sector = ann & (dang <= PEAK_SECTOR_DEG) & ~exclude
+    excess = float((power - background)[sector].sum())
+    return max(excess, 0.0) / total if total > 0 else 0.0
+
+
 def _parabolic(v_m: float, v_0: float, v_p: float) -> float:
     """Sub-bin offset of a peak from three samples (in [-0.5, 0.5])."""
     den = v_m - 2.0 * v_0 + v_p
@@ -377,7 +405,8 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
     # first rings hold a handful, and a lattice peak would be its own median).
     off_bg = _windowed_median(ring[off_axis], power[off_axis], nring, MIN_BACKGROUND_BINS, 0)
     background[off_axis] = off_bg[ring[off_axis]] / math.log(2.0)
-    for part in (on_fx0, on_fy0):
+    # (the masked scan-line columns are left out: their power is the artefact)
+    for part in (on_fx0 & (np.abs(kxx) > SCAN_LINE_MASK_BINS), on_fy0):
         bg = _windowed_median(ring[part], power[part], nring, MIN_BACKGROUND_BINS // 2, 3)
         bg = np.where(np.isfinite(bg), bg, off_bg)
         background[part] = bg[ring[part]] / math.log(2.0)
@@ -393,6 +422,7 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
     # first (a tiny electrical-noise speck does not beat the pattern); each is
     # checked on the profile across its ridges below, the first that repeats wins.
     pixel = (dy, dx)
+    ang_map = (np.degrees(np.arctan2(fyy, fxx)) + 90.0) % 180.0 - 90.0
     peaks = search & (score >= GRATING_MIN_PROMINENCE) & (smooth >= _neighbour_max(smooth))
     order = np.argsort(-np.where(peaks, smooth - background, -np.inf), axis=None)[: int(peaks.sum())]
     g_best: tuple[float, float, float, float, float] | None = None  # (conf, f, angle, prom, acf)
@@ -403,7 +433,10 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
         f, ang = _refine(smooth, iy, ix, kx, ky, nx * dx, ny * dy)
         lags, acf = profile_autocorrelation(_bandpassed(h0, pixel, f), pixel, ang, ACF_WINDOW / f)
         _, rep = _side_peak(lags, acf, 1.0 / f)
-        conf = min(_confidence(prom, GRATING_MIN_PROMINENCE), _confidence(1.0 + rep, 1.0 + ACF_MIN_GRATING)) if rep > 0 else 0.0
+        share = _peak_share(power, background, fr, ang_map, f, ang,
+                            on_fx0 if not on_fx0[iy, ix] else np.abs(kxx) <= SCAN_LINE_MASK_BINS)
+        conf = min(_confidence(prom, GRATING_MIN_PROMINENCE), _confidence(1.0 + rep, 1.0 + ACF_MIN_GRATING),
+                   _confidence(1.0 + share, 1.0 + MIN_PEAK_SHARE)) if rep > 0 else 0.0
         if g_best is None or conf > g_best[0]:
             g_best = (conf, f, ang, prom, rep)
         if conf >= 0.5:

@@ -58,7 +58,7 @@ class TestSynthetic:
     @pytest.mark.parametrize("angle", [0.0, 30.0, -60.0, 80.0])
     def test_grating_under_pink_background_and_line_offsets(self, seed, angle, request):
         """A 230 nm grating (5 nm amplitude) under 1/f² roughness 4x its RMS and 6 nm line offsets."""
-        if angle == 80.0 and seed in (2, 3):
+        if angle == 80.0 and seed == 2:
             # Known miss: 10° from the scan-line axis, under line offsets larger than the grating.
             request.applymarker(pytest.mark.xfail(strict=True, reason="grating near the masked scan-line axis"))
         n, px = 256, 10 * NM
@@ -161,9 +161,6 @@ REAL = {
 KNOWN_MISSES = {
     # Ring bump 1.9x but below the significance once ring noise is counted: an honest null, not 190 nm.
     "nanoscopeAFM__Park_20210916_034.tiff": "weak liquid-like order: reported as no clear period",
-    # A 37 nm peak at 77 deg (prominence just above 8.5, band-passed profile autocorrelation 0.5);
-    # the unfiltered profile shows no repeat there.
-    "nanoscopeAFM__Veeco_20160622.003": "false 37 nm peak",
 }
 
 
