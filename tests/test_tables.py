@@ -192,9 +192,14 @@ def test_every_real_file_builds_finite_tables(afm_dir, tmp_path):
         try:
             tables = build_tables(hf, params)
         except UserError as exc:
-            # A scan may have no usable period; the error must name the problem in one line.
-            assert "\n" not in str(exc)
-            continue
+            # No clear period: the error says why in one line, and the preset band
+            # (what the panel keeps) builds instead.
+            assert "\n" not in str(exc) and "no clear period" in str(exc), str(exc)
+            try:
+                tables = build_tables(hf, params.replace(period_mean_m=230e-9, period_std_m=72e-9))
+            except UserError as exc2:
+                assert "\n" not in str(exc2)
+                continue
         for arr in (tables.spectrum, tables.alias, tables.direct):
             assert np.all(np.isfinite(arr)), path.name
         out = write_tables(tables, tmp_path / path.stem)
