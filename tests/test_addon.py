@@ -128,6 +128,43 @@ class TestImportScan:
         s = bpy.context.scene.structcolor
         assert s.detected_period_nm == pytest.approx(1000.0, rel=0.02)
 
+    def test_no_clear_period_keeps_the_preset_band_and_says_why(self, blender, tmp_path: Path) -> None:
+        """A scan of 1/f² noise: no period, the preset's μ and σ stay, the panel shows the reason."""
+        from structcolor.addon import panels
+
+        rng = np.random.default_rng(3)
+        f = np.hypot(np.fft.fftfreq(128)[:, None], np.fft.fftfreq(128)[None, :])
+        f[0, 0] = 1.0
+        noise = np.fft.ifft2((rng.normal(size=(128, 128)) + 1j * rng.normal(size=(128, 128))) / f).real
+        path = tmp_path / "noise.npy"
+        np.save(path, noise / noise.std() * 5e-9)
+        s = bpy.context.scene.structcolor
+        mu, sigma = s.period_mean_nm, s.period_std_nm
+        assert bpy.ops.structcolor.import_scan(filepath=str(path), pixel_size_nm=10.0) == {"FINISHED"}
+        assert s.scan_loaded and s.detected_period_nm == 0.0 and not s.use_detected_period
+        assert (s.period_mean_nm, s.period_std_nm) == (mu, sigma)
+        assert s.detected_reason.startswith("no clear period") and 0.0 <= s.detected_confidence < 0.5
+
+        class Recorder:
+            """Stands in for a UILayout: records label texts, accepts everything else."""
+
+            def __init__(self, texts: list[str]) -> None:
+                self.texts = texts
+
+            def label(self, text: str = "", **_kw) -> None:
+                self.texts.append(text)
+
+            def __getattr__(self, _name):
+                return lambda *a, **k: Recorder(self.texts)
+
+            def __setattr__(self, name, value):
+                object.__setattr__(self, name, value)
+
+        texts: list[str] = []
+        panels.draw_scan(Recorder(texts), bpy.context)
+        assert "No clear period in the scan: the preset's band is kept" in texts
+        assert any(t.startswith("no clear period between") for t in texts)
+
     def test_unreadable_file_reports_reader_message(self, blender, tmp_path: Path) -> None:
         path = tmp_path / "broken.gwy"
         path.write_bytes(b"GWYP" + b"\x00garbage" * 10)
