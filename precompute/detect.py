@@ -323,6 +323,15 @@ def _peak_share(power: NDArray[np.float64], background: NDArray[np.float64], fr:
     return max(excess, 0.0) / total if total > 0 else 0.0
 
 
+def _length(m: float) -> str:
+    """A length for a message: nm below 10 µm, µm below 10 mm, else mm."""
+    if m < 1e-5:
+        return f"{m * 1e9:.3g} nm"
+    if m < 1e-2:
+        return f"{m * 1e6:.3g} µm"
+    return f"{m * 1e3:.3g} mm"
+
+
 def _parabolic(v_m: float, v_0: float, v_p: float) -> float:
     """Sub-bin offset of a peak from three samples (in [-0.5, 0.5])."""
     den = v_m - 2.0 * v_0 + v_p
@@ -485,7 +494,7 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
         return Periodicity(1.0 / r_f, ang, r_prom, r_conf, "ring", "", r_acf)
     best = max(g_conf, r_conf)
     return _none(
-        f"no clear period between {1e9 / f_hi:.4g} nm and {1e9 / f_lo:.4g} nm "
+        f"no clear period between {_length(1.0 / f_hi)} and {_length(1.0 / f_lo)} "
         f"(strongest 2-D peak {g_prom:.1f}x its background, radial bump {r_prom:.2f}x, "
         f"profile autocorrelation {max(g_acf, r_acf):.2f} at that period; confidence {best:.2f})",
         prominence=g_prom, confidence=best,
