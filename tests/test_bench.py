@@ -82,3 +82,10 @@ def test_period_scale_cost_bench_quick(tmp_path):
     assert {row["mode"] for row in rows} == {"lobes", "direct"}
     assert all(row["seconds"] > 0 and row["nan_count"] == 0 for row in rows)
     assert (tmp_path / "period_scale_cost.png").stat().st_size > 1000
+
+
+def test_table_io_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "table_io.py"), "--resolutions", "64", "--repeats", "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    row = json.loads((tmp_path / "table_io.json").read_text())["rows"][0]
+    assert row["resolution"] == 64 and row["write_ratio"] > 0 and row["load_ratio"] > 0 and row["cache_hit_s"] > 0
