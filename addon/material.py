@@ -272,7 +272,7 @@ def apply_material(
     _set_input(sn, "FMax", grid["f_max_per_m"])
     _set_input(sn, "Resolution", grid["resolution"])
     _set_input(sn, "DirectResolution", manifest["direct"]["resolution"])
-    _set_input(sn, "DirectSMax", manifest["direct"].get("s_max", 2.0))
+    _set_input(sn, "DirectSMax", manifest["direct"]["s_max"])
     if model is not None and model not in MODEL_INDEX:
         raise UserError(f"model: '{model}' is not one of {', '.join(MODEL_INDEX)}")
     if units is not None and units not in norm["psd_scale_m4"]:
@@ -319,7 +319,7 @@ def apply_material(
     gnode.inputs["Period Scale"].default_value = check_period_scale(period_scale)
     gnode.inputs["Orientation"].default_value = float(orientation_deg)
     scale_range = (period_scale, period_scale) if period_scale_range is None else tuple(period_scale_range)
-    c_max_tables = float(manifest["direct"].get("period_scale_max", 1.0))
+    c_max_tables = float(manifest["direct"]["s_max"]) / 2.0  # verified by load: 2 × the largest scale served
     if max(scale_range) > c_max_tables + 1e-9:
         _report(report, "WARNING", f"period scale up to {max(scale_range):g} but the tables serve up to {c_max_tables:g}: "
                                    f"rebuild with period_scale_max ≥ {max(scale_range):g}, or the longest periods lose colour")

@@ -42,7 +42,7 @@ from .detect import Periodicity, detect_period
 from .errors import UserError, native_output_captured
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
-from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
+from .params import MODELS, SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
 from .spectrum import SpectrumResult, compute_spectrum, table_axis
 
 __all__ = [
@@ -419,7 +419,7 @@ def reach_at_scale(medium: dict[str, object], n1: float, period_scale: float) ->
 
     c = check_period_scale(period_scale)
     f_min = medium.get("f_min_power_per_m")
-    if f_min is None:
+    if not _number(f_min) or f_min <= 0:  # no power (None), or an entry that is not a frequency
         return dict(medium)
     return _reach_from_f_min(float(f_min) / c, n1)
 
@@ -787,6 +787,9 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "shading.glossy_exponent": lambda v: _number(v) and v >= 0,
     "shading.glossy_alpha": lambda v: _number(v) and v > 0,
     "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
+    "direct.s_max": lambda v: _number(v) and v >= 2.0,  # 2 × the largest period scale served (issue 17)
+    "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,  # issue 12's fields, read by Tables
+    "shading.model": lambda v: v in MODELS,
     "band.period_mean_m": lambda v: _number(v) and v > 0,
     "band.period_std_m": lambda v: _number(v) and v >= 0,
     "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),

@@ -226,7 +226,9 @@ CASES = {
     "garbage direct.exr": (lambda d: (d / "direct.exr").write_bytes(os.urandom((d / "direct.exr").stat().st_size)), "direct.exr", "SHA-256"),
     "missing alias.exr": (lambda d: (d / "alias.exr").unlink(), "alias.exr", "missing"),
     "negative texel": (lambda d: _rewrite_table(d, "spectrum", -np.ones((32, 32))), "spectrum.exr", "negative"),
-    "NaN texel": (lambda d: _rewrite_table(d, "direct", np.full((16, 16, 3), np.nan)), "direct.exr", "NaN"),
+    # the direct table's side is the manifest's (direct_resolution × period_scale_max, issue 17)
+    "NaN texel": (lambda d: _rewrite_table(d, "direct", np.full((_manifest(d)["direct"]["resolution"],) * 2 + (3,), np.nan)),
+                  "direct.exr", "NaN"),
     "wrong-size spectrum": (lambda d: _rewrite_table(d, "spectrum", np.ones((8, 8))), "spectrum.exr", "shape"),
     "wrong channels": (lambda d: _rewrite_table(d, "spectrum", np.ones((32, 32, 3))), "spectrum.exr", "channels"),
     "format 1": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=1)), "manifest.json", "format 1"),
