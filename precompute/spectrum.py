@@ -15,6 +15,7 @@ time, in place where NumPy allows.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -216,12 +217,22 @@ def compute_spectrum(
     if f_hi - f_lo < min_width:
         centre = 0.5 * (f_lo + f_hi)
         f_lo, f_hi = max(centre - 0.5 * min_width, 0.0), centre + 0.5 * min_width
-    f_max = min(reach_max_per_m(params.medium_ior, params.period_scale_max), 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
-    f_max = max(f_max, 1.05 * f_lo)
-    f_hi_eff = min(f_hi, f_max)
-    # Room for the scattering blur's tails (3σ) inside what visible light can reach.
     sigma_scatter = params.scatter_blur_per_m
-    f_max = max(f_max, min(reach_max_per_m(params.medium_ior, params.period_scale_max), f_hi_eff + 3.0 * sigma_scatter))
+
+    def grid_extent(reach: float) -> float:
+        f_max = min(reach, 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
+        f_max = max(f_max, 1.05 * f_lo)
+        # Room for the scattering blur's tails (3σ) inside what visible light can reach.
+        return max(f_max, min(reach, min(f_hi, f_max) + 3.0 * sigma_scatter))
+
+    # Period scales up to c_max probe c·f: keep frequencies up to c_max times the reach, at
+    # the texel pitch the grid has for scale 1 (more texels only where the reach bounds it).
+    f_max_1 = grid_extent(reach_max_per_m(params.medium_ior))
+    f_max = grid_extent(reach_max_per_m(params.medium_ior, params.period_scale_max))
+    resolution = int(params.resolution)
+    if f_max > f_max_1 * (1 + 1e-12):
+        resolution = min(2 * int(math.ceil(0.5 * params.resolution * f_max / f_max_1)), 4096)
+    f_hi_eff = min(f_hi, f_max)
 
     report(0.05, "levelling")
     scan = hf.heights_m
@@ -277,14 +288,14 @@ def compute_spectrum(
     power *= dx * dy / (nx * ny * max(window_power, 1e-300))
 
     report(0.75, "resampling")
-    psd = _resample_to_table(power, fy, fx, params.resolution, f_max, nx)
+    psd = _resample_to_table(power, fy, fx, resolution, f_max, nx)
     del power
-    df_t = 2.0 * f_max / params.resolution
+    df_t = 2.0 * f_max / resolution
 
     report(0.85, "layer blur")
     sigma_px = params.layers_sigma_per_um * 1e6 / df_t
     psd = gaussian_blur(psd, sigma_px)
-    c = table_axis(params.resolution, f_max)
+    c = table_axis(resolution, f_max)
     fr_t = np.hypot(c[:, None], c[None, :])
     psd *= bandpass_kernel(fr_t, f_lo, f_hi_eff, params.filter)
     psd = np.where(np.isfinite(psd) & (psd > 0), psd, 0.0)

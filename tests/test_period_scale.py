@@ -72,13 +72,14 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     diff_ref = ref - brdf.glossy_per_sr(t_c, wi, wo)[:, None]
     peak = diff_ref.max()
     assert peak > 1e-4  # the pairs see the scaled band's colour
-    # The 1 nm sum: both tables sample the same structure on grids scaled by c.
-    np.testing.assert_allclose(got, ref, rtol=0, atol=0.01 * peak)
+    # The 1 nm sum: both tables sample the same structure, on grids scaled by c where neither
+    # band passes the visible reach, else on grids of their own (texel quantisation: 2 %).
+    np.testing.assert_allclose(got, ref, rtol=0, atol=0.02 * peak)
     # The direct path (c² L(c s) from the unscaled table) against the rebuilt table's path.
     d_got = brdf.direct_rgb_per_sr(t, wi, wo, period_scale=c)
     d_ref = brdf.direct_rgb_per_sr(t_c, wi, wo)
     np.testing.assert_allclose(d_got, d_ref, rtol=0, atol=2 * DIRECT_TABLE_TOL * peak)
-    np.testing.assert_allclose(d_got, ref, rtol=0, atol=DIRECT_TABLE_TOL * peak + 0.01 * peak)
+    np.testing.assert_allclose(d_got, ref, rtol=0, atol=DIRECT_TABLE_TOL * peak + 0.02 * peak)
     # Not an identity: the unscaled material differs by far more than the tolerance.
     assert np.abs(brdf.material_rgb_per_sr(t, wi, wo) - ref).max() > 0.2 * peak
 

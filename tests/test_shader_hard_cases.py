@@ -71,8 +71,11 @@ def weak(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def wide(tmp_path_factory):
-    """σ > μ: the band reaches f_max, the outermost texels of the table carry power."""
-    return _write(tmp_path_factory, "wide", _small_egg(), period_mean_m=200e-9, period_std_m=250e-9)
+    """σ > μ: the band reaches f_max, the outermost texels of the table carry power.
+
+    Period scale 1 only: tables serving scales up to 2 (the default) extend the grid to twice
+    the visible reach, beyond this scan's power, and the direct table to |s| ≤ 4 (issue 17)."""
+    return _write(tmp_path_factory, "wide", _small_egg(), period_mean_m=200e-9, period_std_m=250e-9, period_scale_max=1.0)
 
 
 @pytest.fixture(scope="module")

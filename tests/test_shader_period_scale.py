@@ -262,7 +262,9 @@ def test_render_with_scale_equals_render_of_rescaled_scan(egg, tmp_path_factory,
     for tables, scale in ((egg, c), (d_c, 1.0)):
         scene, _ = _patch(tables, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=scale)
         means.append(_render(scene, tmp_path).reshape(-1, 3).mean(axis=0))
-    assert np.all(np.abs(means[0] - means[1]) <= DIRECT_TOL * means[1]), means
+    # of the brightest channel (tests/test_shader.py's table check): the two grids quantise the
+    # weak red of a blue pair differently
+    assert np.all(np.abs(means[0] - means[1]) <= DIRECT_TOL * means[1].max()), means
     # lobes: the scaled render within the rebuilt tables' render's noise and the lobe allowance
     imgs = []
     for tables, scale in ((egg, c), (d_c, 1.0)):
