@@ -165,10 +165,14 @@ def _img(path) -> np.ndarray:
 
 
 def _coloured(img: np.ndarray) -> None:
+    """The diffraction rendered (the tables were found): many strongly coloured pixels.
+
+    (Counted, not a median over all lit pixels: with the Rayleigh–Rice default the tube's
+    flanks are dimmer than the grey glossy band, issue 12.)"""
     lit = img.reshape(-1, 3)
-    lit = lit[lit.sum(axis=1) > 1e-3]
-    assert lit.shape[0] > 50
-    assert np.median((lit.max(axis=1) - lit.min(axis=1)) / lit.max(axis=1)) > 0.3
+    lit = lit[lit.sum(axis=1) > 1e-4]
+    chroma = (lit.max(axis=1) - lit.min(axis=1)) / lit.max(axis=1)
+    assert np.sum(chroma > 0.3) > 50, (lit.shape[0], np.sum(chroma > 0.3))
 
 
 def _save(path: Path) -> None:
