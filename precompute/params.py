@@ -56,8 +56,11 @@ class BuildParams:
     level, remove_lines
         Plane levelling and scan-line median removal before the FFT.
     reference_rms_m
-        Relative units: the band-passed heights are scaled to this RMS so that
-        every scan has the same average power in μ±σ (the paper's convention).
+        Fallback of the relative units when no diffraction reaches a
+        retro-reflection geometry (θ ≤ 60°): the band-passed heights scaled to
+        this RMS.  Otherwise relative units follow the paper's rule
+        (``tables.relative_scale_m4``: the diffraction peak equals the planar
+        reflectance peak).
     direct_resolution
         Texels per side of the direct-light table L(s) over |s| ≤ 2.
     units

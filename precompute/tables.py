@@ -15,8 +15,11 @@ so texture coordinates are ``s = (f_x + f_max)/(2 f_max)``,
 ``k = i N + j``.
 
 PSD in m⁴ = ``T · psd_scale_m4[units]``: ``physical`` is the scan as measured,
-``relative`` rescales the band-passed heights to ``reference_rms_m`` (the
-paper's relative units: every scan has the same mean power in μ±σ).
+``relative`` follows the paper's normalisation (:func:`relative_scale_m4`):
+the brightest diffraction colour just saturates the planar reflectance, i.e.
+at its peak (retro-reflection, θ ≤ 60°, brightest channel) the diffraction
+BRDF equals the specular peak of the flat surface (light and view along the
+normal).  Every scan then shows its colour at the highlight's brightness.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
-from .brdf import blinn_phong_to_beckmann, r0_from_ior
+from .brdf import blinn_phong_to_beckmann, direct_geometry, direction, r0_from_ior, specular_per_sr, direct_table_lookup
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
 from .errors import UserError
@@ -53,13 +56,26 @@ __all__ = [
     "load_tables",
     "read_manifest",
     "cache_key",
+    "relative_scale_m4",
+    "RELATIVE_RULE",
     "UNITS",
     "TABLES_FORMAT",
 ]
 
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
-TABLES_FORMAT = 2
+TABLES_FORMAT = 3
+#: Largest angle from the normal of the retro-reflection geometries the relative
+#: normalisation searches for the diffraction peak (grazing views would let the
+#: 1/cos growth of the geometry factor set the scale).
+RELATIVE_PEAK_MAX_THETA_DEG = 60.0
+#: The relative-units rule, as the manifest and the README state it.
+RELATIVE_RULE = (
+    "relative units (the paper's normalisation): the diffraction just saturates the planar reflectance — "
+    "the peak of the diffraction BRDF (retro-reflection, light at the camera, theta <= 60 deg, brightest "
+    "RGB channel) equals the specular peak of the flat surface (light and view along the normal); "
+    "Strength scales it from there"
+)
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
 #: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
@@ -317,6 +333,53 @@ def build_direct_table(
     return out.astype(np.float32)
 
 
+def relative_scale_m4(
+    direct_unit: NDArray, n1: float, n2: float, glossy_alpha: float, fallback_m4: float,
+) -> tuple[float, dict[str, float]]:
+    """PSD scale (m⁴ per unit of T) of the paper's relative units: diffraction peak = planar peak.
+
+    Parameters
+    ----------
+    direct_unit
+        The direct-light table L(s) built with a PSD scale of 1 m⁴ per unit of T
+        (it is linear in the scale).
+    n1, n2, glossy_alpha
+        Medium and material indices, glossy roughness (Beckmann α).
+    fallback_m4
+        Returned when no visible diffraction reaches a retro-reflection geometry
+        with θ ≤ :data:`RELATIVE_PEAK_MAX_THETA_DEG` (band-RMS units instead).
+
+    Returns
+    -------
+    scale, info
+        The scale and what it was set from (peaks in 1/sr, the peak's θ, φ).
+
+    Notes
+    -----
+    The diffraction BRDF of the direct path is ``g(ωi, ωo) · L(s)``
+    (:func:`.brdf.direct_diffraction_rgb_per_sr`); at retro-reflection
+    ``ωi = ωo = ω``, ``s = 2 ω_xy``.  Its largest channel, maximised over ω,
+    is set equal to :func:`.brdf.specular_per_sr` at normal incidence and view,
+    the brightest value a flat surface of the same roughness reflects.
+    """
+    theta = np.linspace(0.0, RELATIVE_PEAK_MAX_THETA_DEG, 61)
+    phi = np.linspace(0.0, 360.0, 145)[:-1]
+    tt, pp = np.meshgrid(theta, phi, indexing="ij")
+    w = direction(tt, pp)
+    diff = direct_geometry(w, w, n1, n2)[..., None] * direct_table_lookup(direct_unit, 2.0 * w[..., :2])
+    peak_map = diff.max(axis=-1)
+    k = int(np.argmax(peak_map))
+    peak_unit = float(peak_map.ravel()[k])
+    normal = np.array([0.0, 0.0, 1.0])
+    planar = float(specular_per_sr(normal, normal, glossy_alpha, r0_from_ior(n1, n2)))
+    info = {"planar_peak_per_sr": planar, "peak_theta_deg": float(tt.ravel()[k]), "peak_phi_deg": float(pp.ravel()[k])}
+    if not (peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
+        info.update(rule="fallback: no diffraction at retro-reflection within 60 deg (band RMS units)")
+        return float(fallback_m4), info
+    info["rule"] = "diffraction peak = planar peak"
+    return planar / peak_unit, info
+
+
 def cache_key(scan_hash: str, params: BuildParams) -> str:
     """Content hash of everything that determines a table folder."""
     import hashlib
@@ -461,10 +524,19 @@ def build_tables(
     report(0.9, "direct-light table")
     lobe_alpha = blinn_phong_to_beckmann(glossy_exponent)
     blur_s = direct_table_blur_sigma_s(lobe_alpha)
+    # L(s) is linear in the PSD scale: build it once at the band-RMS scale, then set the
+    # relative scale by the paper's rule (peak = planar reflectance) and rescale.
+    band_rms_scale = scales["relative"]
     direct = build_direct_table(
-        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, params.direct_resolution, blur_s,
+        spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, params.direct_resolution, blur_s,
         DIRECT_LAM_STEP_NM,
     )
+    rel_info: dict[str, object] = {"rule": "no power"}
+    if band_rms_scale > 0:
+        unit = direct.astype(np.float64) / band_rms_scale
+        scales["relative"], rel_info = relative_scale_m4(unit, params.medium_ior, params.material_ior, lobe_alpha,
+                                                          band_rms_scale)
+        direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
     scan_hash = hf.content_hash()
@@ -505,10 +577,11 @@ def build_tables(
             "psd_scale_m4": scales,
             "units_used": units,
             "reference_rms_m": params.reference_rms_m,
+            "relative_peak": rel_info,
             "spectrum_sum": float(spectrum.sum()),
             "description": {
                 "physical": "PSD of the measured heights (first-order Kirchhoff scale)",
-                "relative": "heights rescaled so the pass band has RMS reference_rms_m (paper's relative units)",
+                "relative": RELATIVE_RULE,
             },
         },
         "shading": {

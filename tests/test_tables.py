@@ -236,3 +236,37 @@ def test_direct_table_probes_minus_n1_s_over_lambda():
     half = -550e-9 * np.array([c[j], c[i]]) / 2
     w = np.array([half[0], half[1], np.sqrt(1 - half @ half)])
     assert brdf.probed_frequency_per_m(w, w, [550.0], 1.0)[0] == pytest.approx([c[j], c[i]])
+
+
+class TestRelativeUnitsRule:
+    """Relative units: the diffraction just saturates the planar reflectance (issue 14)."""
+
+    @pytest.fixture(scope="class")
+    @staticmethod
+    def egg():
+        return build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+                                                        direct_resolution=128))
+
+    def test_peak_equals_planar_specular_peak(self, egg) -> None:
+        from structcolor.precompute.brdf import direct_diffraction_rgb_per_sr, direction, specular_per_sr
+
+        # A finer retro-reflection grid than the rule's own, through the BRDF of the direct path.
+        tt, pp = np.meshgrid(np.linspace(0.0, 60.0, 241), np.linspace(0.0, 360.0, 721), indexing="ij")
+        w = direction(tt, pp)
+        peak = direct_diffraction_rgb_per_sr(egg, w, w).max()
+        n = np.array([0.0, 0.0, 1.0])
+        planar = float(specular_per_sr(n, n, egg.glossy_alpha, egg.r0))
+        assert peak == pytest.approx(planar, rel=0.02)
+        # Beyond the searched cone the diffraction may exceed it (grazing), never inside.
+        assert egg.manifest["normalisation"]["relative_peak"]["rule"] == "diffraction peak = planar peak"
+        assert "saturates the planar reflectance" in egg.manifest["normalisation"]["description"]["relative"]
+
+    def test_physical_units_one_switch_away(self, egg) -> None:
+        phys = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+                                                        direct_resolution=128, units="physical"))
+        s = egg.psd_scale_m4
+        assert phys.psd_scale_m4 == pytest.approx(s)
+        ratio = s["physical"] / s["relative"]
+        np.testing.assert_allclose(phys.direct, egg.direct * ratio, rtol=1e-5, atol=1e-12 * egg.direct.max())
+        # 10 nm RMS folds under water: the paper's rule is far brighter than band-RMS units (~60x).
+        assert 20 < s["relative"] / (1e-16 / (np.pi * np.diff(np.square(egg.manifest["band"]["band_per_m"]))[0])) < 300
