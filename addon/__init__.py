@@ -56,6 +56,9 @@ def unregister() -> None:
         operators._active_job = None
     portable.unregister_handlers()
     _material_handlers(False)
+    from . import linking
+
+    linking.restore_all()  # give the user's light linking back exactly (issue 14)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)
     previews.unregister()

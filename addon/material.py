@@ -56,20 +56,40 @@ MAX_DIRECT_LIGHTS = 8
 #: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
 #: glossy patch lit by a point light renders the same through the closure and the direct path).
 POINT_INTENSITY_PER_WATT = 1.0 / (4.0 * math.pi)
-RECEIVERS = "structcolor direct-light receivers"
 _PROP = "structcolor_mode"
 
 # Group sockets: (name, socket type, default, script input, min, max, description)
 _GROUP_INPUTS = (
-    ("Tangent", "NodeSocketVector", None, "Tangent", None, None, "Grating X axis (UV tangent)"),
-    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48, "Diffraction lobes per shading point"),
-    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48, "Diffraction lobes on diffuse bounces"),
-    ("Diffraction", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 100.0, "Weight of the diffraction"),
-    ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight"),
-    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None, "Diffuse base colour"),
-    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0, "0 structural colour only, 1 base colour only"),
-    ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Seed of the lobe sampling"),
+    ("Strength", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 20.0,
+     "Brightness of the structural colour: 1 = the paper's normalisation (its peak just reaches the "
+     "highlight of the flat surface); 0 turns it off"),
+    ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight (1 = physical)"),
+    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None,
+     "Diffuse colour under the structure (pigment)"),
+    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0,
+     "Mix of the base colour: 0 structural colour only, 1 base colour only"),
+    ("Normal", "NodeSocketVector", None, "Normal", None, None,
+     "Shading normal: link a Bump or Normal Map node here (unlinked: the surface normal)"),
+    ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
+     "Direction of the scan's X axis on the surface (UV tangent)"),
+    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48,
+     "Noise vs speed under environment and area light: directions sampled per shading point"),
+    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48,
+     "As Lobes, for light bounced off other surfaces"),
+    ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
 )
+#: Hidden (no value field) group inputs: they take the geometry's own vector when unlinked.
+_VECTOR_INPUTS = ("Normal", "Tangent")
+#: Nodes inside the group that the light sync writes the key light into (Eevee/viewport fallback).
+KEY_DIR_NODE = "sc_key_direction"
+KEY_POS_NODE = "sc_key_position"
+KEY_RGB_NODE = "sc_key_rgb"
+KEY_SUN_NODE = "sc_key_is_sun"
+KEY_POINT_NODE = "sc_key_is_point"
+KEY_HEAD_NODE = "sc_key_is_headlight"
+DIRECT_IMAGE_NODE = "sc_direct_table"
+FALLBACK_OUTPUT = "Eevee"
+GROUP_NODE = "structcolor"
 
 
 def _report(report: Report | None, level: str, msg: str) -> None:
@@ -78,12 +98,48 @@ def _report(report: Report | None, level: str, msg: str) -> None:
 
 
 def ensure_cycles_osl(scene: bpy.types.Scene) -> None:
-    """Cycles on the CPU with the OSL shading system (needed before assigning a script)."""
+    """Cycles with the OSL shading system (needed before assigning a script).
+
+    The device is left as the user set it: :func:`osl_support` says what a GPU
+    device gives instead.
+    """
     if hasattr(bpy.utils, "expose_bundled_modules"):
         bpy.utils.expose_bundled_modules()
     scene.render.engine = "CYCLES"
     scene.cycles.shading_system = True
-    scene.cycles.device = "CPU"
+
+
+#: Cycles GPU backends that cannot run OSL (Blender runs OSL on the CPU and on OptiX only).
+NO_OSL_BACKENDS = ("CUDA", "HIP", "METAL", "ONEAPI")
+
+
+def compute_backend() -> str:
+    """Cycles' compute device type from the preferences ('NONE', 'CUDA', 'OPTIX', ...)."""
+    try:
+        return str(bpy.context.preferences.addons["cycles"].preferences.compute_device_type)
+    except (KeyError, AttributeError):
+        return "NONE"
+
+
+def osl_support(scene: bpy.types.Scene) -> str | None:
+    """None when this scene renders the OSL shader; else what the user gets instead, in one line."""
+    engine = scene.render.engine
+    if engine != "CYCLES":
+        name = {"BLENDER_EEVEE": "Eevee", "BLENDER_EEVEE_NEXT": "Eevee", "BLENDER_WORKBENCH": "Workbench"}.get(engine, engine)
+        return (f"{name} cannot run OSL: it shows the preview fallback (colour from the key light's table, "
+                "no shadows on the colour, no environment diffraction); render in Cycles for the full shader")
+    if not scene.cycles.shading_system:
+        return ("Open Shading Language is off: Cycles renders the shader black; tick Render Properties ▸ "
+                "Open Shading Language")
+    if scene.cycles.device == "GPU":
+        backend = compute_backend()
+        if backend in NO_OSL_BACKENDS:
+            return (f"Cycles cannot run OSL on {backend}: the GPU render is black where the material is; set "
+                    "Render Properties ▸ Device to CPU (or use OptiX)")
+        if backend == "OPTIX":
+            return ("OptiX runs OSL without trace(): the direct lights cast no shadows onto the material "
+                    "(CPU renders them)")
+    return None
 
 
 def _shader_text() -> bpy.types.Text:
@@ -158,11 +214,23 @@ def _set_input(node: bpy.types.Node, name: str, value: object) -> None:
         sock.default_value = value
 
 
-def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
-    group = bpy.data.node_groups.get(name)
-    if group is None or group.bl_idname != "ShaderNodeTree":
-        group = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    group.nodes.clear()
+def group_node(mat: bpy.types.Material) -> bpy.types.Node | None:
+    """The structcolor group node of a material (its per-material parameters), or None."""
+    if mat is None or mat.node_tree is None:
+        return None
+    for node in mat.node_tree.nodes:
+        if node.type == "GROUP" and node.node_tree is not None and SCRIPT_NODE in node.node_tree.nodes:
+            return node
+    return None
+
+
+def _ensure_interface(group: bpy.types.NodeTree) -> None:
+    """The group's sockets as :data:`_GROUP_INPUTS` says; rebuilt only when they differ (keeps user links)."""
+    want = [(n, t, "INPUT") for n, t, *_ in _GROUP_INPUTS] + [
+        ("BSDF", "NodeSocketShader", "OUTPUT"), (FALLBACK_OUTPUT, "NodeSocketShader", "OUTPUT")]
+    have = [(i.name, i.socket_type, i.in_out) for i in group.interface.items_tree if i.item_type == "SOCKET"]
+    if have == want:
+        return
     group.interface.clear()
     for sname, stype, default, _target, lo, hi, desc in _GROUP_INPUTS:
         sock = group.interface.new_socket(sname, in_out="INPUT", socket_type=stype, description=desc)
@@ -171,9 +239,162 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
         if lo is not None:
             sock.min_value = lo
             sock.max_value = hi
-        if sname == "Tangent":
+        if sname in _VECTOR_INPUTS:
             sock.hide_value = True
-    group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader")
+            if sname == "Normal" and hasattr(sock, "default_input"):
+                try:
+                    sock.default_input = "NORMAL"
+                except TypeError:
+                    pass
+    group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader",
+                               description="The full shader (Cycles with Open Shading Language)")
+    group.interface.new_socket(FALLBACK_OUTPUT, in_out="OUTPUT", socket_type="NodeSocketShader",
+                               description="Preview without OSL (Eevee, Material Preview): the key light's colour "
+                               "from the direct table, plus the glossy highlight")
+
+
+class _Nodes:
+    """Small helper to wire math nodes: ``op(kind, operation, *inputs)`` returns the output socket."""
+
+    def __init__(self, tree: bpy.types.NodeTree) -> None:
+        self.tree = tree
+        self.x = -200
+
+    def _feed(self, node: bpy.types.Node, index: int, src: object) -> None:
+        sock = node.inputs[index]
+        if isinstance(src, bpy.types.NodeSocket):
+            self.tree.links.new(src, sock)
+        elif src is not None:
+            sock.default_value = src
+
+    def new(self, idname: str, name: str | None = None, **props: object) -> bpy.types.Node:
+        node = self.tree.nodes.new(idname)
+        if name:
+            node.name = node.label = name
+        for k, v in props.items():
+            setattr(node, k, v)
+        node.location = (self.x, -600)
+        self.x += 40
+        return node
+
+    def math(self, operation: str, a: object, b: object = None, c: object = None) -> bpy.types.NodeSocket:
+        node = self.new("ShaderNodeMath", operation=operation)
+        for i, src in enumerate((a, b, c)):
+            self._feed(node, i, src)
+        return node.outputs[0]
+
+    def vec(self, operation: str, a: object, b: object = None, scale: object = None) -> bpy.types.NodeSocket:
+        node = self.new("ShaderNodeVectorMath", operation=operation)
+        self._feed(node, 0, a)
+        self._feed(node, 1, b)
+        if scale is not None:
+            self._feed(node, 3, scale)
+        out = "Value" if operation in ("DOT_PRODUCT", "LENGTH", "DISTANCE") else "Vector"
+        return node.outputs[out]
+
+    def combine(self, x: object, y: object, z: object, name: str | None = None) -> bpy.types.NodeSocket:
+        node = self.new("ShaderNodeCombineXYZ", name)
+        for i, src in enumerate((x, y, z)):
+            self._feed(node, i, src)
+        return node.outputs[0]
+
+    def value(self, name: str, v: float) -> bpy.types.NodeSocket:
+        node = self.new("ShaderNodeValue", name)
+        node.outputs[0].default_value = v
+        return node.outputs[0]
+
+
+def _build_fallback(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) -> None:
+    """The Eevee / Material Preview path, from plain nodes (no OSL).
+
+    The direct path's formula for one key light, the table L(s) read by an
+    Image Texture node: ``Strength · F(θh) q⁴/(4 cos θo) · L(s) · E`` as
+    emission (``s = (ωi + ωo)_xy`` in the tangent frame, Schlick F), plus a
+    Principled BSDF for the highlight and the base colour.  The light sync
+    writes the key light into the nodes named ``sc_key_*``.
+    """
+    m = _Nodes(group)
+    geo = m.new("ShaderNodeNewGeometry")
+    # Normal: the group input (a bump map), or the geometry's when unlinked (zero vector).
+    n_in = gin.outputs["Normal"]
+    use_in = m.math("GREATER_THAN", m.vec("LENGTH", n_in), 0.5)
+    n = m.vec("NORMALIZE", m.vec("ADD", m.vec("SCALE", n_in, scale=use_in),
+                                 m.vec("SCALE", geo.outputs["Normal"], scale=m.math("SUBTRACT", 1.0, use_in))))
+    tan = gin.outputs["Tangent"]
+    t = m.vec("NORMALIZE", m.vec("SUBTRACT", tan, m.vec("SCALE", n, scale=m.vec("DOT_PRODUCT", tan, n))))
+    b = m.vec("CROSS_PRODUCT", n, t)
+    wo = geo.outputs["Incoming"]
+    # Key light: a sun (direction), a point (position, 1/d²) or, with no such light, a
+    # headlight at the viewer (Material Preview's studio light cannot be read).
+    key_dir = m.combine(0.0, 0.0, 1.0, KEY_DIR_NODE)
+    key_pos = m.combine(0.0, 0.0, 0.0, KEY_POS_NODE)
+    key_rgb = m.combine(1.0, 1.0, 1.0, KEY_RGB_NODE)
+    is_sun = m.value(KEY_SUN_NODE, 0.0)
+    is_point = m.value(KEY_POINT_NODE, 0.0)
+    is_head = m.value(KEY_HEAD_NODE, 1.0)
+    d = m.vec("SUBTRACT", key_pos, geo.outputs["Position"])
+    d2 = m.vec("DOT_PRODUCT", d, d)
+    l_dir = m.vec("NORMALIZE", m.vec("ADD", m.vec("ADD", m.vec("SCALE", key_dir, scale=is_sun),
+                                                     m.vec("SCALE", d, scale=is_point)),
+                                     m.vec("SCALE", geo.outputs["Incoming"], scale=is_head)))
+    atten = m.math("ADD", m.math("ADD", is_sun, is_head), m.math("DIVIDE", is_point, m.math("MAXIMUM", d2, 1e-8)))
+    h = m.vec("ADD", l_dir, wo)
+    sx = m.vec("DOT_PRODUCT", h, t)
+    sy = m.vec("DOT_PRODUCT", h, b)
+    q2 = m.vec("DOT_PRODUCT", h, h)
+    # Texture coordinates of the table (tables.build_direct_table: rows along s_y; EXR row 0 at v = 1).
+    uv = m.combine(m.math("MULTIPLY_ADD", sx, 0.25, 0.5), m.math("MULTIPLY_ADD", sy, -0.25, 0.5), 0.0)
+    img = m.new("ShaderNodeTexImage", DIRECT_IMAGE_NODE, interpolation="Linear", extension="EXTEND")
+    group.links.new(uv, img.inputs["Vector"])
+    cos_i = m.vec("DOT_PRODUCT", n, l_dir)
+    cos_o = m.vec("DOT_PRODUCT", n, wo)
+    lit = m.math("MULTIPLY", m.math("GREATER_THAN", cos_i, 0.0), m.math("GREATER_THAN", cos_o, 0.0))
+    r0 = m.value("sc_r0", 0.0063)
+    one_m = m.math("SUBTRACT", 1.0, m.math("MULTIPLY", m.math("SQRT", q2), 0.5))
+    fres = m.math("MULTIPLY_ADD", m.math("SUBTRACT", 1.0, r0), m.math("POWER", m.math("MAXIMUM", one_m, 0.0), 5.0), r0)
+    keep = m.math("SUBTRACT", 1.0, gin.outputs["Base Alpha"])
+    gain = m.math("MULTIPLY", gin.outputs["Strength"], keep)
+    geom = m.math("DIVIDE", m.math("MULTIPLY", q2, q2), m.math("MULTIPLY", m.math("MAXIMUM", cos_o, 1e-4), 4.0))
+    scalar = m.math("MULTIPLY", m.math("MULTIPLY", m.math("MULTIPLY", fres, geom), m.math("MULTIPLY", lit, atten)), gain)
+    rgb = m.vec("MULTIPLY", m.vec("SCALE", img.outputs["Color"], scale=scalar), key_rgb)
+    emit = m.new("ShaderNodeEmission")
+    group.links.new(rgb, emit.inputs["Color"])
+    emit.inputs["Strength"].default_value = 1.0
+    bsdf = m.new("ShaderNodeBsdfPrincipled", "sc_principled")
+    group.links.new(m.vec("SCALE", gin.outputs["Base Color"], scale=gin.outputs["Base Alpha"]), bsdf.inputs["Base Color"])
+    group.links.new(m.math("MULTIPLY", m.math("MULTIPLY", gin.outputs["Glossy"], keep), 0.5),
+                    bsdf.inputs["Specular IOR Level"])
+    group.links.new(n, bsdf.inputs["Normal"])
+    add = m.new("ShaderNodeAddShader")
+    group.links.new(emit.outputs[0], add.inputs[0])
+    group.links.new(bsdf.outputs[0], add.inputs[1])
+    group.links.new(add.outputs[0], gout.inputs[FALLBACK_OUTPUT])
+
+
+def _set_fallback_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict) -> None:
+    """Point the fallback's Image Texture at the direct table; copy the optics constants."""
+    img_node = group.nodes[DIRECT_IMAGE_NODE]
+    img = bpy.data.images.load(str(direct_path), check_existing=True)
+    if img.colorspace_settings.name != "Non-Color":
+        img.colorspace_settings.name = "Non-Color"
+    img_node.image = img
+    group.nodes["sc_r0"].outputs[0].default_value = float(sh.get("r0", r0_of(sh["n1"], sh["n2"])))
+    bsdf = group.nodes["sc_principled"]
+    bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
+    bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])
+
+
+def r0_of(n1: float, n2: float) -> float:
+    """Normal-incidence reflectance of the n1 → n2 interface."""
+    return ((n1 - n2) / (n1 + n2)) ** 2
+
+
+def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
+    group = bpy.data.node_groups.get(name)
+    if group is None or group.bl_idname != "ShaderNodeTree":
+        group = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    group.nodes.clear()
+    _ensure_interface(group)
     gin = group.nodes.new("NodeGroupInput")
     gin.location = (-400, 0)
     gout = group.nodes.new("NodeGroupOutput")
@@ -198,6 +419,7 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
     for sname, _stype, _default, target, *_ in _GROUP_INPUTS:
         group.links.new(gin.outputs[sname], sn.inputs[target])
     group.links.new(sn.outputs["BSDF"], gout.inputs["BSDF"])
+    _build_fallback(group, gin, gout)
     return group
 
 
@@ -212,13 +434,20 @@ def apply_material(
     base_color: tuple[float, float, float] | None = None,
     base_alpha: float = 0.0,
     direct_spectral_step: float = 0.0,
+    strength: float | None = None,
+    slot: int | None = None,
+    setup_render: bool = True,
     report: Report | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
     ``direct_spectral_step`` (nm): 0 makes the direct path read the table L(s);
     0.5–100 makes it sum the spectrum at that fixed Δλ instead (the paper's
-    pixel shader: a reference mode, slower).
+    pixel shader: a reference mode, slower).  ``strength`` sets the node's
+    Strength (the diffraction gain; None keeps it).  The material goes into
+    material slot ``slot`` (default: the active slot; a new slot when the
+    object has none).  ``setup_render`` switches the scene to Cycles + OSL
+    (never the device).
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -236,9 +465,18 @@ def apply_material(
         raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction")
     d, manifest = _read_manifest(table_dir)
     scene = bpy.context.scene
-    ensure_cycles_osl(scene)
+    if hasattr(bpy.utils, "expose_bundled_modules"):
+        bpy.utils.expose_bundled_modules()
+    if setup_render:
+        ensure_cycles_osl(scene)
 
-    group = _build_group(f"{name} shader", report)
+    engine = scene.render.engine
+    scene.render.engine = "CYCLES"  # the script node compiles only under Cycles
+    try:
+        group = _build_group(f"{name} shader", report)
+    finally:
+        if not setup_render:
+            scene.render.engine = engine
     sn = group.nodes[SCRIPT_NODE]
     files = manifest["files"]
     _set_input(sn, "AliasTable", str(d / files["alias"]))
@@ -262,28 +500,49 @@ def apply_material(
     _set_input(sn, "GlossyRoughness", sh["glossy_alpha"])
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
 
+    _set_fallback_tables(group, d / files["direct"], sh)
+
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    out.location = (300, 0)
-    gnode = nt.nodes.new("ShaderNodeGroup")
-    gnode.node_tree = group
-    gnode.label = "Structural Colour"
-    tan = nt.nodes.new("ShaderNodeTangent")
-    tan.direction_type = "UV_MAP"
-    tan.uv_map = uv.name
-    tan.location = (-300, 0)
-    nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
-    nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
+    gnode = nt.nodes.get(GROUP_NODE)
+    if gnode is None or gnode.type != "GROUP":
+        # A new material (or not ours): our nodes only.  Re-applying keeps the tree, so the
+        # user's links into the group (a bump map, a base colour texture) survive.
+        nt.nodes.clear()
+        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        out.name = "Output (Cycles)"
+        out.target = "CYCLES"
+        out.location = (300, 100)
+        out_e = nt.nodes.new("ShaderNodeOutputMaterial")
+        out_e.name = "Output (Eevee)"
+        out_e.target = "EEVEE"
+        out_e.location = (300, -100)
+        gnode = nt.nodes.new("ShaderNodeGroup")
+        gnode.name = GROUP_NODE
+        gnode.node_tree = group
+        gnode.label = "Structural Colour"
+        tan = nt.nodes.new("ShaderNodeTangent")
+        tan.name = "structcolor tangent"
+        tan.direction_type = "UV_MAP"
+        tan.location = (-300, 0)
+        nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
+        nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
+        nt.links.new(gnode.outputs[FALLBACK_OUTPUT], out_e.inputs["Surface"])
+    else:
+        gnode.node_tree = group
+    tan = nt.nodes.get("structcolor tangent")
+    if tan is not None and tan.uv_map != uv.name:
+        tan.uv_map = uv.name
     gnode.inputs["Lobes"].default_value = int(lobes)
     gnode.inputs["Lobes Diffuse"].default_value = int(lobes_diffuse)
     if base_color is not None:
         c = tuple(base_color)[:3]
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
     gnode.inputs["Base Alpha"].default_value = float(base_alpha)
+    if strength is not None:
+        gnode.inputs["Strength"].default_value = float(strength)
     if not manifest.get("diffraction_visible", True):
-        gnode.inputs["Diffraction"].default_value = 0.0
+        gnode.inputs["Strength"].default_value = 0.0
         n1 = sh["n1"]
         band = manifest.get("band", {}).get("band_m", [float("nan")] * 2)
         _report(
@@ -298,10 +557,16 @@ def apply_material(
     from .portable import on_apply  # the tables travel with the .blend (issue 7)
 
     on_apply(mat, d, manifest)
-    if obj.data.materials:
-        obj.data.materials[0] = mat
+    if slot is None:
+        slot = obj.active_material_index
+    if obj.material_slots and 0 <= slot < len(obj.material_slots):
+        obj.material_slots[slot].material = mat  # the active slot, object- or data-linked
     else:
         obj.data.materials.append(mat)
+        obj.active_material_index = len(obj.material_slots) - 1
+    warn = osl_support(scene)
+    if warn:
+        _report(report, "WARNING", warn)
     sync_lights(scene, report=report)
     return mat
 
@@ -360,13 +625,6 @@ def _light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple
     return 3, pos, tuple(axis), tuple(c * s for c in col), (cos_half, width, 0.0)
 
 
-def _receivers(scene: bpy.types.Scene) -> bpy.types.Collection:
-    coll = bpy.data.collections.get(RECEIVERS)
-    if coll is None:
-        coll = bpy.data.collections.new(RECEIVERS)
-    return coll
-
-
 def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = None) -> dict[str, object]:
     """Pass the scene's direct lights to every structcolor material; set light linking.
 
@@ -381,8 +639,7 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
     direct, _other = _scene_lights(scene)
     info: dict[str, object] = {"mode": None, "direct_lights": []}
     mats = [m for m in bpy.data.materials if _PROP in m.keys()]
-    hybrid_objects = []
-    any_direct = False
+    excluded: dict[str, list[bpy.types.Object]] = {}  # light name -> objects it must not light twice
     for mat in mats:
         sn = script_node(mat)
         if sn is None:
@@ -402,36 +659,71 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             _set_input(sn, f"Light{i}Direction", axis)
             _set_input(sn, f"Light{i}Color", col)
             _set_input(sn, f"Light{i}Spot", spot)
+        _sync_fallback(sn.id_data, _key_light(direct))
         if used:
-            any_direct = True
-            for ob in scene.objects:
-                if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots):
-                    hybrid_objects.append(ob)
+            users = [ob for ob in scene.objects
+                     if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots)]
+            for light in used:
+                excluded.setdefault(light.name, [])
+                excluded[light.name] += [o for o in users if o not in excluded[light.name]]
         info = {"mode": mode, "direct_lights": [o.name for o in used]}
     # Light linking: direct-handled lights do not light structcolor objects through closures.
-    used_names = set(info["direct_lights"]) if any_direct else set()
-    coll = bpy.data.collections.get(RECEIVERS)
-    if any_direct:
-        coll = _receivers(scene)
-        for ob in list(coll.objects):
-            if ob not in hybrid_objects:
-                coll.objects.unlink(ob)
-        for ob in hybrid_objects:
-            if ob.name not in coll.objects:
-                coll.objects.link(ob)
-        for entry in coll.collection_objects:
-            if entry.light_linking.link_state != "EXCLUDE":
-                entry.light_linking.link_state = "EXCLUDE"
+    # Added to the user's own receiver collections and given back exactly (addon/linking.py).
+    from . import linking
+
     for ob in scene.objects:
         if ob.type != "LIGHT":
             continue
-        ll = ob.light_linking
-        if ob.name in used_names:
-            if ll.receiver_collection != coll:
-                ll.receiver_collection = coll
-        elif coll is not None and ll.receiver_collection == coll:
-            ll.receiver_collection = None
+        if ob.name in excluded:
+            linking.exclude(ob, excluded[ob.name])
+        else:
+            linking.restore(ob)
     return info
+
+
+def _key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
+    """The brightest sun/point/spot light (at the world origin): the preview fallback's key light."""
+    best, best_e = None, 0.0
+    for ob in direct:
+        light = ob.data
+        if light.type == "SUN":
+            e = light.energy
+        else:
+            d2 = max(ob.matrix_world.translation.length_squared, 1e-6)
+            e = light.energy * POINT_INTENSITY_PER_WATT / d2
+        e *= max(light.color)
+        if e > best_e:
+            best, best_e = ob, e
+    return best
+
+
+def _set_value(sock: bpy.types.NodeSocket, value: object) -> None:
+    try:
+        same = tuple(sock.default_value) == tuple(value)
+    except TypeError:
+        same = sock.default_value == value
+    if not same:
+        sock.default_value = value
+
+
+def _sync_fallback(group: bpy.types.NodeTree, key: bpy.types.Object | None) -> None:
+    """Write the key light into the fallback nodes (a headlight when there is none)."""
+    nodes = group.nodes
+    if KEY_SUN_NODE not in nodes:
+        return
+    kind = "HEAD" if key is None else ("SUN" if key.data.type == "SUN" else "POINT")
+    _set_value(nodes[KEY_SUN_NODE].outputs[0], float(kind == "SUN"))
+    _set_value(nodes[KEY_POINT_NODE].outputs[0], float(kind == "POINT"))
+    _set_value(nodes[KEY_HEAD_NODE].outputs[0], float(kind == "HEAD"))
+    if key is None:
+        rgb, pos, to_light = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+    else:
+        t, pos, axis, rgb, _spot = _light_params(key)
+        to_light = tuple(-a for a in axis)
+    for name, vec in ((KEY_DIR_NODE, to_light), (KEY_POS_NODE, pos), (KEY_RGB_NODE, rgb)):
+        node = nodes[name]
+        for i in range(3):
+            _set_value(node.inputs[i], float(vec[i]))
 
 
 _syncing = False

@@ -118,7 +118,7 @@ def test_shader_compiles_with_labelled_sockets(egg_tables):
         assert name in sn.inputs
     assert sn.inputs["Tangent"].is_linked
     g = _group(mat)
-    assert [s.name for s in g.inputs][:3] == ["Tangent", "Lobes", "Lobes Diffuse"]
+    assert [s.name for s in g.inputs][:6] == ["Strength", "Glossy", "Base Color", "Base Alpha", "Normal", "Tangent"]
     assert mat.cycles.emission_sampling == "NONE"
     assert scene.cycles.shading_system and scene.render.engine == "CYCLES"
 
@@ -154,9 +154,9 @@ def test_coloured_pair_is_coloured(egg_tables, tmp_path):
 def test_small_weights_keep_their_energy(egg_tables, tmp_path):
     """Lobes below Cycles' 1e-5 cutoff go through Russian roulette instead of vanishing."""
     scene, mat = _patch(egg_tables, (60, 0), (60, 0), samples=256, res=48)
-    _group(mat).inputs["Diffraction"].default_value = 2e-3  # every lobe weight ≪ 1e-5
+    _group(mat).inputs["Strength"].default_value = 3e-5  # every lobe weight ≪ 1e-5 (paper-normalised units are ~60x band-RMS ones)
     _, img = _render(scene, tmp_path)
-    ref = _reference(egg_tables, (60, 0), (60, 0)) * 2e-3
+    ref = _reference(egg_tables, (60, 0), (60, 0)) * 3e-5
     assert ref.mean() < 1e-5
     mean, _ = _check_mean(img, ref, floor=1e-10)
     assert mean.mean() > 0.5 * ref.mean()
@@ -177,7 +177,7 @@ def test_grating_190nm_in_air_is_glossy_only(grating_air_tables, tmp_path):
     msgs = []
     scene, mat = _patch(grating_air_tables, (35, 0), (35, 180), samples=32, res=32, report=lambda lvl, m: msgs.append((lvl, m)))
     assert any(lvl == "WARNING" and "glossy only" in m for lvl, m in msgs)
-    assert _group(mat).inputs["Diffraction"].default_value == 0.0
+    assert _group(mat).inputs["Strength"].default_value == 0.0
     _, img = _render(scene, tmp_path)
     ref = _reference(grating_air_tables, (35, 0), (35, 180))
     assert np.allclose(ref, ref[0])  # no colour in the reference either
@@ -259,7 +259,7 @@ def test_point_intensity_matches_cycles(egg_tables, tmp_path):
         ss.add_camera(scene, 30, 180)
         ss.add_point(scene, ss.direction(32, 0) * 3.0, 100.0)
         mat = scm.apply_material(ob, str(egg_tables), mode=mode)
-        _group(mat).inputs["Diffraction"].default_value = 0.0
+        _group(mat).inputs["Strength"].default_value = 0.0
         _, img = _render(scene, tmp_path)
         out.append(img.reshape(-1, 3).mean(axis=0))
     assert np.allclose(out[0], out[1], rtol=2e-3), out
