@@ -48,11 +48,11 @@ def main(argv: list[str]) -> int:
         print("render: skipped (the Cycles renderer is not available in this build)")
         return 0
     demo_png = out / "demo.png"
-    # First-order diffraction from 10 nm RMS folds under water reflects ~1e-3 of
-    # what a white diffuser would, so the light is strong enough to show it
-    # (the glossy highlight saturates, as in the paper's Fig. 9).
+    # Relative units put the diffraction peak at the highlight's level (the paper's
+    # normalisation), so an ordinary light shows the colour: 3 kW at 7 m is an
+    # irradiance of ~4.9 W/m², the highlight peaks near 0.6 (not clipped).
     rc = render_cli.main(
-        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "400000",
+        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "3000",
          "--samples", str(args.samples), "--resolution", args.resolution, "--json"]
     )
     if rc == 0:

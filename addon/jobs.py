@@ -27,6 +27,9 @@ __all__ = [
     "TableJob",
     "build_sync",
     "cache_root",
+    "cache_size",
+    "clear_cache",
+    "human_size",
     "load_scan",
     "remember",
     "table_location",
@@ -72,6 +75,45 @@ def user_folder(sub: str) -> Path:
 def cache_root() -> Path:
     """Where table folders are cached, one per cache key."""
     return user_folder("tables")
+
+
+def cache_size() -> tuple[int, int]:
+    """Bytes and number of table sets in the cache."""
+    total, count = 0, 0
+    root = cache_root()
+    for d in root.iterdir():
+        if d.is_dir():
+            count += 1
+            total += sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+    return total, count
+
+
+def clear_cache(keep: set[Path] | None = None) -> tuple[int, int]:
+    """Delete the cached table sets except those in ``keep``; returns (bytes freed, sets kept)."""
+    import shutil
+
+    keep = {Path(p).resolve() for p in (keep or set())}
+    freed, kept = 0, 0
+    for d in cache_root().iterdir():
+        if not d.is_dir():
+            continue
+        if d.resolve() in keep:
+            kept += 1
+            continue
+        size = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+        shutil.rmtree(d, ignore_errors=True)
+        if not d.exists():
+            freed += size
+    return freed, kept
+
+
+def human_size(n: int) -> str:
+    """``1.9 MB``-style size."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000.0
+    return f"{n:.1f} GB"
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,10 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
 from ..precompute.errors import UserError
 from . import jobs, portable, previews
-from .properties import build_params, scan_spec
+from .properties import MATERIAL_MARKER, active_material, build_params, copy_settings, is_structcolor, scan_spec, settings_for
 
-__all__ = ["classes", "load_scan_into", "MATERIAL_MARKER"]
+__all__ = ["classes", "load_scan_into", "MATERIAL_MARKER"]  # MATERIAL_MARKER: from .properties
 
-#: Custom property our materials carry (their table folder): marks them as ours.
-MATERIAL_MARKER = "structcolor_tables"
 
 _active_job: jobs.TableJob | None = None
 
@@ -123,7 +121,7 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
     def execute(self, context: bpy.types.Context) -> set[str]:
         from ..precompute.readers import list_channels
 
-        settings = context.scene.structcolor
+        settings = settings_for(context)
         path = bpy.path.abspath(self.filepath)
         try:
             try:
@@ -214,25 +212,26 @@ def _ensure_render(scene: bpy.types.Scene, setup: bool, report) -> bool:
             scene.render.engine = "CYCLES"
             scene.cycles.shading_system = True
         report({"INFO"}, "switched the render engine to Cycles with Open Shading Language on")
-    if scene.cycles.device == "GPU":
-        report({"WARNING"}, "OSL shaders render on the CPU or OptiX only: with CUDA/HIP/Metal set Render "
-               "Properties ▸ Device to CPU; on OptiX trace() does not work, so the direct path's lights "
-               "cast no shadows onto the material")
+    from .material import osl_support
+
+    warn = osl_support(scene)
+    if warn:
+        report({"WARNING"}, warn)
     return True
 
 
 def _unique_material_name(name: str) -> tuple[str, bool]:
-    """``name`` if free or ours, else the first free ``name.NNN``; and whether it changed."""
-    mat = bpy.data.materials.get(name)
-    if mat is None or MATERIAL_MARKER in mat or "structcolor" in mat:
+    """``name`` if no material has it, else the first free ``name.NNN``; and whether it changed.
+
+    A new structcolor material never takes over an existing one (ours or not):
+    re-applying updates the *active* material instead (:class:`STRUCTCOLOR_OT_apply`).
+    """
+    if bpy.data.materials.get(name) is None:
         return name, False
     i = 1
-    while True:
-        candidate = f"{name}.{i:03d}"
-        other = bpy.data.materials.get(candidate)
-        if other is None or MATERIAL_MARKER in other:
-            return candidate, True
+    while bpy.data.materials.get(f"{name}.{i:03d}") is not None:
         i += 1
+    return f"{name}.{i:03d}", True
 
 
 class _TableBuild:
@@ -242,7 +241,7 @@ class _TableBuild:
     _timer = None
 
     def _inputs(self, context: bpy.types.Context):
-        settings = context.scene.structcolor
+        settings = settings_for(context)
         hf = jobs.load_scan(scan_spec(settings))
         params = build_params(settings)
         return settings, hf, params, float(settings.glossy_exponent)
@@ -260,7 +259,7 @@ class _TableBuild:
         return True
 
     def _finish(self, context: bpy.types.Context, folder: Path) -> set[str]:
-        settings = context.scene.structcolor
+        settings = settings_for(context)
         settings.table_dir = str(folder)
         settings.tables_ready = True
         try:
@@ -331,7 +330,7 @@ class _TableBuild:
         if event.type == "ESC":
             job.cancel()
             self._cleanup(context)
-            context.scene.structcolor.status = "table build cancelled"
+            settings_for(context).status = "table build cancelled"
             self.report({"WARNING"}, "structcolor: table build cancelled")
             return {"CANCELLED"}
         if event.type != "TIMER":
@@ -360,10 +359,10 @@ class STRUCTCOLOR_OT_precompute(_TableBuild, bpy.types.Operator):
 
     bl_idname = "structcolor.precompute"
     bl_label = "Build Tables"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
 
     def _done(self, context: bpy.types.Context, folder: Path) -> set[str]:
-        context.scene.structcolor.status = f"tables ready in {folder}"
+        settings_for(context).status = f"tables ready in {folder}"
         self.report({"INFO"}, f"structcolor: tables ready ({folder.name})")
         return {"FINISHED"}
 
@@ -400,13 +399,17 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
         except ImportError as exc:
             self.report({"ERROR"}, f"structcolor: the material module is missing ({exc}); reinstall the extension")
             return {"CANCELLED"}
-        settings = context.scene.structcolor
+        settings = settings_for(context)
         meshes = _selected_meshes(context)
         skipped = [o.name for o in meshes if not o.data.uv_layers]
-        name, renamed = _unique_material_name(self.material_name or "structcolor")
-        if renamed:
-            self.report({"WARNING"}, f"a material '{self.material_name}' not made by structcolor exists; "
-                        f"kept it and used '{name}'")
+        current = active_material(context)
+        if is_structcolor(current):
+            name = current.name  # edit the active structcolor material in place
+        else:
+            name, renamed = _unique_material_name(self.material_name or "structcolor")
+            if renamed and self.material_name in bpy.data.materials and not is_structcolor(bpy.data.materials[self.material_name]):
+                self.report({"WARNING"}, f"a material '{self.material_name}' not made by structcolor exists; "
+                            f"kept it and used '{name}'")
         mat = None
         for obj in meshes:
             if obj.name in skipped:
@@ -419,15 +422,45 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
                 lobes_diffuse=int(settings.lobes_diffuse),
                 mode=settings.spectral_mode,
                 direct_spectral_step=_direct_step(settings.direct_step_nm),
+                setup_render=self.setup_render,
                 report=lambda level, msg: self.report({level}, msg),
             )
             mat[MATERIAL_MARKER] = str(folder)  # also set by apply_material; ours either way
             name = mat.name
+        if mat is not None:
+            copy_settings(settings, mat.structcolor)  # the material keeps what it was built from
+            settings = mat.structcolor
         if skipped:
             self.report({"WARNING"}, f"skipped {', '.join(skipped)}: no UV map (add one with Edit Mode ▸ UV ▸ Unwrap)")
         settings.status = f"applied '{name}' to {len(meshes) - len(skipped)} mesh(es)"
         self.report({"INFO"}, f"structcolor: {settings.status}")
         return {"FINISHED"}
+
+
+class STRUCTCOLOR_OT_clear_cache(bpy.types.Operator):
+    """Delete the cached diffraction tables that no material of this file uses (they are rebuilt on demand)"""
+
+    bl_idname = "structcolor.clear_cache"
+    bl_label = "Clear Cache"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        freed, kept = jobs.clear_cache(_tables_in_use())
+        self.report({"INFO"}, f"structcolor: freed {jobs.human_size(freed)}"
+                    + (f"; kept {kept} table set(s) used by this file" if kept else ""))
+        return {"FINISHED"}
+
+
+def _tables_in_use() -> set[Path]:
+    """Table folders the materials of this file point at."""
+    out = set()
+    for mat in bpy.data.materials:
+        if is_structcolor(mat):
+            try:
+                out.add(Path(bpy.path.abspath(str(mat[MATERIAL_MARKER]))).resolve())
+            except (OSError, TypeError):
+                pass
+    return out
 
 
 def _preset_items(self, context) -> list[tuple[str, str, str]]:
@@ -454,7 +487,7 @@ class STRUCTCOLOR_OT_preset_load(bpy.types.Operator):
     def execute(self, context: bpy.types.Context) -> set[str]:
         from .presets import load_preset
 
-        settings = context.scene.structcolor
+        settings = settings_for(context)
         try:
             previews.suspend_updates(True)
             try:
@@ -495,11 +528,11 @@ class STRUCTCOLOR_OT_preset_save(bpy.types.Operator):
         from .presets import save_preset
 
         try:
-            path = save_preset(context.scene.structcolor, self.name, self.description, self.overwrite)
+            path = save_preset(settings_for(context), self.name, self.description, self.overwrite)
         except (UserError, OSError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        context.scene.structcolor.preset = self.name
+        settings_for(context).preset = self.name
         self.report({"INFO"}, f"structcolor: saved preset '{self.name}' to {path}")
         return {"FINISHED"}
 
@@ -516,7 +549,7 @@ class STRUCTCOLOR_OT_use_sample(bpy.types.Operator):
                          description="Which built-in sample")  # type: ignore[valid-type]
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        settings = context.scene.structcolor
+        settings = settings_for(context)
         previews.suspend_updates(True)
         try:
             settings.source = self.source
@@ -533,4 +566,5 @@ classes = (
     STRUCTCOLOR_OT_preset_load,
     STRUCTCOLOR_OT_preset_save,
     STRUCTCOLOR_OT_use_sample,
+    STRUCTCOLOR_OT_clear_cache,
 ) + portable.classes  # pack / unpack / relocate tables (issue 7)

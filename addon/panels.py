@@ -18,7 +18,37 @@ __all__ = ["classes"]
 
 
 def _settings(context: bpy.types.Context):
-    return context.scene.structcolor
+    from .properties import settings_for
+
+    return settings_for(context)
+
+
+def _group_node(context: bpy.types.Context):
+    from .material import group_node
+    from .properties import active_material, is_structcolor
+
+    mat = active_material(context)
+    return (mat, group_node(mat)) if is_structcolor(mat) else (mat, None)
+
+
+_cache_size: list = [0.0, ""]
+
+
+def _cache_label() -> str:
+    """'Clear Cache (3.8 MB)', re-measured at most every 2 s (draw runs on every redraw)."""
+    import time
+
+    from . import jobs
+
+    now = time.monotonic()
+    if now - _cache_size[0] > 2.0:
+        try:
+            size, count = jobs.cache_size()
+            _cache_size[1] = f"Clear Cache ({jobs.human_size(size)}, {count} set{'s' if count != 1 else ''})"
+        except OSError:
+            _cache_size[1] = "Clear Cache"
+        _cache_size[0] = now
+    return _cache_size[1]
 
 
 def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
@@ -29,13 +59,32 @@ def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     row.operator("structcolor.preset_save", text="", icon="ADD")
     col = layout.column(align=True)
     col.scale_y = 1.3
-    col.operator("structcolor.apply", icon="MATERIAL")
+    mat, gnode = _group_node(context)
+    col.operator("structcolor.apply", icon="MATERIAL",
+                 text=f"Update '{mat.name}'" if gnode is not None else "Apply to Selected")
     col.operator("structcolor.precompute", icon="FILE_REFRESH")
+    layout.label(text=f"Editing material '{mat.name}'" if gnode is not None else
+                 "Settings for a new material", icon="MATERIAL_DATA" if gnode is not None else "ADD")
+    if gnode is not None:
+        col = layout.column(align=True)
+        col.use_property_split = True
+        for name in ("Strength", "Glossy", "Base Color", "Base Alpha"):
+            sock = gnode.inputs.get(name)
+            if sock is not None and not sock.is_linked:
+                col.prop(sock, "default_value", text=name)
+    from .material import osl_support
+
     scene = context.scene
-    if scene.render.engine != "CYCLES":
-        layout.label(text="Renders in Cycles with OSL (Apply switches)", icon="INFO")
-    elif not scene.cycles.shading_system:
-        layout.label(text="Open Shading Language is off (Apply turns it on)", icon="INFO")
+    warn = osl_support(scene)
+    if warn:
+        box = layout.box()
+        words, line, icon = warn.split(" "), "", "ERROR"
+        for w in words:  # wrap: labels do not
+            if len(line) + len(w) > 48:
+                box.label(text=line, icon=icon)
+                line, icon = "", "NONE"
+            line = f"{line} {w}".strip()
+        box.label(text=line, icon=icon)
     if s.scan_loaded and s.tables_ready and s.reach_text:
         # What the medium lets through (precompute.tables.reach_summary), one clause a line.
         box = layout.box()
@@ -70,8 +119,7 @@ def draw_scan(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     col.label(text=f"Pixel {s.scan_pixel_x_nm:.2f} × {s.scan_pixel_y_nm:.2f} nm, "
               f"{s.scan_cols * s.scan_pixel_x_nm / 1000:.1f} × {s.scan_rows * s.scan_pixel_y_nm / 1000:.1f} µm")
     if s.detected_period_nm > 0:
-        col.label(text=f"Detected period {s.detected_period_nm:.0f} nm at {s.detected_orientation_deg:.0f}°"
-                  f" (prominence {s.detected_prominence:.0f})")
+        col.label(text=f"Detected period {s.detected_period_nm:.0f} nm, ridges at {s.detected_orientation_deg:.0f}°")
     else:
         col.label(text="No periodic structure detected", icon="ERROR")
     icon = previews.icon_id("height")
@@ -86,11 +134,11 @@ def draw_band(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     layout.prop(s, "use_detected_period")
     col = layout.column(align=True)
     col.enabled = not s.use_detected_period
-    col.prop(s, "period_mean_nm", text="Period μ (nm)")
-    col.prop(s, "period_std_nm", text="Spread σ (nm)")
+    col.prop(s, "period_mean_nm")
+    col.prop(s, "period_std_nm")
     layout.prop(s, "filter")
-    layout.prop(s, "coherence_um", text="Coherence (µm)")
-    layout.prop(s, "layers_sigma_per_um", text="Layer Blur (1/µm)")
+    layout.prop(s, "coherence_um")
+    layout.prop(s, "layers_sigma_per_um")
     if s.band_text:
         layout.label(text=s.band_text)
 
@@ -110,20 +158,27 @@ def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None
     """Lobes, spectral mode, table resolution."""
     s = _settings(context)
     layout.use_property_split = True
-    layout.prop(s, "lobes")
-    layout.prop(s, "lobes_diffuse")
+    _mat, gnode = _group_node(context)
+    if gnode is not None:  # the material's own values (the node group's inputs)
+        layout.prop(gnode.inputs["Lobes"], "default_value", text="Colour Samples")
+        layout.prop(gnode.inputs["Lobes Diffuse"], "default_value", text="Bounce Samples")
+    else:
+        layout.prop(s, "lobes")
+        layout.prop(s, "lobes_diffuse")
     layout.prop(s, "spectral_mode")
     layout.prop(s, "resolution")
     if s.table_dir:
         layout.label(text=f"Tables: {Path(s.table_dir).name}", icon="FILE_CACHE")
+    layout.operator("structcolor.clear_cache", text=_cache_label(), icon="TRASH")
     from . import material
 
     active = material.resolve_mode(context.scene, s.spectral_mode)
     if active in ("direct", "hybrid"):
         layout.prop(s, "direct_step_nm")
-    layout.label(text=f"Active path: {active} — {_PATH_WHY[active]}", icon="LIGHT")
+    layout.label(text=f"Now: {_PATH_NAME[active]} — {_PATH_WHY[active]}", icon="LIGHT")
 
 
+_PATH_NAME = {"direct": "exact lamps", "lobes": "sampled light", "hybrid": "lamps + sampled"}
 #: Why each light path runs (the scene decides, unless the user forces one).
 _PATH_WHY = {
     "direct": "only point/spot/sun lights: evaluated exactly, no noise",

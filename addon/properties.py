@@ -1,8 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Scene settings of structcolor: the scan, the band-pass, the optics, the quality.
+"""Settings of structcolor: the scan, the band-pass, the optics, the quality.
 
-Everything the panel shows lives in ``scene.structcolor``
-(:class:`StructcolorSettings`).  Lengths carry their unit in the property
+Each structcolor material carries its own :class:`StructcolorSettings`
+(``material.structcolor``): the panel edits the active object's active
+material when it is a structcolor material (:func:`settings_for`), and the
+scene's copy (``scene.structcolor``, the defaults of the next new material)
+otherwise.  Lengths carry their unit in the property
 name (``period_mean_nm``); :func:`build_params` converts them to the SI
 :class:`~..precompute.params.BuildParams` that shapes the tables.
 """
@@ -17,7 +20,11 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from ..precompute.errors import UserError
 from ..precompute.params import MEDIA, BuildParams
 
-__all__ = ["StructcolorSettings", "build_params", "scan_spec", "medium_ior", "classes", "register", "unregister"]
+__all__ = ["StructcolorSettings", "build_params", "scan_spec", "medium_ior", "settings_for", "active_material",
+           "is_structcolor", "copy_settings", "classes", "register", "unregister"]
+
+#: Custom property our materials carry (their table folder): marks them as ours.
+MATERIAL_MARKER = "structcolor_tables"
 
 SOURCES = (
     ("FILE", "AFM File", "A height scan read from an instrument file"),
@@ -35,10 +42,10 @@ MEDIUMS = (
     ("CUSTOM", "Custom", "Surrounding medium of the refractive index below"),
 )
 SPECTRAL_MODES = (
-    ("auto", "Auto", "Direct-light table for sun/point/spot lights when the scene has them, lobes otherwise"),
-    ("lobes", "Lobes", "Sample diffraction lobes for all light (environment, area lights; noisier)"),
-    ("direct", "Direct", "Direct-light table lookup for the scene's sun/point/spot lights (smooth, fast)"),
-    ("hybrid", "Hybrid", "Direct-light table for the lamps plus lobes for the rest of the light"),
+    ("auto", "Auto", "Chosen from the scene: exact lamps when it has sun/point/spot lights, sampled light otherwise"),
+    ("lobes", "Sampled Light", "Every light (environment, area, bounced) through sampled directions: general, noisier"),
+    ("direct", "Exact Lamps", "Only the sun/point/spot lights, computed exactly: noise-free and fast, no environment"),
+    ("hybrid", "Lamps + Sampled", "Sun/point/spot lights exactly, everything else (environment, area) sampled"),
 )
 RESOLUTIONS = (
     ("256", "256", "256² texel tables: quick previews"),
@@ -77,7 +84,7 @@ def _channel_changed(self: "StructcolorSettings", context: bpy.types.Context | N
 
 
 class StructcolorSettings(bpy.types.PropertyGroup):
-    """What structcolor builds its tables from, per scene."""
+    """What structcolor builds its tables from: per material (and the scene's defaults for new ones)."""
 
     # -- the scan -----------------------------------------------------------
     source: EnumProperty(name="Source", items=SOURCES, default="FILE", update=_params_changed,
@@ -88,11 +95,12 @@ class StructcolorSettings(bpy.types.PropertyGroup):
                                  description="Tab-separated channel names of the file (internal)")  # type: ignore[valid-type]
     channel: EnumProperty(name="Channel", items=_channels, update=_channel_changed,
                           description="Which channel of the file holds the heights")  # type: ignore[valid-type]
-    pixel_size_nm: FloatProperty(name="Pixel Size", default=0.0, min=0.0, soft_max=1000.0, precision=2,
-                                 description="Pixel size in nm for files that carry none (NumPy, text); 0 = from the file")  # type: ignore[valid-type]
+    pixel_size_nm: FloatProperty(name="Pixel Size (nm)", default=0.0, min=0.0, soft_max=1000.0, precision=2,
+                                 description="Size of one scan pixel in nanometres, for files that do not store it "
+                                 "(NumPy, plain text); 0 = read it from the file")  # type: ignore[valid-type]
     grating_period_nm: FloatProperty(name="Grating Period", default=1000.0, min=50.0, soft_max=10000.0,
                                      update=_params_changed,
-                                     description="Period of the built-in grating sample, nm")  # type: ignore[valid-type]
+                                     description="Ridge spacing of the built-in grating sample, in nanometres")  # type: ignore[valid-type]
 
     # -- what was read (filled by the import operator) -----------------------
     scan_loaded: BoolProperty(name="Scan Loaded", default=False, options={"HIDDEN"})  # type: ignore[valid-type]
@@ -109,20 +117,24 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     # -- band-pass ------------------------------------------------------------
     use_detected_period: BoolProperty(name="Use Detected Period", default=True, update=_params_changed,
                                       description="Centre the band-pass on the period detected in the scan (σ = 30 % of it)")  # type: ignore[valid-type]
-    period_mean_nm: FloatProperty(name="Period Mean μ", default=230.0, min=1.0, soft_max=20000.0, precision=1,
+    period_mean_nm: FloatProperty(name="Period μ (nm)", default=230.0, min=1.0, soft_max=20000.0, precision=1,
                                   update=_params_changed,
-                                  description="Band-pass centre period μ, nm")  # type: ignore[valid-type]
-    period_std_nm: FloatProperty(name="Period Spread σ", default=72.0, min=0.0, soft_max=10000.0, precision=1,
+                                  description="Typical spacing of the structure μ, in nanometres: "
+                                  "the colour comes from this period")  # type: ignore[valid-type]
+    period_std_nm: FloatProperty(name="Spread σ (nm)", default=72.0, min=0.0, soft_max=10000.0, precision=1,
                                  update=_params_changed,
-                                 description="Band-pass spread σ, nm: passes 1/(μ+σ) ≤ |f| ≤ 1/(μ−σ)")  # type: ignore[valid-type]
+                                 description="How much the spacing varies σ, in nanometres (below μ): keeps "
+                                 "periods from μ−σ to μ+σ; wider = broader, paler colours")  # type: ignore[valid-type]
     filter: EnumProperty(name="Filter", items=FILTERS, default="ideal", update=_params_changed,
                          description="Shape of the band-pass filter")  # type: ignore[valid-type]
-    coherence_um: FloatProperty(name="Coherence Length", default=65.0, min=0.0, soft_max=500.0, precision=1,
+    coherence_um: FloatProperty(name="Coherence Length (µm)", default=65.0, min=0.0, soft_max=500.0, precision=1,
                                 update=_params_changed,
-                                description="Coherence window FWHM, µm (sunlight ≈ 65 µm; 0 = fully coherent, no window)")  # type: ignore[valid-type]
-    layers_sigma_per_um: FloatProperty(name="Layer Blur σₘ", default=0.41, min=0.0, soft_max=5.0, precision=2,
+                                description="Patch of surface that scatters together, in micrometres (sunlight ≈ 65 µm); "
+                                "smaller = smoother, less sparkly colour; 0 = the whole scan")  # type: ignore[valid-type]
+    layers_sigma_per_um: FloatProperty(name="Layer Softening (per µm)", default=0.41, min=0.0, soft_max=5.0, precision=2,
                                        update=_params_changed,
-                                       description="Multi-layer blur of the power spectrum, cycles/µm (0 = off)")  # type: ignore[valid-type]
+                                       description="Softens the colour bands as stacked, slightly different layers do "
+                                       "(the paper: 0.41 per µm); 0 = one sharp layer")  # type: ignore[valid-type]
 
     # -- optics -----------------------------------------------------------------
     medium: EnumProperty(name="Medium", items=MEDIUMS, default="WATER", update=_params_changed,
@@ -130,26 +142,30 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     medium_ior_custom: FloatProperty(name="Medium IOR", default=1.0, min=1.0, max=4.0, precision=3,
                                      update=_params_changed,
                                      description="Refractive index n₁ of a custom medium")  # type: ignore[valid-type]
-    material_ior: FloatProperty(name="Material IOR", default=1.56, min=1.0, max=4.0, precision=3,
+    material_ior: FloatProperty(name="Surface IOR", default=1.56, min=1.0, max=4.0, precision=3,
                                 update=_params_changed,
                                 description="Refractive index n₂ of the surface material (chitin ≈ 1.56)")  # type: ignore[valid-type]
-    glossy_exponent: FloatProperty(name="Glossy Exponent", default=500.0, min=1.0, soft_max=5000.0,
+    glossy_exponent: FloatProperty(name="Highlight Sharpness", default=500.0, min=1.0, soft_max=5000.0,
                                    update=_params_changed,
-                                   description="Blinn–Phong exponent of the specular and diffraction lobes (paper: 500)")  # type: ignore[valid-type]
+                                   description="How sharp the highlight and the colour bands are (the paper's 500); "
+                                   "lower = broader, softer highlight")  # type: ignore[valid-type]
 
     # -- quality ----------------------------------------------------------------
-    lobes: IntProperty(name="Lobes K", default=8, min=0, max=48,
-                       description="Diffraction lobes sampled per shading point (more = less noise, slower)")  # type: ignore[valid-type]
-    lobes_diffuse: IntProperty(name="Diffuse Lobes", default=2, min=0, max=48,
-                               description="Lobes sampled for indirect (diffuse-bounce) light")  # type: ignore[valid-type]
-    spectral_mode: EnumProperty(name="Spectral Mode", items=SPECTRAL_MODES, default="auto",
-                                description="How the shader integrates over wavelength")  # type: ignore[valid-type]
-    direct_step_nm: FloatProperty(name="Direct Δλ", default=0.0, min=0.0, max=100.0, unit="NONE",
+    lobes: IntProperty(name="Colour Samples", default=8, min=0, max=48,
+                       description="Directions sampled per shading point for environment and area light: more = less "
+                       "noise, slower (8 is a good start; exact lamps need none)")  # type: ignore[valid-type]
+    lobes_diffuse: IntProperty(name="Bounce Samples", default=2, min=0, max=48,
+                               description="As Colour Samples, for light bounced off other surfaces (cheaper, less visible)")  # type: ignore[valid-type]
+    spectral_mode: EnumProperty(name="Light Paths", items=SPECTRAL_MODES, default="auto",
+                                description="Which lights the structural colour is computed for, and how: exactly "
+                                "for sun/point/spot lights, by sampling for environment and area light")  # type: ignore[valid-type]
+    direct_step_nm: FloatProperty(name="Reference Step (nm)", default=0.0, min=0.0, max=100.0, unit="NONE",
                                   description="Direct path: 0 (or below 0.5) reads the precomputed spectral integral L(s) (fast); "
                                   "0.5–100 nm sums the spectrum at that fixed step, as the paper's pixel shader "
                                   "(reference, slower: 5 nm costs 4–7× the table; no lobe blur)")  # type: ignore[valid-type]
     resolution: EnumProperty(name="Table Resolution", items=RESOLUTIONS, default="512", update=_params_changed,
-                             description="Texels per side of the spectrum tables")  # type: ignore[valid-type]
+                             description="Detail of the precomputed colour tables (texels per side): higher = finer "
+                             "colour detail, slower to build, more disk")  # type: ignore[valid-type]
 
     # -- state of the last build ------------------------------------------------
     table_dir: StringProperty(name="Tables", subtype="DIR_PATH", default="", options={"HIDDEN"},
@@ -164,6 +180,44 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     slice_theta_deg: FloatProperty(name="Slice θᵢ", default=30.0, min=0.0, max=89.0, update=_params_changed,
                                    description="Incidence angle of the BRDF-slice preview, degrees")  # type: ignore[valid-type]
     preset: StringProperty(name="Preset", default="", description="Name of the preset applied last")  # type: ignore[valid-type]
+
+
+def active_material(context: bpy.types.Context) -> bpy.types.Material | None:
+    """The active object's active material (None without one)."""
+    ob = getattr(context, "object", None) or getattr(context, "active_object", None)
+    return getattr(ob, "active_material", None) if ob is not None else None
+
+
+def is_structcolor(mat: bpy.types.Material | None) -> bool:
+    """Whether ``mat`` was made by structcolor."""
+    return mat is not None and MATERIAL_MARKER in mat
+
+
+def settings_for(context: bpy.types.Context) -> StructcolorSettings:
+    """The settings the panel edits: the active structcolor material's, else the scene's (new-material defaults)."""
+    mat = active_material(context)
+    if is_structcolor(mat) and getattr(mat, "structcolor", None) is not None:
+        return mat.structcolor
+    return context.scene.structcolor
+
+
+def copy_settings(src: StructcolorSettings, dst: StructcolorSettings) -> None:
+    """Every property of ``src`` into ``dst`` (the channel list before the channel)."""
+    if src == dst:
+        return
+    from . import previews
+
+    names = [p.identifier for p in src.bl_rna.properties if p.identifier != "rna_type" and not p.is_readonly]
+    names.sort(key=lambda n: n == "channel")
+    previews.suspend_updates(True)
+    try:
+        for name in names:
+            try:
+                setattr(dst, name, getattr(src, name))
+            except (TypeError, ValueError):
+                pass
+    finally:
+        previews.suspend_updates(False)
 
 
 def scan_spec(settings: StructcolorSettings) -> "ScanSpec":
@@ -236,10 +290,12 @@ def register() -> None:
     for cls in classes:
         bpy.utils.register_class(cls)
     bpy.types.Scene.structcolor = bpy.props.PointerProperty(type=StructcolorSettings, name="structcolor")
+    bpy.types.Material.structcolor = bpy.props.PointerProperty(type=StructcolorSettings, name="structcolor")
 
 
 def unregister() -> None:
-    """Detach the settings from scenes and unregister them."""
+    """Detach the settings from materials and scenes and unregister them."""
+    del bpy.types.Material.structcolor
     del bpy.types.Scene.structcolor
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

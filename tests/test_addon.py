@@ -168,6 +168,11 @@ class TestApply:
         from structcolor.addon.material import script_node
 
         assert script_node(mat).inputs["DirectSpectralStep"].default_value == 0.0
+        # From now on the panel (and Apply) edit the material's own settings.
+        from structcolor.addon.properties import settings_for
+
+        s = settings_for(bpy.context)
+        assert s == mat.structcolor and s.tables_ready
         s.direct_step_nm = 10.0
         assert bpy.ops.structcolor.apply() == {"FINISHED"}
         assert script_node(ob.active_material).inputs["DirectSpectralStep"].default_value == 10.0
@@ -305,7 +310,7 @@ class TestPanels:
         assert ("prop", "medium_ior_custom") in log
         assert ("operator", "structcolor.pack_tables") in log
         # The panel says which light path is active and why.
-        assert any(entry[0] == "label" and entry[1].startswith("Active path: ") for entry in log), [e for e in log if e[0] == "label"]
+        assert any(entry[0] == "label" and entry[1].startswith("Now: ") for entry in log), [e for e in log if e[0] == "label"]
 
     def test_panels_in_both_spaces(self, blender) -> None:
         spaces = {(c.bl_space_type, getattr(c, "bl_category", None)) for c in __import__(
