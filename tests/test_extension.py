@@ -59,9 +59,14 @@ INSTALL_AND_RENDER = textwrap.dedent(
 )
 
 
+PLATFORMS = ("linux-x64", "windows-x64", "macos-arm64", "macos-x64")
+#: What a wheel's platform tag must contain for each Blender platform (pure wheels: "none-any").
+WHEEL_TAG = {"linux-x64": "manylinux", "windows-x64": "win_amd64", "macos-arm64": "arm64", "macos-x64": "x86_64"}
+
+
 @pytest.fixture(scope="module")
-def extension_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Build the zip with build_extension.py (skip when wheels can be neither found nor downloaded)."""
+def extension_zips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Build the zips with build_extension.py (skip when wheels can be neither found nor downloaded)."""
     out = tmp_path_factory.mktemp("dist")
     proc = subprocess.run(
         [sys.executable, str(ROOT / "build_extension.py"), "--output-dir", str(out)],
@@ -71,9 +76,17 @@ def extension_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
         pytest.skip("wheels for the extension are not in wheels/ and could not be downloaded (no network?):\n"
                     + proc.stderr[-2000:])
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    zips = sorted(out.glob("structcolor-*.zip"))
-    assert len(zips) == 1
-    return zips[0]
+    zips = {p: out / f"structcolor-0.1.0-{p.replace('-', '_')}.zip" for p in PLATFORMS}
+    assert sorted(out.glob("structcolor-*.zip")) == sorted(zips.values())
+    # Blender's own validator accepted each zip (build_extension.py runs it; rerun one here).
+    assert proc.stdout.count("Success parsing TOML in") >= 1 + len(PLATFORMS)
+    return zips
+
+
+@pytest.fixture(scope="module")
+def extension_zip(extension_zips: dict[str, Path]) -> Path:
+    """The zip this machine installs (linux-x64)."""
+    return extension_zips["linux-x64"]
 
 
 def test_zip_contents(extension_zip: Path) -> None:
@@ -85,6 +98,26 @@ def test_zip_contents(extension_zip: Path) -> None:
     leaked = [n for n in names if n.startswith(("tests/", "bench/", ".venv/", "dist/")) or "__pycache__" in n]
     assert not leaked
     assert "_bootstrap.py" not in names and "build_extension.py" not in names
+
+
+@pytest.mark.parametrize("platform", PLATFORMS)
+def test_each_platform_zip_holds_its_own_wheels(extension_zips: dict[str, Path], platform: str) -> None:
+    """Every platform Blender ships gets a zip with the pure wheels and its own binary wheels only."""
+    import tomllib
+
+    z = zipfile.ZipFile(extension_zips[platform])
+    wheels = sorted(n.split("/", 1)[1] for n in z.namelist() if n.startswith("wheels/") and n.endswith(".whl"))
+    print(platform, wheels)
+    dists = {w.split("-")[0] for w in wheels}
+    assert dists == {"colour_science", "igor2", "tifffile", "openexr", "h5py"}, wheels
+    for w in wheels:
+        tag = w[:-4].rsplit("-", 1)[1]
+        assert tag == "any" or WHEEL_TAG[platform] in tag, (platform, w)
+    assert all("cp313" in w for w in wheels if not w.endswith("none-any.whl"))
+    # Blender's build writes what this zip is for into [build.generated] (what the installer reads).
+    generated = tomllib.loads(z.read("blender_manifest.toml").decode())["build"]["generated"]
+    assert generated["platforms"] == [platform]
+    assert sorted(Path(w).name for w in generated["wheels"]) == wheels
 
 
 def test_install_apply_render_in_clean_user_folder(extension_zip: Path, tmp_path: Path) -> None:
