@@ -660,7 +660,9 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             _set_input(sn, f"Light{i}Color", col)
             _set_input(sn, f"Light{i}Spot", spot)
         _sync_fallback(sn.id_data, _key_light(direct))
-        if used:
+        if mode == "hybrid" and used:
+            # Only the hybrid path needs it: its closures must not see the lamps the direct
+            # path already adds (the direct path has no closures; Eevee keeps the lamps).
             users = [ob for ob in scene.objects
                      if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots)]
             for light in used:
@@ -741,14 +743,35 @@ def _handler(scene: bpy.types.Scene, *_args: object) -> None:
         _syncing = False
 
 
+def render_warning(scene: bpy.types.Scene) -> str | None:
+    """The line a render prints when the scene's structcolor materials cannot run as OSL (None if they can)."""
+    used = any(_PROP in s.material.keys() for ob in scene.objects for s in getattr(ob, "material_slots", ())
+               if s.material is not None)
+    msg = osl_support(scene) if used else None
+    return f"structcolor: warning: {msg}" if msg else None
+
+
+@bpy.app.handlers.persistent
+def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
+    msg = render_warning(scene)
+    if msg:
+        import sys
+
+        print(msg, file=sys.stderr, flush=True)
+
+
 def register_handlers() -> None:
-    """Keep the shader's light parameters in sync (render, frame change, edits)."""
+    """Keep the shader's light parameters in sync (render, frame change, edits); warn at render time."""
     for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
         if _handler not in lst:
             lst.append(_handler)
+    if _render_init not in bpy.app.handlers.render_init:
+        bpy.app.handlers.render_init.append(_render_init)
 
 
 def unregister_handlers() -> None:
     for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
         while _handler in lst:
             lst.remove(_handler)
+    while _render_init in bpy.app.handlers.render_init:
+        bpy.app.handlers.render_init.remove(_render_init)

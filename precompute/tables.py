@@ -64,7 +64,7 @@ __all__ = [
 
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
-TABLES_FORMAT = 3
+TABLES_FORMAT = 4  # 3: issue 12 (model); 4: issue 14 (relative units rule)
 #: Largest angle from the normal of the retro-reflection geometries the relative
 #: normalisation searches for the diffraction peak (grazing views would let the
 #: 1/cos growth of the geometry factor set the scale).
