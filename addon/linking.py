@@ -59,6 +59,9 @@ def exclude(light: bpy.types.Object, objects: Iterable[bpy.types.Object]) -> bpy
     what they had.
     """
     wanted = {ob.name: ob for ob in objects}
+    if not wanted:
+        restore(light)
+        return light.light_linking.receiver_collection
     ll = light.light_linking
     state = _state(light)
     coll = ll.receiver_collection

@@ -75,7 +75,7 @@ _GROUP_INPUTS = (
     ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48,
      "Noise vs speed under environment and area light: directions sampled per shading point"),
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48,
-     "As Lobes, for light bounced off other surfaces"),
+     "As Lobes (sampled directions), for light bounced off other surfaces"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
 )
 #: Hidden (no value field) group inputs: they take the geometry's own vector when unlinked.
@@ -229,7 +229,7 @@ def _ensure_interface(group: bpy.types.NodeTree) -> None:
     want = [(n, t, "INPUT") for n, t, *_ in _GROUP_INPUTS] + [
         ("BSDF", "NodeSocketShader", "OUTPUT"), (FALLBACK_OUTPUT, "NodeSocketShader", "OUTPUT")]
     have = [(i.name, i.socket_type, i.in_out) for i in group.interface.items_tree if i.item_type == "SOCKET"]
-    if have == want:
+    if sorted(have) == sorted(want):  # Blender lists the outputs first
         return
     group.interface.clear()
     for sname, stype, default, _target, lo, hi, desc in _GROUP_INPUTS:
@@ -665,7 +665,7 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             # path already adds (the direct path has no closures; Eevee keeps the lamps).
             users = [ob for ob in scene.objects
                      if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots)]
-            for light in used:
+            for light in used if users else ():
                 excluded.setdefault(light.name, [])
                 excluded[light.name] += [o for o in users if o not in excluded[light.name]]
         info = {"mode": mode, "direct_lights": [o.name for o in used]}

@@ -102,6 +102,9 @@ def run(resolution: tuple[int, int] = (240, 180), samples: int = 16, eevee: bool
             "pixels": int(mask.sum()),
         }
     result["cycles_mean_rgb"] = [float(x) for x in ref.reshape(-1, 3).mean(axis=0)]
+    obj = ref.max(axis=-1) > 1e-3
+    result["cycles_clipped_fraction"] = float(np.mean(ref[obj].max(axis=-1) > 1.0)) if obj.any() else 0.0
+    result["cycles_object_blue_p90"] = float(np.percentile(ref[obj][:, 2], 90)) if obj.any() else 0.0
     if png:
         _side_by_side(images, Path(png))
         result["png"] = str(png)
