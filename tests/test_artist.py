@@ -435,3 +435,39 @@ class TestClearCache:
         assert "MB" in label and "2 sets" in label
         assert bpy.ops.structcolor.clear_cache() == {"FINISHED"}
         assert kept.is_dir() and jobs.cache_size()[1] == 1
+
+
+class TestPresets:
+    @pytest.mark.parametrize("preset, coloured", [("Egg Sac in Water", True), ("Egg Sac in Air", False),
+                                                  ("Plain Grating", True)])
+    def test_presets_show_colour_without_a_blown_highlight(self, blender, tmp_path, preset, coloured) -> None:
+        """Each built-in preset on the demo's tube, lamp at the camera exposed for the highlight (peak 0.6).
+
+        In water (the demo, R0 0.006) that is make demo's 3 kW; in air (R0 0.048) ~8x less: the same
+        lamp would blow any glossy dielectric's highlight, structural colour or not.
+        """
+        scene = bpy.context.scene
+        for ob in list(bpy.data.objects):
+            bpy.data.objects.remove(ob)
+        assert bpy.ops.structcolor.preset_load(name=preset) == {"FINISHED"}
+        settings_for(bpy.context).resolution = "256"
+        ss.configure_render(scene, 4, (64, 48))
+        scene.world = None
+        tube = ss.add_mesh(scene, "tube")
+        cam = ss.add_camera(scene, 30.0, 180.0, "tube")
+        lamp = ss.add_point(scene, cam.location.copy(), 3000.0)
+        _select_only(tube)
+        assert bpy.ops.structcolor.apply() == {"FINISHED"}
+        manifest = json.loads(Path(tube.active_material[operators.MATERIAL_MARKER], "manifest.json").read_text())
+        planar = manifest["normalisation"]["relative_peak"]["planar_peak_per_sr"]
+        lamp.data.energy = 0.6 / planar * 4.0 * math.pi * cam.location.length_squared
+        img = render_cli._read_exr_rgb(render_cli.render_scene(scene, str(tmp_path / "p.exr"))["output"])
+        peak = img.max(axis=-1)
+        obj = peak > 1e-3
+        assert obj.sum() > 50
+        assert np.mean(peak[obj] > 1.0) < 0.03, "blown"
+        rgb = img[obj]
+        chroma = (rgb.max(axis=-1) - rgb.min(axis=-1)) / rgb.max(axis=-1)
+        vivid = np.sum((chroma > 0.5) & (rgb.max(axis=-1) > 0.05))
+        if coloured:
+            assert vivid > 0.1 * obj.sum(), (preset, vivid, obj.sum())
