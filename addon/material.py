@@ -134,8 +134,8 @@ def osl_support(scene: bpy.types.Scene) -> str | None:
     if scene.cycles.device == "GPU":
         backend = compute_backend()
         if backend in NO_OSL_BACKENDS:
-            return (f"Cycles cannot run OSL on {backend}: the GPU render is black where the material is; set "
-                    "Render Properties ▸ Device to CPU (or use OptiX)")
+            return (f"Cycles cannot run OSL on {backend} (CPU and OptiX only): the structural colour will not "
+                    "render; set Render Properties ▸ Device to CPU (or use OptiX)")
         if backend == "OPTIX":
             return ("OptiX runs OSL without trace(): the direct lights cast no shadows onto the material "
                     "(CPU renders them)")
