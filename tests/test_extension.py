@@ -54,6 +54,39 @@ INSTALL_AND_RENDER = textwrap.dedent(
     scene.render.filepath = str(out_dir / "render.png")
     bpy.ops.render.render(write_still=True)
     facts["render"] = str(out_dir / "render.png")
+
+    # Issue 14, as an artist would script it in the installed extension.
+    plane = bpy.context.active_object
+    group = next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+    facts["group_inputs"] = [s.name for s in group.inputs]
+    facts["outputs"] = sorted(n.target for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL")
+    facts["panel_settings_are_material"] = mat.structcolor.tables_ready
+    # A second object with its own material, a lamp with the user's own light linking, GPU chosen.
+    bpy.ops.mesh.primitive_plane_add(size=2.0, location=(5, 0, 0))
+    second = bpy.context.active_object
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == second)
+    scene.cycles.device = "GPU"
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    area = bpy.data.objects.new("area", bpy.data.lights.new("area", "AREA"))
+    for ob in (sun, area):
+        scene.collection.objects.link(ob)
+    mylinks = bpy.data.collections.new("MyLinks")
+    sun.light_linking.receiver_collection = mylinks
+    scene.structcolor.grating_period_nm = 2000.0
+    assert bpy.ops.structcolor.use_sample(source="GRATING") == {"FINISHED"}
+    scene.structcolor.resolution = "256"
+    assert bpy.ops.structcolor.apply() == {"FINISHED"}
+    facts["second_material"] = second.active_material.name
+    facts["first_material_kept"] = plane.active_material.name
+    facts["device_after_apply"] = scene.cycles.device
+    facts["linked_to"] = sun.light_linking.receiver_collection.name
+    facts["mylinks_during"] = sorted(o.name for o in mylinks.objects)
+    site = sorted(Path(facts["extensions_dir"], ".local").glob("lib/python*/site-packages"))
+    facts["site_packages"] = sorted(p.name for p in site[0].iterdir()) if site else []
+    bpy.ops.preferences.addon_disable(module="bl_ext.user_default.structcolor")
+    facts["mylinks_after_disable"] = sorted(o.name for o in mylinks.objects)
+    facts["linked_after_disable"] = sun.light_linking.receiver_collection.name
     print("FACTS " + json.dumps(facts))
     """
 )
@@ -145,10 +178,18 @@ def test_install_apply_render_in_clean_user_folder(extension_zip: Path, tmp_path
     ext_dir = Path(facts["extensions_dir"])
     assert ext_dir.is_relative_to(user)
     assert Path(facts["module"]).is_relative_to(ext_dir / "user_default" / "structcolor")
-    site = list((ext_dir / ".local").glob("lib/python*/site-packages"))
-    assert site and (site[0] / "colour").is_dir() and any(site[0].glob("OpenEXR*"))
+    # The bundled wheels were installed while it was enabled (disabling it removes them again).
+    assert "colour" in facts["site_packages"] and any(n.startswith("OpenEXR") for n in facts["site_packages"])
     assert facts["apply"] == ["FINISHED"] and facts["material"] == "structcolor"
     # tables cached in the extension's own user folder
     assert Path(facts["table_dir"]).is_relative_to(ext_dir / ".user" / "user_default" / "structcolor" / "tables")
     png = Path(facts["render"])
     assert png.is_file() and png.stat().st_size > 0
+    # Issue 14 in the installed extension: Strength and Normal on the group, an Eevee output,
+    # per-material settings, the device kept, the user's light linking added to and given back.
+    assert {"Strength", "Normal", "Tangent"} <= set(facts["group_inputs"])
+    assert facts["outputs"] == ["CYCLES", "EEVEE"] and facts["panel_settings_are_material"]
+    assert facts["second_material"] == "structcolor.001" and facts["first_material_kept"] == "structcolor"
+    assert facts["device_after_apply"] == "GPU"
+    assert facts["linked_to"] == "MyLinks" and facts["mylinks_during"] == ["Plane", "Plane.001"]
+    assert facts["mylinks_after_disable"] == [] and facts["linked_after_disable"] == "MyLinks"
