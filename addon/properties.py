@@ -196,8 +196,11 @@ def is_structcolor(mat: bpy.types.Material | None) -> bool:
 def settings_for(context: bpy.types.Context) -> StructcolorSettings:
     """The settings the panel edits: the active structcolor material's, else the scene's (new-material defaults)."""
     mat = active_material(context)
-    if is_structcolor(mat) and getattr(mat, "structcolor", None) is not None:
-        return mat.structcolor
+    own = getattr(mat, "structcolor", None) if is_structcolor(mat) else None
+    # A material from before per-material settings has none of its own yet: edit the scene's
+    # (its old source) until the next Apply copies them into the material.
+    if own is not None and (own.table_dir or own.scan_loaded):
+        return own
     return context.scene.structcolor
 
 
