@@ -660,6 +660,7 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             _set_input(sn, f"Light{i}Color", col)
             _set_input(sn, f"Light{i}Spot", spot)
         _sync_fallback(sn.id_data, _key_light(direct))
+        _sync_fallback_image(sn)
         if mode == "hybrid" and used:
             # Only the hybrid path needs it: its closures must not see the lamps the direct
             # path already adds (the direct path has no closures; Eevee keeps the lamps).
@@ -706,6 +707,23 @@ def _set_value(sock: bpy.types.NodeSocket, value: object) -> None:
         same = sock.default_value == value
     if not same:
         sock.default_value = value
+
+
+def _sync_fallback_image(sn: bpy.types.Node) -> None:
+    """Keep the fallback's Image Texture on the table the shader reads (tables moved, packed, relocated)."""
+    node = sn.id_data.nodes.get(DIRECT_IMAGE_NODE)
+    path = str(sn.inputs["DirectTable"].default_value)
+    if node is None or not path:
+        return
+    img = node.image
+    if img is not None and Path(bpy.path.abspath(img.filepath)) == Path(bpy.path.abspath(path)):
+        return
+    if not Path(bpy.path.abspath(path)).is_file():
+        return
+    new = bpy.data.images.load(path, check_existing=True)
+    if new.colorspace_settings.name != "Non-Color":
+        new.colorspace_settings.name = "Non-Color"
+    node.image = new
 
 
 def _sync_fallback(group: bpy.types.NodeTree, key: bpy.types.Object | None) -> None:

@@ -471,3 +471,19 @@ class TestPresets:
         vivid = np.sum((chroma > 0.5) & (rgb.max(axis=-1) > 0.05))
         if coloured:
             assert vivid > 0.1 * obj.sum(), (preset, vivid, obj.sum())
+
+
+def test_fallback_image_follows_moved_tables(blender, tmp_path) -> None:
+    import shutil
+
+    scene = ss.new_scene()
+    ob = ss.add_mesh(scene, "plane")
+    src = render_cli.prepare_tables(None, "water", str(tmp_path / "cache"))
+    mat = scm.apply_material(ob, str(src))
+    moved = tmp_path / "moved"
+    shutil.copytree(src, moved)
+    sn = scm.script_node(mat)
+    sn.inputs["DirectTable"].default_value = str(moved / "direct.exr")  # as portable.py re-points tables
+    scm.sync_lights(scene)
+    img = scm.group_node(mat).node_tree.nodes[scm.DIRECT_IMAGE_NODE].image
+    assert Path(img.filepath) == moved / "direct.exr"
