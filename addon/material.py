@@ -6,8 +6,10 @@ datablock (Internal script mode: the .blend carries the shader, nothing is
 compiled into the extension folder), wraps the script node in a node group
 with labelled sockets, links a UV Tangent node into its tangent input, sets
 the table paths and the constants of ``manifest.json`` and assigns the
-material.  ``sync_lights(scene)`` passes the scene's sun/point/spot lights to
-the shader's direct path and sets up light linking for the hybrid mode.
+material.  ``sync_lights(scene)`` assigns the scene's sun/point/spot lights to
+the shader's direct-light slots, driven by the lights (``lights.py``: no
+Python needed at render time, every frame right), and sets up light linking
+for the hybrid mode.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import bpy
 
 from ..precompute.errors import UserError
+from . import lights
 
 __all__ = [
     "apply_material",
@@ -652,8 +655,10 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
         for i in range(MAX_DIRECT_LIGHTS):
             if i < len(used):
                 t, pos, axis, col, spot = _light_params(used[i])
+                lights.drive_slot(sn, i, used[i])  # drivers: every frame, no Python needed at render
             else:
                 t, pos, axis, col, spot = 0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-1.0, 1.0, 0.0)
+                lights.clear_slot(sn, i)
             _set_input(sn, f"Light{i}Type", t)
             _set_input(sn, f"Light{i}Position", pos)
             _set_input(sn, f"Light{i}Direction", axis)
@@ -780,7 +785,7 @@ def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
 
 def register_handlers() -> None:
     """Keep the shader's light parameters in sync (render, frame change, edits); warn at render time."""
-    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
+    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         if _handler not in lst:
             lst.append(_handler)
     if _render_init not in bpy.app.handlers.render_init:
@@ -788,7 +793,7 @@ def register_handlers() -> None:
 
 
 def unregister_handlers() -> None:
-    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_pre, bpy.app.handlers.depsgraph_update_post):
+    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         while _handler in lst:
             lst.remove(_handler)
     while _render_init in bpy.app.handlers.render_init:
