@@ -39,7 +39,7 @@ __all__ = [
 #: Overrides the user folder (tables, presets); used by tests and render farms.
 ENV_USER_DIR = "STRUCTCOLOR_USER_DIR"
 #: Units the add-on builds tables in (the paper's relative convention).
-UNITS = "relative"
+UNITS = "relative"  # the default; the panel's Brightness Units may choose "physical"
 
 
 class Cancelled(Exception):
@@ -180,7 +180,7 @@ def table_location(hf: HeightField, params: BuildParams, glossy_exponent: float)
     """
     from ..precompute.tables import cache_key
 
-    key = cache_key(hf.content_hash(), params.replace(glossy_exponent=float(glossy_exponent), units=UNITS))
+    key = cache_key(hf.content_hash(), params.replace(glossy_exponent=float(glossy_exponent)))
     return cache_root() / key[:24], key
 
 
@@ -196,7 +196,7 @@ def build_sync(
     folder, key = table_location(hf, params, glossy_exponent)
     if tables_up_to_date(folder, key):
         return folder
-    tables = build_tables(hf, params, progress=progress, units=UNITS, glossy_exponent=glossy_exponent)
+    tables = build_tables(hf, params, progress=progress, units=params.units, glossy_exponent=glossy_exponent)
     return write_tables(tables, folder)
 
 

@@ -152,6 +152,7 @@ def draw_optics(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
         layout.prop(s, "medium_ior_custom")
     layout.prop(s, "material_ior")
     layout.prop(s, "glossy_exponent")
+    layout.prop(s, "units")
 
 
 def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:

@@ -68,6 +68,7 @@ PRESET_KEYS = (
     "medium_ior_custom",
     "material_ior",
     "glossy_exponent",
+    "units",
     "lobes",
     "lobes_diffuse",
     "spectral_mode",

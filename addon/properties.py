@@ -47,6 +47,12 @@ SPECTRAL_MODES = (
     ("direct", "Exact Lamps", "Only the sun/point/spot lights, computed exactly: noise-free and fast, no environment"),
     ("hybrid", "Lamps + Sampled", "Sun/point/spot lights exactly, everything else (environment, area) sampled"),
 )
+UNIT_ITEMS = (
+    ("relative", "Paper (Relative)", "The paper's normalisation: the colour's peak just reaches the highlight of the flat "
+     "surface, whatever the scan's depth (visible under ordinary light)"),
+    ("physical", "As Measured", "The scan's own heights (first-order scattering): shallow structures are faint, "
+     "as in reality"),
+)
 RESOLUTIONS = (
     ("256", "256", "256² texel tables: quick previews"),
     ("512", "512", "512² texel tables: the default"),
@@ -145,6 +151,9 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     material_ior: FloatProperty(name="Surface IOR", default=1.56, min=1.0, max=4.0, precision=3,
                                 update=_params_changed,
                                 description="Refractive index n₂ of the surface material (chitin ≈ 1.56)")  # type: ignore[valid-type]
+    units: EnumProperty(name="Brightness", items=UNIT_ITEMS, default="relative", update=_params_changed,
+                        description="How bright the structural colour is: the paper's normalisation or the scan's "
+                        "measured heights")  # type: ignore[valid-type]
     glossy_exponent: FloatProperty(name="Highlight Sharpness", default=500.0, min=1.0, soft_max=5000.0,
                                    update=_params_changed,
                                    description="How sharp the highlight and the colour bands are (the paper's 500); "
@@ -282,6 +291,7 @@ def build_params(settings: StructcolorSettings) -> BuildParams:
         medium_ior=medium_ior(settings),
         material_ior=float(settings.material_ior),
         resolution=int(settings.resolution),
+        units=str(settings.units),
     )
 
 

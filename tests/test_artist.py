@@ -487,3 +487,17 @@ def test_fallback_image_follows_moved_tables(blender, tmp_path) -> None:
     scm.sync_lights(scene)
     img = scm.group_node(mat).node_tree.nodes[scm.DIRECT_IMAGE_NODE].image
     assert Path(img.filepath) == moved / "direct.exr"
+
+
+def test_physical_units_one_switch_away_in_the_panel(blender) -> None:
+    _grating()
+    s = settings_for(bpy.context)
+    assert s.units == "relative"
+    assert bpy.ops.structcolor.precompute() == {"FINISHED"}
+    rel = json.loads(Path(s.table_dir, "manifest.json").read_text())
+    s.units = "physical"
+    assert bpy.ops.structcolor.precompute() == {"FINISHED"}
+    phys = json.loads(Path(s.table_dir, "manifest.json").read_text())
+    assert rel["normalisation"]["units_used"] == "relative" and phys["normalisation"]["units_used"] == "physical"
+    assert rel["cache_key"] != phys["cache_key"]
+    assert phys["normalisation"]["psd_scale_m4"] == pytest.approx(rel["normalisation"]["psd_scale_m4"])
