@@ -9,7 +9,9 @@ the table paths and the constants of ``manifest.json`` and assigns the
 material.  ``sync_lights(scene)`` assigns the scene's sun/point/spot lights to
 the shader's direct-light slots, driven by the lights (``lights.py``: no
 Python needed at render time, every frame right), and sets up light linking
-for the hybrid mode.
+for the hybrid mode (``linking.py``: added to the user's own sets, given back
+exactly).  The group's second output is the no-OSL preview (``fallback.py``);
+:func:`osl_support` says what a device or engine that cannot run OSL gives.
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ from pathlib import Path
 import bpy
 
 from ..precompute.errors import UserError
-from . import lights
+from . import fallback, lights
+from .fallback import (  # noqa: F401  (re-exported: the group's fallback output and its nodes)
+    DIRECT_IMAGE_NODE, FALLBACK_OUTPUT, KEY_DIR_NODE, KEY_HEAD_NODE, KEY_POINT_NODE, KEY_POS_NODE, KEY_RGB_NODE, KEY_SUN_NODE,
+)
 
 __all__ = [
     "apply_material",
@@ -83,15 +88,6 @@ _GROUP_INPUTS = (
 )
 #: Hidden (no value field) group inputs: they take the geometry's own vector when unlinked.
 _VECTOR_INPUTS = ("Normal", "Tangent")
-#: Nodes inside the group that the light sync writes the key light into (Eevee/viewport fallback).
-KEY_DIR_NODE = "sc_key_direction"
-KEY_POS_NODE = "sc_key_position"
-KEY_RGB_NODE = "sc_key_rgb"
-KEY_SUN_NODE = "sc_key_is_sun"
-KEY_POINT_NODE = "sc_key_is_point"
-KEY_HEAD_NODE = "sc_key_is_headlight"
-DIRECT_IMAGE_NODE = "sc_direct_table"
-FALLBACK_OUTPUT = "Eevee"
 GROUP_NODE = "structcolor"
 
 
@@ -256,142 +252,6 @@ def _ensure_interface(group: bpy.types.NodeTree) -> None:
                                "from the direct table, plus the glossy highlight")
 
 
-class _Nodes:
-    """Small helper to wire math nodes: ``op(kind, operation, *inputs)`` returns the output socket."""
-
-    def __init__(self, tree: bpy.types.NodeTree) -> None:
-        self.tree = tree
-        self.x = -200
-
-    def _feed(self, node: bpy.types.Node, index: int, src: object) -> None:
-        sock = node.inputs[index]
-        if isinstance(src, bpy.types.NodeSocket):
-            self.tree.links.new(src, sock)
-        elif src is not None:
-            sock.default_value = src
-
-    def new(self, idname: str, name: str | None = None, **props: object) -> bpy.types.Node:
-        node = self.tree.nodes.new(idname)
-        if name:
-            node.name = node.label = name
-        for k, v in props.items():
-            setattr(node, k, v)
-        node.location = (self.x, -600)
-        self.x += 40
-        return node
-
-    def math(self, operation: str, a: object, b: object = None, c: object = None) -> bpy.types.NodeSocket:
-        node = self.new("ShaderNodeMath", operation=operation)
-        for i, src in enumerate((a, b, c)):
-            self._feed(node, i, src)
-        return node.outputs[0]
-
-    def vec(self, operation: str, a: object, b: object = None, scale: object = None) -> bpy.types.NodeSocket:
-        node = self.new("ShaderNodeVectorMath", operation=operation)
-        self._feed(node, 0, a)
-        self._feed(node, 1, b)
-        if scale is not None:
-            self._feed(node, 3, scale)
-        out = "Value" if operation in ("DOT_PRODUCT", "LENGTH", "DISTANCE") else "Vector"
-        return node.outputs[out]
-
-    def combine(self, x: object, y: object, z: object, name: str | None = None) -> bpy.types.NodeSocket:
-        node = self.new("ShaderNodeCombineXYZ", name)
-        for i, src in enumerate((x, y, z)):
-            self._feed(node, i, src)
-        return node.outputs[0]
-
-    def value(self, name: str, v: float) -> bpy.types.NodeSocket:
-        node = self.new("ShaderNodeValue", name)
-        node.outputs[0].default_value = v
-        return node.outputs[0]
-
-
-def _build_fallback(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) -> None:
-    """The Eevee / Material Preview path, from plain nodes (no OSL).
-
-    The direct path's formula for one key light, the table L(s) read by an
-    Image Texture node: ``Strength · F(θh) q⁴/(4 cos θo) · L(s) · E`` as
-    emission (``s = (ωi + ωo)_xy`` in the tangent frame, Schlick F), plus a
-    Principled BSDF for the highlight and the base colour.  The light sync
-    writes the key light into the nodes named ``sc_key_*``.
-    """
-    m = _Nodes(group)
-    geo = m.new("ShaderNodeNewGeometry")
-    # Normal: the group input (a bump map), or the geometry's when unlinked (zero vector).
-    n_in = gin.outputs["Normal"]
-    use_in = m.math("GREATER_THAN", m.vec("LENGTH", n_in), 0.5)
-    n = m.vec("NORMALIZE", m.vec("ADD", m.vec("SCALE", n_in, scale=use_in),
-                                 m.vec("SCALE", geo.outputs["Normal"], scale=m.math("SUBTRACT", 1.0, use_in))))
-    tan = gin.outputs["Tangent"]
-    t = m.vec("NORMALIZE", m.vec("SUBTRACT", tan, m.vec("SCALE", n, scale=m.vec("DOT_PRODUCT", tan, n))))
-    b = m.vec("CROSS_PRODUCT", n, t)
-    wo = geo.outputs["Incoming"]
-    # Key light: a sun (direction), a point (position, 1/d²) or, with no such light, a
-    # headlight at the viewer (Material Preview's studio light cannot be read).
-    key_dir = m.combine(0.0, 0.0, 1.0, KEY_DIR_NODE)
-    key_pos = m.combine(0.0, 0.0, 0.0, KEY_POS_NODE)
-    key_rgb = m.combine(1.0, 1.0, 1.0, KEY_RGB_NODE)
-    is_sun = m.value(KEY_SUN_NODE, 0.0)
-    is_point = m.value(KEY_POINT_NODE, 0.0)
-    is_head = m.value(KEY_HEAD_NODE, 1.0)
-    d = m.vec("SUBTRACT", key_pos, geo.outputs["Position"])
-    d2 = m.vec("DOT_PRODUCT", d, d)
-    l_dir = m.vec("NORMALIZE", m.vec("ADD", m.vec("ADD", m.vec("SCALE", key_dir, scale=is_sun),
-                                                     m.vec("SCALE", d, scale=is_point)),
-                                     m.vec("SCALE", geo.outputs["Incoming"], scale=is_head)))
-    atten = m.math("ADD", m.math("ADD", is_sun, is_head), m.math("DIVIDE", is_point, m.math("MAXIMUM", d2, 1e-8)))
-    h = m.vec("ADD", l_dir, wo)
-    sx = m.vec("DOT_PRODUCT", h, t)
-    sy = m.vec("DOT_PRODUCT", h, b)
-    q2 = m.vec("DOT_PRODUCT", h, h)
-    # Texture coordinates of the table (tables.build_direct_table: rows along s_y; EXR row 0 at v = 1).
-    uv = m.combine(m.math("MULTIPLY_ADD", sx, 0.25, 0.5), m.math("MULTIPLY_ADD", sy, -0.25, 0.5), 0.0)
-    img = m.new("ShaderNodeTexImage", DIRECT_IMAGE_NODE, interpolation="Linear", extension="EXTEND")
-    group.links.new(uv, img.inputs["Vector"])
-    cos_i = m.vec("DOT_PRODUCT", n, l_dir)
-    cos_o = m.vec("DOT_PRODUCT", n, wo)
-    lit = m.math("MULTIPLY", m.math("GREATER_THAN", cos_i, 0.0), m.math("GREATER_THAN", cos_o, 0.0))
-    r0 = m.value("sc_r0", 0.0063)
-    one_m = m.math("SUBTRACT", 1.0, m.math("MULTIPLY", m.math("SQRT", q2), 0.5))
-    fres = m.math("MULTIPLY_ADD", m.math("SUBTRACT", 1.0, r0), m.math("POWER", m.math("MAXIMUM", one_m, 0.0), 5.0), r0)
-    keep = m.math("SUBTRACT", 1.0, gin.outputs["Base Alpha"])
-    gain = m.math("MULTIPLY", gin.outputs["Strength"], keep)
-    geom = m.math("DIVIDE", m.math("MULTIPLY", q2, q2), m.math("MULTIPLY", m.math("MAXIMUM", cos_o, 1e-4), 4.0))
-    scalar = m.math("MULTIPLY", m.math("MULTIPLY", m.math("MULTIPLY", fres, geom), m.math("MULTIPLY", lit, atten)), gain)
-    rgb = m.vec("MULTIPLY", m.vec("SCALE", img.outputs["Color"], scale=scalar), key_rgb)
-    emit = m.new("ShaderNodeEmission")
-    group.links.new(rgb, emit.inputs["Color"])
-    emit.inputs["Strength"].default_value = 1.0
-    bsdf = m.new("ShaderNodeBsdfPrincipled", "sc_principled")
-    group.links.new(m.vec("SCALE", gin.outputs["Base Color"], scale=gin.outputs["Base Alpha"]), bsdf.inputs["Base Color"])
-    group.links.new(m.math("MULTIPLY", m.math("MULTIPLY", gin.outputs["Glossy"], keep), 0.5),
-                    bsdf.inputs["Specular IOR Level"])
-    group.links.new(n, bsdf.inputs["Normal"])
-    add = m.new("ShaderNodeAddShader")
-    group.links.new(emit.outputs[0], add.inputs[0])
-    group.links.new(bsdf.outputs[0], add.inputs[1])
-    group.links.new(add.outputs[0], gout.inputs[FALLBACK_OUTPUT])
-
-
-def _set_fallback_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict) -> None:
-    """Point the fallback's Image Texture at the direct table; copy the optics constants."""
-    img_node = group.nodes[DIRECT_IMAGE_NODE]
-    img = bpy.data.images.load(str(direct_path), check_existing=True)
-    if img.colorspace_settings.name != "Non-Color":
-        img.colorspace_settings.name = "Non-Color"
-    img_node.image = img
-    group.nodes["sc_r0"].outputs[0].default_value = float(sh.get("r0", r0_of(sh["n1"], sh["n2"])))
-    bsdf = group.nodes["sc_principled"]
-    bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
-    bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])
-
-
-def r0_of(n1: float, n2: float) -> float:
-    """Normal-incidence reflectance of the n1 → n2 interface."""
-    return ((n1 - n2) / (n1 + n2)) ** 2
-
-
 def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
     group = bpy.data.node_groups.get(name)
     if group is None or group.bl_idname != "ShaderNodeTree":
@@ -422,7 +282,7 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
     for sname, _stype, _default, target, *_ in _GROUP_INPUTS:
         group.links.new(gin.outputs[sname], sn.inputs[target])
     group.links.new(sn.outputs["BSDF"], gout.inputs["BSDF"])
-    _build_fallback(group, gin, gout)
+    fallback.build(group, gin, gout)
     return group
 
 
@@ -503,7 +363,7 @@ def apply_material(
     _set_input(sn, "GlossyRoughness", sh["glossy_alpha"])
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
 
-    _set_fallback_tables(group, d / files["direct"], sh)
+    fallback.set_tables(group, d / files["direct"], sh)
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
@@ -664,8 +524,8 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             _set_input(sn, f"Light{i}Direction", axis)
             _set_input(sn, f"Light{i}Color", col)
             _set_input(sn, f"Light{i}Spot", spot)
-        _sync_fallback(sn.id_data, _key_light(direct))
-        _sync_fallback_image(sn)
+        fallback.sync_key(sn.id_data, fallback.key_light(direct))
+        fallback.sync_image(sn)
         if mode == "hybrid" and used:
             # Only the hybrid path needs it: its closures must not see the lamps the direct
             # path already adds (the direct path has no closures; Eevee keeps the lamps).
@@ -687,68 +547,6 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
         else:
             linking.restore(ob)
     return info
-
-
-def _key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
-    """The brightest sun/point/spot light (at the world origin): the preview fallback's key light."""
-    best, best_e = None, 0.0
-    for ob in direct:
-        light = ob.data
-        if light.type == "SUN":
-            e = light.energy
-        else:
-            d2 = max(ob.matrix_world.translation.length_squared, 1e-6)
-            e = light.energy * POINT_INTENSITY_PER_WATT / d2
-        e *= max(light.color)
-        if e > best_e:
-            best, best_e = ob, e
-    return best
-
-
-def _set_value(sock: bpy.types.NodeSocket, value: object) -> None:
-    try:
-        same = tuple(sock.default_value) == tuple(value)
-    except TypeError:
-        same = sock.default_value == value
-    if not same:
-        sock.default_value = value
-
-
-def _sync_fallback_image(sn: bpy.types.Node) -> None:
-    """Keep the fallback's Image Texture on the table the shader reads (tables moved, packed, relocated)."""
-    node = sn.id_data.nodes.get(DIRECT_IMAGE_NODE)
-    path = str(sn.inputs["DirectTable"].default_value)
-    if node is None or not path:
-        return
-    img = node.image
-    if img is not None and Path(bpy.path.abspath(img.filepath)) == Path(bpy.path.abspath(path)):
-        return
-    if not Path(bpy.path.abspath(path)).is_file():
-        return
-    new = bpy.data.images.load(path, check_existing=True)
-    if new.colorspace_settings.name != "Non-Color":
-        new.colorspace_settings.name = "Non-Color"
-    node.image = new
-
-
-def _sync_fallback(group: bpy.types.NodeTree, key: bpy.types.Object | None) -> None:
-    """Write the key light into the fallback nodes (a headlight when there is none)."""
-    nodes = group.nodes
-    if KEY_SUN_NODE not in nodes:
-        return
-    kind = "HEAD" if key is None else ("SUN" if key.data.type == "SUN" else "POINT")
-    _set_value(nodes[KEY_SUN_NODE].outputs[0], float(kind == "SUN"))
-    _set_value(nodes[KEY_POINT_NODE].outputs[0], float(kind == "POINT"))
-    _set_value(nodes[KEY_HEAD_NODE].outputs[0], float(kind == "HEAD"))
-    if key is None:
-        rgb, pos, to_light = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
-    else:
-        t, pos, axis, rgb, _spot = _light_params(key)
-        to_light = tuple(-a for a in axis)
-    for name, vec in ((KEY_DIR_NODE, to_light), (KEY_POS_NODE, pos), (KEY_RGB_NODE, rgb)):
-        node = nodes[name]
-        for i in range(3):
-            _set_value(node.inputs[i], float(vec[i]))
 
 
 _syncing = False
