@@ -334,8 +334,11 @@ def build_direct_table(
 
 
 def relative_scale_m4(
-    direct_unit: NDArray, n1: float, n2: float, glossy_alpha: float, fallback_m4: float,
-) -> tuple[float, dict[str, float]]:
+    direct_unit: NDArray,
+    geometry: Callable[[NDArray, NDArray], NDArray],
+    planar_peak_per_sr: float,
+    fallback_m4: float,
+) -> tuple[float, dict[str, object]]:
     """PSD scale (m⁴ per unit of T) of the paper's relative units: diffraction peak = planar peak.
 
     Parameters
@@ -343,8 +346,12 @@ def relative_scale_m4(
     direct_unit
         The direct-light table L(s) built with a PSD scale of 1 m⁴ per unit of T
         (it is linear in the scale).
-    n1, n2, glossy_alpha
-        Medium and material indices, glossy roughness (Beckmann α).
+    geometry
+        The λ-free angular factor g(ωi, ωo) of the direct path
+        (:func:`.brdf.direct_geometry` of the model the tables shade with).
+    planar_peak_per_sr
+        The brightest value the flat surface reflects: its specular BRDF with
+        light and view along the normal (:func:`.brdf.specular_per_sr`).
     fallback_m4
         Returned when no visible diffraction reaches a retro-reflection geometry
         with θ ≤ :data:`RELATIVE_PEAK_MAX_THETA_DEG` (band-RMS units instead).
@@ -352,29 +359,29 @@ def relative_scale_m4(
     Returns
     -------
     scale, info
-        The scale and what it was set from (peaks in 1/sr, the peak's θ, φ).
+        The scale and what it was set from (the planar peak in 1/sr, the
+        diffraction peak's θ, φ).
 
     Notes
     -----
     The diffraction BRDF of the direct path is ``g(ωi, ωo) · L(s)``
     (:func:`.brdf.direct_diffraction_rgb_per_sr`); at retro-reflection
     ``ωi = ωo = ω``, ``s = 2 ω_xy``.  Its largest channel, maximised over ω,
-    is set equal to :func:`.brdf.specular_per_sr` at normal incidence and view,
-    the brightest value a flat surface of the same roughness reflects.
+    is set equal to ``planar_peak_per_sr``.
     """
     theta = np.linspace(0.0, RELATIVE_PEAK_MAX_THETA_DEG, 61)
     phi = np.linspace(0.0, 360.0, 145)[:-1]
     tt, pp = np.meshgrid(theta, phi, indexing="ij")
     w = direction(tt, pp)
-    diff = direct_geometry(w, w, n1, n2)[..., None] * direct_table_lookup(direct_unit, 2.0 * w[..., :2])
+    diff = np.asarray(geometry(w, w))[..., None] * direct_table_lookup(direct_unit, 2.0 * w[..., :2])
     peak_map = diff.max(axis=-1)
     k = int(np.argmax(peak_map))
     peak_unit = float(peak_map.ravel()[k])
-    normal = np.array([0.0, 0.0, 1.0])
-    planar = float(specular_per_sr(normal, normal, glossy_alpha, r0_from_ior(n1, n2)))
-    info = {"planar_peak_per_sr": planar, "peak_theta_deg": float(tt.ravel()[k]), "peak_phi_deg": float(pp.ravel()[k])}
+    planar = float(planar_peak_per_sr)
+    info: dict[str, object] = {"planar_peak_per_sr": planar, "peak_theta_deg": float(tt.ravel()[k]),
+                               "peak_phi_deg": float(pp.ravel()[k])}
     if not (peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
-        info.update(rule="fallback: no diffraction at retro-reflection within 60 deg (band RMS units)")
+        info["rule"] = "fallback: no diffraction at retro-reflection within 60 deg (band RMS units)"
         return float(fallback_m4), info
     info["rule"] = "diffraction peak = planar peak"
     return planar / peak_unit, info
@@ -534,8 +541,11 @@ def build_tables(
     rel_info: dict[str, object] = {"rule": "no power"}
     if band_rms_scale > 0:
         unit = direct.astype(np.float64) / band_rms_scale
-        scales["relative"], rel_info = relative_scale_m4(unit, params.medium_ior, params.material_ior, lobe_alpha,
-                                                          band_rms_scale)
+        n1, n2 = params.medium_ior, params.material_ior
+        normal = np.array([0.0, 0.0, 1.0])
+        planar = float(specular_per_sr(normal, normal, lobe_alpha, r0_from_ior(n1, n2)))
+        scales["relative"], rel_info = relative_scale_m4(
+            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2), planar, band_rms_scale)
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
