@@ -501,3 +501,37 @@ def test_physical_units_one_switch_away_in_the_panel(blender) -> None:
     assert rel["normalisation"]["units_used"] == "relative" and phys["normalisation"]["units_used"] == "physical"
     assert rel["cache_key"] != phys["cache_key"]
     assert phys["normalisation"]["psd_scale_m4"] == pytest.approx(rel["normalisation"]["psd_scale_m4"])
+
+
+def test_two_structural_colours_render_in_one_scene(blender, tmp_path) -> None:
+    """Two gratings (700 nm, 1000 nm in air) on two patches under one sun: green and red, side by side."""
+    from mathutils import Vector
+
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.synthetic import sinusoidal_grating
+    from structcolor.precompute.tables import build_tables, write_tables
+
+    scene = ss.new_scene()
+    ss.configure_render(scene, 1, (32, 16))
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    cam.data.type, cam.data.ortho_scale = "ORTHO", 2.4
+    cam.location = Vector((0.0, 0.0, 10.0))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    ss.add_sun(scene, 50.0, 180.0, 3.0)
+    mats = []
+    for x, period in ((-0.6, 700e-9), (0.6, 1000e-9)):
+        bpy.ops.mesh.primitive_plane_add(size=1.2, location=(x, 0.0, 0.0))
+        ob = bpy.context.active_object
+        d = tmp_path / f"t{period * 1e9:.0f}"
+        params = BuildParams(medium_ior=1.0, period_mean_m=period, period_std_m=0.2 * period, resolution=256,
+                             filter="gaussian", layers_sigma_per_um=0.0)
+        write_tables(build_tables(sinusoidal_grating(period, 50e-9, size_px=512), params), d)
+        mats.append(scm.apply_material(ob, str(d), name=f"grating {period * 1e9:.0f}", mode="direct"))
+        scm.group_node(mats[-1]).inputs["Glossy"].default_value = 0.0
+    assert mats[0] != mats[1]
+    img = render_cli._read_exr_rgb(render_cli.render_scene(scene, str(tmp_path / "two.exr"))["output"])
+    left, right = img[4:12, 2:14].reshape(-1, 3).mean(0), img[4:12, 18:30].reshape(-1, 3).mean(0)
+    assert left.max() > 0.02 and right.max() > 0.02, (left, right)
+    # 700 nm: λ = T sin 50° = 536 nm (green); 1000 nm: 766 nm (deep red).
+    assert np.argmax(left) == 1 and np.argmax(right) == 0, (left, right)
