@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -27,12 +28,29 @@ from .precompute.errors import UserError
 __all__ = ["main"]
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad option in one line (exit 2), no usage dump."""
+#: A value that starts like a negative number (``-5``, ``-5,180``, ``-5nm``, ``-.5``) is a value, not an option.
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of every verb: a bad option is one line (exit 2), no usage dump; negative values parse.
+
+    argparse alone takes ``--wi -5,180`` for two options ("expected one
+    argument"); here anything starting ``-<digit>`` is a value, so the option's
+    own check names what is wrong with it.
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"structcolor {self.prog.split()[-1]}: {message}\n")
+        sys.stderr.write(f"{self.prog}: {message}\n")
         raise SystemExit(2)
+
+    def _parse_optional(self, arg_string: str):  # type: ignore[no-untyped-def]
+        if _NEGATIVE_VALUE.match(arg_string):
+            return None
+        return super()._parse_optional(arg_string)
+
+
+_Parser = Parser  # older name
 
 
 def _angles(text: str, name: str) -> tuple[float, float]:
@@ -47,13 +65,21 @@ def _angles(text: str, name: str) -> tuple[float, float]:
     return parts[0], parts[1]
 
 
+#: Finest step of ``brdf --wavelengths`` (nm): at most 4001 wavelengths over the visible range.
+MIN_WAVELENGTH_STEP_NM = 0.1
+
+
 def _wavelengths(text: str) -> list[float]:
     try:
         lo, hi, step = (float(p) for p in text.split(":"))
     except ValueError:
         raise UserError(f"--wavelengths: '{text}' is not START:STOP:STEP in nm") from None
+    if not all(math.isfinite(v) for v in (lo, hi, step)):
+        raise UserError(f"--wavelengths: '{text}' needs finite numbers (START:STOP:STEP in nm)")
     if not (380.0 <= lo <= hi <= 780.0) or step <= 0:
         raise UserError(f"--wavelengths: '{text}' must lie within 380:780 with a positive step")
+    if step < MIN_WAVELENGTH_STEP_NM:
+        raise UserError(f"--wavelengths: step {step:g} nm is below {MIN_WAVELENGTH_STEP_NM:g} nm")
     n = int(math.floor((hi - lo) / step + 1e-9)) + 1
     return [lo + i * step for i in range(n)]
 
@@ -111,6 +137,9 @@ def cmd_info(args: argparse.Namespace) -> int:
             "invalid_count": hf.invalid_count,
             "dominant_period_m": _finite(per.period_m),
             "dominant_orientation_deg": _finite(per.orientation_deg),
+            "period_kind": per.kind,
+            "period_confidence": round(per.confidence, 3),
+            "period_reason": per.reason or None,
         },
         args.json,
     )
@@ -128,6 +157,8 @@ def build_params_from_args(args: argparse.Namespace):
         kw["period_mean_m"] = parse_length_m(args.period_mean, "--period-mean")
     if getattr(args, "period_std", None):
         kw["period_std_m"] = parse_length_m(args.period_std, "--period-std", positive=False)
+        if kw["period_std_m"] < 0:  # negative values now reach here as values, not as unknown options
+            raise UserError(f"--period-std: '{args.period_std}' must be a length >= 0")
     if getattr(args, "filter", None):
         kw["filter"] = args.filter
     if getattr(args, "layers_sigma", None) is not None:
@@ -176,15 +207,16 @@ def load_scan_or_default(file: str | None, channel: str | None = None, pixel_siz
 
 def cmd_build(args: argparse.Namespace) -> int:
     """Build a table folder from a scan (cached: unchanged inputs are not rebuilt)."""
-    from .precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables
+    from .precompute.tables import build_tables, cache_key, check_table_target, tables_up_to_date, verify_tables, write_tables
 
     t0 = time.perf_counter()
+    check_table_target(args.output, "-o")  # before the build, not after it
     params = build_params_from_args(args)
     hf = load_scan_or_default(args.file, args.channel, args.pixel_size)
     key = cache_key(hf.content_hash(), params)
     cached = tables_up_to_date(args.output, key)
     if cached:
-        manifest = json.loads((Path(args.output) / "manifest.json").read_text())
+        manifest = verify_tables(args.output)
     else:
         progress = None
         if not args.json and sys.stderr.isatty():
@@ -250,11 +282,13 @@ def cmd_slice(args: argparse.Namespace) -> int:
     theta, phi = _angles(args.wi, "--wi")
     if args.size < 8 or args.size > 4096:
         raise UserError(f"--size: {args.size} is outside 8..4096")
-    out = Path(args.output)
-    if out.suffix.lower() != ".png":
-        raise UserError(f"-o: '{out}' must end in .png")
+    from .precompute.validate import check_output_file
+
+    out = check_output_file(args.output, "-o", (".png",))
     tables = load_tables(args.dir)
-    write_png(out, slice_image(tables, theta, phi, args.size))
+    image = slice_image(tables, theta, phi, args.size)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_png(out, image)
     _emit({"output": str(out.resolve())}, args.json)
     return 0
 
@@ -270,8 +304,8 @@ def cmd_render(argv: list[str]) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="structcolor", description="Structural colour from AFM scans.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog="structcolor", description="Structural colour from AFM scans.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     p = sub.add_parser("info", help="read a scan and report it")
     p.add_argument("file")
@@ -302,6 +336,10 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_slice)
+
+    # Listed for --help and the unknown-command message; main() hands their arguments over untouched.
+    sub.add_parser("render", help="render a test scene with Cycles (structcolor render --help)", add_help=False)
+    sub.add_parser("demo", help="tables, a BRDF slice and a render of the default scan (structcolor demo --help)", add_help=False)
     return parser
 
 
@@ -320,6 +358,17 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         sys.stderr.write(f"structcolor: {exc}\n")
         return 2
+    except SystemExit as exc:  # argparse: --help (0) or a usage error already printed (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except KeyboardInterrupt:
         sys.stderr.write("structcolor: interrupted\n")
         return 130
+    except OSError as exc:  # the system refused (disk full, read-only, permissions): one line, not a traceback
+        if isinstance(exc, BrokenPipeError):
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `... | head`: the reader left
+            return 141
+        where = f"{exc.filename}: " if exc.filename else ""
+        sys.stderr.write(f"structcolor: {where}{exc.strerror or exc}\n")
+        return 1

@@ -5,10 +5,8 @@ Prints where everything was written.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-from pathlib import Path
 
 from .precompute.errors import UserError
 
@@ -16,7 +14,9 @@ __all__ = ["main"]
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="structcolor demo")
+    from .cli import Parser
+
+    p = Parser(prog="structcolor demo")
     p.add_argument("file", nargs="?", help="your AFM file (default: the embedded egg-sac-like scan)")
     p.add_argument("-o", "--output", default="out", help="output folder (out)")
     p.add_argument("--samples", type=int, default=32)
@@ -27,7 +27,9 @@ def main(argv: list[str]) -> int:
     from .precompute.tables import build_tables, cache_key, load_tables, tables_up_to_date, write_tables
     from .cli import load_scan_or_default
 
-    out = Path(args.output)
+    from .precompute.validate import check_folder_target
+
+    out = check_folder_target(args.output, "-o")
     out.mkdir(parents=True, exist_ok=True)
     hf = load_scan_or_default(args.file)
     # The paper's egg-sac-in-water preset; a user's file gets its detected period.
