@@ -5,10 +5,8 @@ Prints where everything was written.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-from pathlib import Path
 
 from .precompute.errors import UserError
 
@@ -16,7 +14,9 @@ __all__ = ["main"]
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="structcolor demo")
+    from .cli import Parser
+
+    p = Parser(prog="structcolor demo")
     p.add_argument("file", nargs="?", help="your AFM file (default: the embedded egg-sac-like scan)")
     p.add_argument("-o", "--output", default="out", help="output folder (out)")
     p.add_argument("--samples", type=int, default=32)
@@ -27,7 +27,9 @@ def main(argv: list[str]) -> int:
     from .precompute.tables import build_tables, cache_key, load_tables, tables_up_to_date, write_tables
     from .cli import load_scan_or_default
 
-    out = Path(args.output)
+    from .precompute.validate import check_folder_target
+
+    out = check_folder_target(args.output, "-o")
     out.mkdir(parents=True, exist_ok=True)
     hf = load_scan_or_default(args.file)
     # The paper's egg-sac-in-water preset; a user's file gets its detected period.
@@ -48,11 +50,11 @@ def main(argv: list[str]) -> int:
         print("render: skipped (the Cycles renderer is not available in this build)")
         return 0
     demo_png = out / "demo.png"
-    # First-order diffraction from 10 nm RMS folds under water reflects ~1e-3 of
-    # what a white diffuser would, so the light is strong enough to show it
-    # (the glossy highlight saturates, as in the paper's Fig. 9).
+    # Relative units put the diffraction peak at the highlight's level (the paper's
+    # normalisation), so an ordinary light shows the colour: 3 kW at 7 m is an
+    # irradiance of ~4.9 W/m², the highlight peaks near 0.6 (not clipped).
     rc = render_cli.main(
-        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "400000",
+        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "3000",
          "--samples", str(args.samples), "--resolution", args.resolution, "--json"]
     )
     if rc == 0:

@@ -115,11 +115,26 @@ def _file_names(manifest: dict) -> list[str]:
 
 
 def _complete(d: Path, key: str | None) -> bool:
-    """``d`` holds a manifest (of cache key ``key`` when given) and every file it lists."""
+    """``d`` holds a manifest (of cache key ``key`` when given) and every file it lists, intact.
+
+    Intact: each file's size and SHA-256 equal the manifest's ``integrity``
+    record (stdlib only, as this file runs on farms without the add-on; the
+    add-on's full check is :func:`~..precompute.tables.verify_tables`).
+    """
+    import hashlib
+
     m = _read_manifest(d)
-    if m is None or (key and m.get("cache_key") != key):
+    if not isinstance(m, dict) or not isinstance(m.get("files"), dict) or (key and m.get("cache_key") != key):
         return False
-    return all((Path(d) / name).is_file() for name in _file_names(m))
+    integ = m.get("integrity") if isinstance(m.get("integrity"), dict) else {}
+    sha, size = integ.get("sha256") or {}, integ.get("bytes") or {}
+    for name in _file_names(m):
+        p = Path(d) / str(name)
+        if not p.is_file() or (name in size and p.stat().st_size != size[name]):
+            return False
+        if name in sha and hashlib.sha256(p.read_bytes()).hexdigest() != sha[name]:
+            return False
+    return True
 
 
 def _key16(key: str) -> str:
@@ -247,7 +262,8 @@ def unpack_root() -> Path:
 def _write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary sibling and a rename (farm processes may race)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{os.urandom(4).hex()}")
+    fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY | getattr(os, "O_BINARY", 0), 0o666)  # the user's umask
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -281,7 +297,7 @@ def extract_packed(key: str, dest: Path | None = None) -> Path | None:
                 return None
             data = src.read_bytes()
         target = dest / name
-        if not (target.is_file() and target.stat().st_size == len(data)):
+        if not (target.is_file() and target.stat().st_size == len(data) and target.read_bytes() == data):
             _write_atomic(target, data)
     _write_atomic(dest / "manifest.json", json.dumps(manifest, indent=2).encode())
     return dest
@@ -448,7 +464,8 @@ def _source_dir(mat) -> tuple[Path, dict]:
 
 
 def _copy_folder(src: Path, dest: Path, manifest: dict) -> None:
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.tmp-", dir=dest.parent))
+    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}-{os.urandom(4).hex()}")
+    os.mkdir(tmp, 0o777)  # the user's umask (mkdtemp would force 0700)
     try:
         for name in _file_names(manifest) + ["manifest.json"]:
             shutil.copy2(src / name, tmp / name)
