@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> Path:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--resolution", default="240x180")
-    p.add_argument("--light", type=float, default=400000.0, help="point light at the camera, W (make demo's)")
+    p.add_argument("--light", type=float, default=3000.0, help="point light at the camera, W (make demo's)")
     p.add_argument("-o", "--output", default=str(ROOT / "docs" / "models_tube.png"))
     args = p.parse_args(argv)
     from PIL import Image, ImageDraw
