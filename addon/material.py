@@ -9,7 +9,9 @@ the table paths and the constants of ``manifest.json`` and assigns the
 material.  ``sync_lights(scene)`` assigns the scene's sun/point/spot lights to
 the shader's direct-light slots, driven by the lights (``lights.py``: no
 Python needed at render time, every frame right), and sets up light linking
-for the hybrid mode.
+for the hybrid mode (``linking.py``: added to the user's own sets, given back
+exactly).  The group's second output is the no-OSL preview (``fallback.py``);
+:func:`osl_support` says what a device or engine that cannot run OSL gives.
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ from pathlib import Path
 import bpy
 
 from ..precompute.errors import UserError
-from . import lights
+from . import fallback, lights
+from .fallback import (  # noqa: F401  (re-exported: the group's fallback output and its nodes)
+    DIRECT_IMAGE_NODE, FALLBACK_OUTPUT, KEY_DIR_NODE, KEY_HEAD_NODE, KEY_POINT_NODE, KEY_POS_NODE, KEY_RGB_NODE, KEY_SUN_NODE,
+)
 
 __all__ = [
     "apply_material",
@@ -59,19 +64,27 @@ MAX_DIRECT_LIGHTS = 8
 #: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
 #: glossy patch lit by a point light renders the same through the closure and the direct path).
 POINT_INTENSITY_PER_WATT = 1.0 / (4.0 * math.pi)
-RECEIVERS = "structcolor direct-light receivers"
 _PROP = "structcolor_mode"
 
 # Group sockets: (name, socket type, default, script input, min, max, description)
 _GROUP_INPUTS = (
-    ("Tangent", "NodeSocketVector", None, "Tangent", None, None, "Grating X axis (UV tangent)"),
-    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48, "Diffraction lobes per shading point"),
-    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48, "Diffraction lobes on diffuse bounces"),
-    ("Diffraction", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 100.0, "Weight of the diffraction"),
-    ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight"),
-    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None, "Diffuse base colour"),
-    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0, "0 structural colour only, 1 base colour only"),
-    ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Seed of the lobe sampling"),
+    ("Strength", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 20.0,
+     "Brightness of the structural colour: 1 = the paper's normalisation (its peak just reaches the "
+     "highlight of the flat surface); 0 turns it off"),
+    ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight (1 = physical)"),
+    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None,
+     "Diffuse colour under the structure (pigment)"),
+    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0,
+     "Mix of the base colour: 0 structural colour only, 1 base colour only"),
+    ("Normal", "NodeSocketVector", None, "Normal", None, None,
+     "Shading normal: link a Bump or Normal Map node here (unlinked: the surface normal)"),
+    ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
+     "Direction of the scan's X axis on the surface (UV tangent)"),
+    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48,
+     "Noise vs speed under environment and area light: directions sampled per shading point"),
+    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48,
+     "As Lobes (sampled directions), for light bounced off other surfaces"),
+    ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
     ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick)"),
     # Spatially varying structure (issue 17): link a texture or attribute to paint them.
     ("Period Scale", "NodeSocketFloat", 1.0, "PeriodScale", 0.5, 2.0,
@@ -81,6 +94,9 @@ _GROUP_INPUTS = (
 )
 #: Shader's Model input per diffraction model name (precompute.brdf.MODELS).
 MODEL_INDEX = {"rayleigh-rice": 0, "paper": 1}
+#: Hidden (no value field) group inputs: they take the geometry's own vector when unlinked.
+_VECTOR_INPUTS = ("Normal", "Tangent")
+GROUP_NODE = "structcolor"
 
 
 def _report(report: Report | None, level: str, msg: str) -> None:
@@ -89,12 +105,48 @@ def _report(report: Report | None, level: str, msg: str) -> None:
 
 
 def ensure_cycles_osl(scene: bpy.types.Scene) -> None:
-    """Cycles on the CPU with the OSL shading system (needed before assigning a script)."""
+    """Cycles with the OSL shading system (needed before assigning a script).
+
+    The device is left as the user set it: :func:`osl_support` says what a GPU
+    device gives instead.
+    """
     if hasattr(bpy.utils, "expose_bundled_modules"):
         bpy.utils.expose_bundled_modules()
     scene.render.engine = "CYCLES"
     scene.cycles.shading_system = True
-    scene.cycles.device = "CPU"
+
+
+#: Cycles GPU backends that cannot run OSL (Blender runs OSL on the CPU and on OptiX only).
+NO_OSL_BACKENDS = ("CUDA", "HIP", "METAL", "ONEAPI")
+
+
+def compute_backend() -> str:
+    """Cycles' compute device type from the preferences ('NONE', 'CUDA', 'OPTIX', ...)."""
+    try:
+        return str(bpy.context.preferences.addons["cycles"].preferences.compute_device_type)
+    except (KeyError, AttributeError):
+        return "NONE"
+
+
+def osl_support(scene: bpy.types.Scene) -> str | None:
+    """None when this scene renders the OSL shader; else what the user gets instead, in one line."""
+    engine = scene.render.engine
+    if engine != "CYCLES":
+        name = {"BLENDER_EEVEE": "Eevee", "BLENDER_EEVEE_NEXT": "Eevee", "BLENDER_WORKBENCH": "Workbench"}.get(engine, engine)
+        return (f"{name} cannot run OSL: it shows the preview fallback (colour from the key light's table, "
+                "no shadows on the colour, no environment diffraction); render in Cycles for the full shader")
+    if not scene.cycles.shading_system:
+        return ("Open Shading Language is off: Cycles renders the shader black; tick Render Properties ▸ "
+                "Open Shading Language")
+    if scene.cycles.device == "GPU":
+        backend = compute_backend()
+        if backend in NO_OSL_BACKENDS:
+            return (f"Cycles cannot run OSL on {backend} (CPU and OptiX only): the structural colour will not "
+                    "render; set Render Properties ▸ Device to CPU (or use OptiX)")
+        if backend == "OPTIX":
+            return ("OptiX runs OSL without trace(): the direct lights cast no shadows onto the material "
+                    "(CPU renders them)")
+    return None
 
 
 def _shader_text() -> bpy.types.Text:
@@ -165,11 +217,23 @@ def _set_input(node: bpy.types.Node, name: str, value: object) -> None:
         sock.default_value = value
 
 
-def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
-    group = bpy.data.node_groups.get(name)
-    if group is None or group.bl_idname != "ShaderNodeTree":
-        group = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    group.nodes.clear()
+def group_node(mat: bpy.types.Material) -> bpy.types.Node | None:
+    """The structcolor group node of a material (its per-material parameters), or None."""
+    if mat is None or mat.node_tree is None:
+        return None
+    for node in mat.node_tree.nodes:
+        if node.type == "GROUP" and node.node_tree is not None and SCRIPT_NODE in node.node_tree.nodes:
+            return node
+    return None
+
+
+def _ensure_interface(group: bpy.types.NodeTree) -> None:
+    """The group's sockets as :data:`_GROUP_INPUTS` says; rebuilt only when they differ (keeps user links)."""
+    want = [(n, t, "INPUT") for n, t, *_ in _GROUP_INPUTS] + [
+        ("BSDF", "NodeSocketShader", "OUTPUT"), (FALLBACK_OUTPUT, "NodeSocketShader", "OUTPUT")]
+    have = [(i.name, i.socket_type, i.in_out) for i in group.interface.items_tree if i.item_type == "SOCKET"]
+    if sorted(have) == sorted(want):  # Blender lists the outputs first
+        return
     group.interface.clear()
     for sname, stype, default, _target, lo, hi, desc in _GROUP_INPUTS:
         sock = group.interface.new_socket(sname, in_out="INPUT", socket_type=stype, description=desc)
@@ -178,9 +242,26 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
         if lo is not None:
             sock.min_value = lo
             sock.max_value = hi
-        if sname == "Tangent":
+        if sname in _VECTOR_INPUTS:
             sock.hide_value = True
-    group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader")
+            if sname == "Normal" and hasattr(sock, "default_input"):
+                try:
+                    sock.default_input = "NORMAL"
+                except TypeError:
+                    pass
+    group.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader",
+                               description="The full shader (Cycles with Open Shading Language)")
+    group.interface.new_socket(FALLBACK_OUTPUT, in_out="OUTPUT", socket_type="NodeSocketShader",
+                               description="Preview without OSL (Eevee, Material Preview): the key light's colour "
+                               "from the direct table, plus the glossy highlight")
+
+
+def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
+    group = bpy.data.node_groups.get(name)
+    if group is None or group.bl_idname != "ShaderNodeTree":
+        group = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    group.nodes.clear()
+    _ensure_interface(group)
     gin = group.nodes.new("NodeGroupInput")
     gin.location = (-400, 0)
     gout = group.nodes.new("NodeGroupOutput")
@@ -205,6 +286,7 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
     for sname, _stype, _default, target, *_ in _GROUP_INPUTS:
         group.links.new(gin.outputs[sname], sn.inputs[target])
     group.links.new(sn.outputs["BSDF"], gout.inputs["BSDF"])
+    fallback.build(group, gin, gout)
     return group
 
 
@@ -219,6 +301,9 @@ def apply_material(
     base_color: tuple[float, float, float] | None = None,
     base_alpha: float = 0.0,
     direct_spectral_step: float = 0.0,
+    strength: float | None = None,
+    slot: int | None = None,
+    setup_render: bool = True,
     report: Report | None = None,
     model: str | None = None,
     units: str | None = None,
@@ -230,9 +315,14 @@ def apply_material(
 
     ``direct_spectral_step`` (nm): 0 makes the direct path read the table L(s);
     0.5–100 makes it sum the spectrum at that fixed Δλ instead (the paper's
-    pixel shader: a reference mode, slower).  ``model`` (``rayleigh-rice`` |
-    ``paper``) and ``units`` (``physical`` | ``relative``) override what the
-    manifest records (L(s), written in the manifest's units, is rescaled).
+    pixel shader: a reference mode, slower).  ``strength`` sets the node's
+    Strength (the diffraction gain; None keeps it).  The material goes into
+    material slot ``slot`` (default: the active slot; a new slot when the
+    object has none).  ``setup_render`` switches the scene to Cycles + OSL
+    (never the device).  ``model``
+    (``rayleigh-rice`` | ``paper``) and ``units`` (``physical`` | ``relative``)
+    override what the manifest records (L(s), written in the manifest's units,
+    is rescaled).
     ``period_scale`` and ``orientation_deg`` are the Period Scale and
     Orientation sockets' values (link a texture to them to vary them);
     ``period_scale_range`` is the range a linked Period Scale will take: the
@@ -256,9 +346,18 @@ def apply_material(
         raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction")
     d, manifest = _read_manifest(table_dir)
     scene = bpy.context.scene
-    ensure_cycles_osl(scene)
+    if hasattr(bpy.utils, "expose_bundled_modules"):
+        bpy.utils.expose_bundled_modules()
+    if setup_render:
+        ensure_cycles_osl(scene)
 
-    group = _build_group(f"{name} shader", report)
+    engine = scene.render.engine
+    scene.render.engine = "CYCLES"  # the script node compiles only under Cycles
+    try:
+        group = _build_group(f"{name} shader", report)
+    finally:
+        if not setup_render:
+            scene.render.engine = engine
     sn = group.nodes[SCRIPT_NODE]
     files = manifest["files"]
     _set_input(sn, "AliasTable", str(d / files["alias"]))
@@ -292,20 +391,39 @@ def apply_material(
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
     model_index = MODEL_INDEX[model or sh.get("model", "rayleigh-rice")]
 
+    fallback.set_tables(group, d / files["direct"], sh)
+
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    out.location = (300, 0)
-    gnode = nt.nodes.new("ShaderNodeGroup")
-    gnode.node_tree = group
-    gnode.label = "Structural Colour"
-    tan = nt.nodes.new("ShaderNodeTangent")
-    tan.direction_type = "UV_MAP"
-    tan.uv_map = uv.name
-    tan.location = (-300, 0)
-    nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
-    nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
+    gnode = nt.nodes.get(GROUP_NODE)
+    if gnode is None or gnode.type != "GROUP":
+        # A new material (or not ours): our nodes only.  Re-applying keeps the tree, so the
+        # user's links into the group (a bump map, a base colour texture) survive.
+        nt.nodes.clear()
+        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        out.name = "Output (Cycles)"
+        out.target = "CYCLES"
+        out.location = (300, 100)
+        out_e = nt.nodes.new("ShaderNodeOutputMaterial")
+        out_e.name = "Output (Eevee)"
+        out_e.target = "EEVEE"
+        out_e.location = (300, -100)
+        gnode = nt.nodes.new("ShaderNodeGroup")
+        gnode.name = GROUP_NODE
+        gnode.node_tree = group
+        gnode.label = "Structural Colour"
+        tan = nt.nodes.new("ShaderNodeTangent")
+        tan.name = "structcolor tangent"
+        tan.direction_type = "UV_MAP"
+        tan.location = (-300, 0)
+        nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
+        nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
+        nt.links.new(gnode.outputs[FALLBACK_OUTPUT], out_e.inputs["Surface"])
+    else:
+        gnode.node_tree = group
+    tan = nt.nodes.get("structcolor tangent")
+    if tan is not None and tan.uv_map != uv.name:
+        tan.uv_map = uv.name
     gnode.inputs["Lobes"].default_value = int(lobes)
     gnode.inputs["Lobes Diffuse"].default_value = int(lobes_diffuse)
     if base_color is not None:
@@ -313,6 +431,8 @@ def apply_material(
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
     gnode.inputs["Base Alpha"].default_value = float(base_alpha)
     gnode.inputs["Model"].default_value = model_index
+    if strength is not None:
+        gnode.inputs["Strength"].default_value = float(strength)
     from ..precompute.brdf import check_period_scale
     from ..precompute.tables import reach_over_scales
 
@@ -327,7 +447,7 @@ def apply_material(
     if "medium" in manifest and scale_range != (1.0, 1.0):
         visible = bool(reach_over_scales(manifest["medium"], float(sh["n1"]), scale_range)["diffraction_visible"])
     if not visible:
-        gnode.inputs["Diffraction"].default_value = 0.0
+        gnode.inputs["Strength"].default_value = 0.0
         n1 = sh["n1"]
         band = manifest.get("band", {}).get("band_m", [float("nan")] * 2)
         _report(
@@ -342,10 +462,16 @@ def apply_material(
     from .portable import on_apply  # the tables travel with the .blend (issue 7)
 
     on_apply(mat, d, manifest)
-    if obj.data.materials:
-        obj.data.materials[0] = mat
+    if slot is None:
+        slot = obj.active_material_index
+    if obj.material_slots and 0 <= slot < len(obj.material_slots):
+        obj.material_slots[slot].material = mat  # the active slot, object- or data-linked
     else:
         obj.data.materials.append(mat)
+        obj.active_material_index = len(obj.material_slots) - 1
+    warn = osl_support(scene)
+    if warn:
+        _report(report, "WARNING", warn)
     sync_lights(scene, report=report)
     return mat
 
@@ -404,13 +530,6 @@ def _light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple
     return 3, pos, tuple(axis), tuple(c * s for c in col), (cos_half, width, 0.0)
 
 
-def _receivers(scene: bpy.types.Scene) -> bpy.types.Collection:
-    coll = bpy.data.collections.get(RECEIVERS)
-    if coll is None:
-        coll = bpy.data.collections.new(RECEIVERS)
-    return coll
-
-
 def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = None) -> dict[str, object]:
     """Pass the scene's direct lights to every structcolor material; set light linking.
 
@@ -425,8 +544,7 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
     direct, _other = _scene_lights(scene)
     info: dict[str, object] = {"mode": None, "direct_lights": []}
     mats = [m for m in bpy.data.materials if _PROP in m.keys()]
-    hybrid_objects = []
-    any_direct = False
+    excluded: dict[str, list[bpy.types.Object]] = {}  # light name -> objects it must not light twice
     for mat in mats:
         sn = script_node(mat)
         if sn is None:
@@ -448,35 +566,28 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             _set_input(sn, f"Light{i}Direction", axis)
             _set_input(sn, f"Light{i}Color", col)
             _set_input(sn, f"Light{i}Spot", spot)
-        if used:
-            any_direct = True
-            for ob in scene.objects:
-                if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots):
-                    hybrid_objects.append(ob)
+        fallback.sync_key(sn.id_data, fallback.key_light(direct))
+        fallback.sync_image(sn)
+        if mode == "hybrid" and used:
+            # Only the hybrid path needs it: its closures must not see the lamps the direct
+            # path already adds (the direct path has no closures; Eevee keeps the lamps).
+            users = [ob for ob in scene.objects
+                     if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots)]
+            for light in used if users else ():
+                excluded.setdefault(light.name, [])
+                excluded[light.name] += [o for o in users if o not in excluded[light.name]]
         info = {"mode": mode, "direct_lights": [o.name for o in used]}
     # Light linking: direct-handled lights do not light structcolor objects through closures.
-    used_names = set(info["direct_lights"]) if any_direct else set()
-    coll = bpy.data.collections.get(RECEIVERS)
-    if any_direct:
-        coll = _receivers(scene)
-        for ob in list(coll.objects):
-            if ob not in hybrid_objects:
-                coll.objects.unlink(ob)
-        for ob in hybrid_objects:
-            if ob.name not in coll.objects:
-                coll.objects.link(ob)
-        for entry in coll.collection_objects:
-            if entry.light_linking.link_state != "EXCLUDE":
-                entry.light_linking.link_state = "EXCLUDE"
+    # Added to the user's own receiver collections and given back exactly (addon/linking.py).
+    from . import linking
+
     for ob in scene.objects:
         if ob.type != "LIGHT":
             continue
-        ll = ob.light_linking
-        if ob.name in used_names:
-            if ll.receiver_collection != coll:
-                ll.receiver_collection = coll
-        elif coll is not None and ll.receiver_collection == coll:
-            ll.receiver_collection = None
+        if ob.name in excluded:
+            linking.exclude(ob, excluded[ob.name])
+        else:
+            linking.restore(ob)
     return info
 
 
@@ -495,14 +606,35 @@ def _handler(scene: bpy.types.Scene, *_args: object) -> None:
         _syncing = False
 
 
+def render_warning(scene: bpy.types.Scene) -> str | None:
+    """The line a render prints when the scene's structcolor materials cannot run as OSL (None if they can)."""
+    used = any(_PROP in s.material.keys() for ob in scene.objects for s in getattr(ob, "material_slots", ())
+               if s.material is not None)
+    msg = osl_support(scene) if used else None
+    return f"structcolor: warning: {msg}" if msg else None
+
+
+@bpy.app.handlers.persistent
+def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
+    msg = render_warning(scene)
+    if msg:
+        import sys
+
+        print(msg, file=sys.stderr, flush=True)
+
+
 def register_handlers() -> None:
-    """Keep the shader's light parameters in sync (render, frame change, edits)."""
+    """Keep the shader's light parameters in sync (render, frame change, edits); warn at render time."""
     for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         if _handler not in lst:
             lst.append(_handler)
+    if _render_init not in bpy.app.handlers.render_init:
+        bpy.app.handlers.render_init.append(_render_init)
 
 
 def unregister_handlers() -> None:
     for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         while _handler in lst:
             lst.remove(_handler)
+    while _render_init in bpy.app.handlers.render_init:
+        bpy.app.handlers.render_init.remove(_render_init)

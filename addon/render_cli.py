@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
     p.add_argument("--direct-spectral-step", metavar="NM",
                    help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
-    p.add_argument("--lobe-roughness", help="override the diffraction lobes' GGX α, in (0, 1] (default: near-delta, 0.01)")
+    p.add_argument("--lobe-roughness", help="override the diffraction lobes' GGX α, in (0, 1] (default: the glossy α)")
     p.add_argument("--model", choices=("rayleigh-rice", "paper"), help="diffraction model (default: the tables' own, rayleigh-rice)")
     p.add_argument("--units", choices=("physical", "relative"), help="PSD scale (default: the tables' own)")
     p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")

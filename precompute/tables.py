@@ -16,8 +16,11 @@ so texture coordinates are ``s = (f_x + f_max)/(2 f_max)``,
 ``k = i N + j``.
 
 PSD in m⁴ = ``T · psd_scale_m4[units]``: ``physical`` is the scan as measured,
-``relative`` rescales the band-passed heights to ``reference_rms_m`` (the
-paper's relative units: every scan has the same mean power in μ±σ).
+``relative`` follows the paper's normalisation (:func:`relative_scale_m4`):
+the brightest diffraction colour just saturates the planar reflectance, i.e.
+at its peak (retro-reflection, θ ≤ 60°, brightest channel) the diffraction
+BRDF equals the specular peak of the flat surface (light and view along the
+normal).  Every scan then shows its colour at the highlight's brightness.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
 from .atomic import fault_point, folder_lock, recover_folder, replace_folder
-from .brdf import DEFAULT_MODEL, blinn_phong_to_beckmann, check_model, r0_from_ior
+from .brdf import DEFAULT_MODEL, blinn_phong_to_beckmann, check_model, direct_geometry, direct_table_lookup, direction, r0_from_ior, specular_per_sr
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
 from .errors import UserError, native_output_captured
@@ -58,6 +61,8 @@ __all__ = [
     "check_table_target",
     "TABLE_FILES",
     "cache_key",
+    "relative_scale_m4",
+    "RELATIVE_RULE",
     "UNITS",
     "TABLES_FORMAT",
     "reach_at_scale",
@@ -68,8 +73,20 @@ __all__ = [
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
 #: 5: the manifest records each file's size and SHA-256 ("integrity", issue 19; 3 and 4 are
-#: taken by issues 12 and 14).
-TABLES_FORMAT = 5
+#: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule; 7: 6 plus issue 12's
+#: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s).
+TABLES_FORMAT = 7
+#: Largest angle from the normal of the retro-reflection geometries the relative
+#: normalisation searches for the diffraction peak (grazing views would let the
+#: 1/cos growth of the geometry factor set the scale).
+RELATIVE_PEAK_MAX_THETA_DEG = 60.0
+#: The relative-units rule, as the manifest and the README state it.
+RELATIVE_RULE = (
+    "relative units (the paper's normalisation): the diffraction just saturates the planar reflectance — "
+    "the peak of the diffraction BRDF (retro-reflection, light at the camera, theta <= 60 deg, brightest "
+    "RGB channel) equals the specular peak of the flat surface (light and view along the normal); "
+    "Strength scales it from there"
+)
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
 #: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
@@ -348,6 +365,64 @@ def direct_table_resolution(params: BuildParams) -> int:
     return int(math.ceil(params.direct_resolution * params.period_scale_max - 1e-9))
 
 
+def relative_scale_m4(
+    direct_unit: NDArray,
+    geometry: Callable[[NDArray, NDArray], NDArray],
+    planar_peak_per_sr: float,
+    fallback_m4: float,
+    s_max: float = 2.0,
+) -> tuple[float, dict[str, object]]:
+    """PSD scale (m⁴ per unit of T) of the paper's relative units: diffraction peak = planar peak.
+
+    Parameters
+    ----------
+    direct_unit
+        The direct-light table L(s) built with a PSD scale of 1 m⁴ per unit of T
+        (it is linear in the scale).
+    geometry
+        The λ-free angular factor g(ωi, ωo) of the direct path
+        (:func:`.brdf.direct_geometry` of the model the tables shade with).
+    planar_peak_per_sr
+        The brightest value the flat surface reflects: its specular BRDF with
+        light and view along the normal (:func:`.brdf.specular_per_sr`).
+    fallback_m4
+        Returned when no visible diffraction reaches a retro-reflection geometry
+        with θ ≤ :data:`RELATIVE_PEAK_MAX_THETA_DEG` (band-RMS units instead).
+    s_max
+        Half extent of ``direct_unit``'s s grid (2 c_max for tables serving period
+        scales up to c_max; the rule is set at scale 1).
+
+    Returns
+    -------
+    scale, info
+        The scale and what it was set from (the planar peak in 1/sr, the
+        diffraction peak's θ, φ).
+
+    Notes
+    -----
+    The diffraction BRDF of the direct path is ``g(ωi, ωo) · L(s)``
+    (:func:`.brdf.direct_diffraction_rgb_per_sr`); at retro-reflection
+    ``ωi = ωo = ω``, ``s = 2 ω_xy``.  Its largest channel, maximised over ω,
+    is set equal to ``planar_peak_per_sr``.
+    """
+    theta = np.linspace(0.0, RELATIVE_PEAK_MAX_THETA_DEG, 61)
+    phi = np.linspace(0.0, 360.0, 145)[:-1]
+    tt, pp = np.meshgrid(theta, phi, indexing="ij")
+    w = direction(tt, pp)
+    diff = np.asarray(geometry(w, w))[..., None] * direct_table_lookup(direct_unit, 2.0 * w[..., :2], s_max)
+    peak_map = diff.max(axis=-1)
+    k = int(np.argmax(peak_map))
+    peak_unit = float(peak_map.ravel()[k])
+    planar = float(planar_peak_per_sr)
+    info: dict[str, object] = {"planar_peak_per_sr": planar, "peak_theta_deg": float(tt.ravel()[k]),
+                               "peak_phi_deg": float(pp.ravel()[k])}
+    if not (peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
+        info["rule"] = "fallback: no diffraction at retro-reflection within 60 deg (band RMS units)"
+        return float(fallback_m4), info
+    info["rule"] = "diffraction peak = planar peak"
+    return planar / peak_unit, info
+
+
 def cache_key(scan_hash: str, params: BuildParams) -> str:
     """Content hash of everything that determines a table folder."""
     import hashlib
@@ -529,14 +604,27 @@ def build_tables(
     alias = build_alias_table(spectrum)
     report(0.9, "direct-light table")
     glossy_alpha = blinn_phong_to_beckmann(glossy_exponent)
-    # Period scales up to c_max read c² L(c s) with |c s| ≤ 2 c_max: the table covers that
-    # disk at the texel pitch direct_resolution gives over |s| ≤ 2.
+    # L(s) is linear in the PSD scale: build it once at the band-RMS scale, then set the
+    # relative scale by the paper's rule (peak = planar reflectance) and rescale.  No blur of
+    # its own: the spectrum carries the scattering blur.  Period scales up to c_max read
+    # c² L(c s) with |c s| ≤ 2 c_max: the table covers that disk at the texel pitch
+    # direct_resolution gives over |s| ≤ 2 (issue 17).
+    band_rms_scale = scales["relative"]
     direct_s_max = 2.0 * params.period_scale_max
     direct_n = direct_table_resolution(params)
     direct = build_direct_table(
-        spectrum, spec.f_max_per_m, scales[units], params.medium_ior, direct_n, 0.0,
+        spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, direct_n, 0.0,
         DIRECT_LAM_STEP_NM, s_max=direct_s_max,
     )
+    rel_info: dict[str, object] = {"rule": "no power"}
+    if band_rms_scale > 0:
+        unit = direct.astype(np.float64) / band_rms_scale
+        n1, n2 = params.medium_ior, params.material_ior
+        normal = np.array([0.0, 0.0, 1.0])
+        planar = float(specular_per_sr(normal, normal, glossy_alpha, n1, n2, model))
+        scales["relative"], rel_info = relative_scale_m4(
+            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2, model), planar, band_rms_scale, s_max=direct_s_max)
+        direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
     scan_hash = hf.content_hash()
@@ -577,10 +665,11 @@ def build_tables(
             "psd_scale_m4": scales,
             "units_used": units,
             "reference_rms_m": params.reference_rms_m,
+            "relative_peak": rel_info,
             "spectrum_sum": float(spectrum.sum()),
             "description": {
                 "physical": "PSD of the measured heights (the first-order model's absolute scale)",
-                "relative": "heights rescaled so the pass band has RMS reference_rms_m (paper's relative units)",
+                "relative": RELATIVE_RULE,
             },
         },
         "shading": {

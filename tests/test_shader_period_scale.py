@@ -236,7 +236,7 @@ def test_glossy_only_judged_over_the_scale_range(tmp_path_factory):
         scene = ss.new_scene()
         ob = ss.add_mesh(scene, "plane")
         mat = scm.apply_material(ob, str(d), period_scale_range=rng, report=lambda lvl, m: msgs.append((lvl, m)))
-        assert (_group(mat).inputs["Diffraction"].default_value > 0) == diffracts, rng
+        assert (_group(mat).inputs["Strength"].default_value > 0) == diffracts, rng
         assert any("glossy only" in m for _, m in msgs) == (not diffracts)
     msgs = []
     scm.apply_material(ob, str(d), period_scale_range=(1.0, 3.0), report=lambda lvl, m: msgs.append((lvl, m)))
