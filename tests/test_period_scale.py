@@ -27,7 +27,9 @@ from structcolor.precompute.tables import build_tables, reach_at_scale, reach_ov
 DIRECT_TABLE_TOL = 0.02
 
 EGG = dict(size_px=512, extent_m=24e-6)
-EGG_PARAMS = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256)
+# Physical units: the relative units normalise each scan by its own diffraction peak (issue 14),
+# so a scan resampled to cT gets a normalisation of its own; the measured heights do not.
+EGG_PARAMS = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256, units="physical")
 
 
 def scaled_scan_params(hf, params: BuildParams, c: float):
@@ -94,7 +96,7 @@ def test_period_scale_lobes_equal_rescaled_scan(egg, c):
         wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
         ref = brdf.rendered_diffraction_rgb_per_sr(t_c, wi, wo, texel_subsamples=2)
         got = brdf.rendered_diffraction_rgb_per_sr(t, wi, wo, texel_subsamples=2, period_scale=c)
-        assert ref.max() > 1e-4
+        assert ref.max() > 1e-6  # physical units: the scan's own 8 nm folds
         np.testing.assert_allclose(got, ref, rtol=0.03, atol=0.01 * ref.max())
 
 

@@ -46,12 +46,12 @@ def grating(tmp_path_factory):
     return d
 
 
-def _patch(tables_dir, wi_deg, wo_deg, *, mode, samples, res, period_scale=1.0, orientation=0.0, lobes=8):
+def _patch(tables_dir, wi_deg, wo_deg, *, mode, samples, res, period_scale=1.0, orientation=0.0, lobes=8, sun=SUN):
     scene = ss.new_scene()
     ss.configure_render(scene, samples, (res, res))
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, *wo_deg)
-    ss.add_sun(scene, *wi_deg, SUN)
+    ss.add_sun(scene, *wi_deg, sun)
     mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, period_scale=period_scale, orientation_deg=orientation)
     return scene, mat
 
@@ -247,20 +247,24 @@ def test_glossy_only_judged_over_the_scale_range(tmp_path_factory):
 
 
 @pytest.mark.parametrize("c", [0.8, 1.25])
-def test_render_with_scale_equals_render_of_rescaled_scan(egg, tmp_path_factory, tmp_path, c):
+def test_render_with_scale_equals_render_of_rescaled_scan(tmp_path_factory, tmp_path, c):
     """Both paths: scan A with Period Scale c renders as scan A resampled to period cT with its
-    tables rebuilt (tests/test_period_scale.py: pixel size × c, every length of the build × c)."""
-    from test_period_scale import scaled_scan_params
+    tables rebuilt (tests/test_period_scale.py: pixel size × c, every length of the build × c;
+    physical units, which do not renormalise the rescaled scan; a bright sun for them)."""
+    from test_period_scale import EGG_PARAMS, scaled_scan_params
 
     hf = egg_sac_like(size_px=512, extent_m=24e-6)
-    hf_c, p_c = scaled_scan_params(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256), c)
+    hf_c, p_c = scaled_scan_params(hf, EGG_PARAMS, c)
+    egg = tmp_path_factory.mktemp(f"egg17p{c}") / "tables"
+    write_tables(build_tables(hf, EGG_PARAMS), egg)
     d_c = tmp_path_factory.mktemp(f"egg17x{c}") / "tables"
     write_tables(build_tables(hf_c, p_c), d_c)
+    sun = 300.0
     wi_deg, wo_deg = (60, 0), (60, 0)
     # direct: deterministic, the two tables read at different texel positions
     means = []
     for tables, scale in ((egg, c), (d_c, 1.0)):
-        scene, _ = _patch(tables, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=scale)
+        scene, _ = _patch(tables, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=scale, sun=sun)
         means.append(_render(scene, tmp_path).reshape(-1, 3).mean(axis=0))
     # of the brightest channel (tests/test_shader.py's table check): the two grids quantise the
     # weak red of a blue pair differently
@@ -268,7 +272,7 @@ def test_render_with_scale_equals_render_of_rescaled_scan(egg, tmp_path_factory,
     # lobes: the scaled render within the rebuilt tables' render's noise and the lobe allowance
     imgs = []
     for tables, scale in ((egg, c), (d_c, 1.0)):
-        scene, _ = _patch(tables, wi_deg, wo_deg, mode="lobes", samples=48, res=24, period_scale=scale)
+        scene, _ = _patch(tables, wi_deg, wo_deg, mode="lobes", samples=48, res=24, period_scale=scale, sun=sun)
         imgs.append(_render(scene, tmp_path).reshape(-1, 3))
     m0, m1 = imgs[0].mean(axis=0), imgs[1].mean(axis=0)
     se = np.hypot(imgs[0].std(axis=0, ddof=1), imgs[1].std(axis=0, ddof=1)) / math.sqrt(imgs[0].shape[0])
