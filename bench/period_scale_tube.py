@@ -34,6 +34,7 @@ from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
 from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
 
 TUBE_HALF_LENGTH = 1.5  # scene_setup's tube: radius 0.5, length 3 along Y
+DEMO_LIGHT_W = 3000.0  # the demo's point light at the camera (demo.py, make demo)
 
 
 def paint_period_scale(mat, middle: float, ends: float) -> None:
@@ -59,7 +60,7 @@ def render(tables: Path, painted: bool, size: tuple[int, int], samples: int, out
     ss.configure_render(scene, samples, size)
     ob = ss.add_mesh(scene, "tube")
     cam = ss.add_camera(scene, 30, 180, "tube")
-    ss.add_point(scene, cam.location.copy(), 400000.0)  # the demo's light (make demo)
+    ss.add_point(scene, cam.location.copy(), DEMO_LIGHT_W)
     mat = scm.apply_material(ob, str(tables), period_scale_range=(1.0, 1.2) if painted else None)
     if painted:
         paint_period_scale(mat, 1.0, 1.2)
