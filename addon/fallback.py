@@ -6,9 +6,10 @@ Lives in the same node group as the OSL shader, on its second output
 shader nodes evaluate the direct path's formula for one key light, the
 direct table L(s) read by an Image Texture node::
 
-    Strength · F(θh) q⁴ / (4 cos θo) · L(s) · E      as emission, s = (ωi + ωo)_xy
+    Strength · g(ωi, ωo) cos θi · L(s) · E      as emission, s = (ωi + ωo)_xy
 
-(Schlick F) plus a Principled BSDF for the highlight and the base colour.
+(g of the node's Model: Rayleigh–Rice 4 cos θi cos θo Q, or the paper's
+F_Schlick(θh) q⁴ / (4 cos θi cos θo)) plus a Principled BSDF for the highlight and the base colour.
 :func:`sync_key` writes the scene's key light (the brightest sun/point/spot
 light, or a headlight at the viewer when there is none) into the nodes named
 ``sc_key_*``; :func:`sync_image` keeps the texture on the table the shader
@@ -92,8 +93,8 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     """The Eevee / Material Preview path, from plain nodes (no OSL).
 
     The direct path's formula for one key light, the table L(s) read by an
-    Image Texture node: ``Strength · F(θh) q⁴/(4 cos θo) · L(s) · E`` as
-    emission (``s = (ωi + ωo)_xy`` in the tangent frame, Schlick F), plus a
+    Image Texture node: ``Strength · g cos θi · L(s) · E`` as emission
+    (``s = (ωi + ωo)_xy`` in the tangent frame, g of the Model input), plus a
     Principled BSDF for the highlight and the base colour.  The light sync
     writes the key light into the nodes named ``sc_key_*``.
     """
@@ -138,8 +139,38 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     fres = m.math("MULTIPLY_ADD", m.math("SUBTRACT", 1.0, r0), m.math("POWER", m.math("MAXIMUM", one_m, 0.0), 5.0), r0)
     keep = m.math("SUBTRACT", 1.0, gin.outputs["Base Alpha"])
     gain = m.math("MULTIPLY", gin.outputs["Strength"], keep)
-    geom = m.math("DIVIDE", m.math("MULTIPLY", q2, q2), m.math("MULTIPLY", m.math("MAXIMUM", cos_o, 1e-4), 4.0))
-    scalar = m.math("MULTIPLY", m.math("MULTIPLY", m.math("MULTIPLY", fres, geom), m.math("MULTIPLY", lit, atten)), gain)
+    # Paper model (Model = 1): g cos θi = F_Schlick(θh) q⁴ / (4 cos θo).
+    geom_paper = m.math("MULTIPLY", fres, m.math("DIVIDE", m.math("MULTIPLY", q2, q2),
+                                                 m.math("MULTIPLY", m.math("MAXIMUM", cos_o, 1e-4), 4.0)))
+    # Rayleigh–Rice (Model = 0, brdf.rayleigh_rice_q): g cos θi = 4 cos²θi cos θo Q, ε = (n2/n1)² ≥ 1
+    # (the square roots clamped at 0 for n2 < n1, an approximation of the preview).
+    eps = m.value("sc_eps", 1.3757)
+    e1 = m.math("SUBTRACT", eps, 1.0)
+    ci = m.math("MAXIMUM", cos_i, 0.0)
+    co = m.math("MAXIMUM", cos_o, 0.0)
+    bi = m.math("SQRT", m.math("MAXIMUM", m.math("MULTIPLY_ADD", ci, ci, e1), 0.0))
+    bo = m.math("SQRT", m.math("MAXIMUM", m.math("MULTIPLY_ADD", co, co, e1), 0.0))
+    c = m.math("SUBTRACT", m.math("MULTIPLY", ci, co), m.vec("DOT_PRODUCT", l_dir, wo))  # sin θi sin θo cos φ
+    ss = m.math("SQRT", m.math("MAXIMUM", m.math("MULTIPLY", m.math("SUBTRACT", 1.0, m.math("MULTIPLY", ci, ci)),
+                                                  m.math("SUBTRACT", 1.0, m.math("MULTIPLY", co, co))), 1e-12))
+    cp = m.math("MINIMUM", m.math("MAXIMUM", m.math("DIVIDE", c, ss), -1.0), 1.0)
+    cp2 = m.math("MULTIPLY", cp, cp)
+    sp2 = m.math("SUBTRACT", 1.0, cp2)
+    dsi = m.math("POWER", m.math("ADD", ci, bi), 2.0)
+    dso = m.math("POWER", m.math("ADD", co, bo), 2.0)
+    dpi = m.math("POWER", m.math("MULTIPLY_ADD", eps, ci, bi), 2.0)
+    dpo = m.math("POWER", m.math("MULTIPLY_ADD", eps, co, bo), 2.0)
+    q_ss = m.math("DIVIDE", cp2, m.math("MAXIMUM", m.math("MULTIPLY", dsi, dso), 1e-12))
+    q_sp = m.math("DIVIDE", m.math("MULTIPLY", m.math("MULTIPLY", bo, bo), sp2), m.math("MAXIMUM", m.math("MULTIPLY", dsi, dpo), 1e-12))
+    q_ps = m.math("DIVIDE", m.math("MULTIPLY", m.math("MULTIPLY", bi, bi), sp2), m.math("MAXIMUM", m.math("MULTIPLY", dpi, dso), 1e-12))
+    pp = m.math("SUBTRACT", m.math("MULTIPLY", m.math("MULTIPLY", bo, bi), cp), m.math("MULTIPLY", eps, ss))
+    q_pp = m.math("DIVIDE", m.math("MULTIPLY", pp, pp), m.math("MAXIMUM", m.math("MULTIPLY", dpi, dpo), 1e-12))
+    q = m.math("MULTIPLY", m.math("MULTIPLY", e1, e1),
+               m.math("MULTIPLY", m.math("ADD", m.math("ADD", q_ss, q_sp), m.math("ADD", q_ps, q_pp)), 0.5))
+    geom_rr = m.math("MULTIPLY", m.math("MULTIPLY", m.math("MULTIPLY", ci, ci), m.math("MULTIPLY", co, 4.0)), q)
+    model = m.math("MINIMUM", m.math("MAXIMUM", gin.outputs["Model"], 0.0), 1.0)
+    geom = m.math("MULTIPLY_ADD", model, m.math("SUBTRACT", geom_paper, geom_rr), geom_rr)
+    scalar = m.math("MULTIPLY", m.math("MULTIPLY", geom, m.math("MULTIPLY", lit, atten)), gain)
     rgb = m.vec("MULTIPLY", m.vec("SCALE", img.outputs["Color"], scale=scalar), key_rgb)
     emit = m.new("ShaderNodeEmission")
     group.links.new(rgb, emit.inputs["Color"])
@@ -163,6 +194,7 @@ def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict) -> None:
         img.colorspace_settings.name = "Non-Color"
     img_node.image = img
     group.nodes["sc_r0"].outputs[0].default_value = float(sh.get("r0", r0_of(sh["n1"], sh["n2"])))
+    group.nodes["sc_eps"].outputs[0].default_value = (float(sh["n2"]) / float(sh["n1"])) ** 2
     bsdf = group.nodes["sc_principled"]
     bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
     bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])

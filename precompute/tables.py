@@ -45,7 +45,7 @@ from .detect import Periodicity, detect_period
 from .errors import UserError, native_output_captured
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
-from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
+from .params import MODELS, SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
 from .spectrum import SpectrumResult, compute_spectrum, table_axis
 
 __all__ = [
@@ -814,6 +814,8 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "shading.n2": lambda v: _number(v) and 1.0 <= v <= 4.0,
     "shading.glossy_exponent": lambda v: _number(v) and v >= 0,
     "shading.glossy_alpha": lambda v: _number(v) and v > 0,
+    "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,
+    "shading.model": lambda v: v in MODELS,
     "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
     "band.period_mean_m": lambda v: _number(v) and v > 0,
     "band.period_std_m": lambda v: _number(v) and v >= 0,

@@ -383,7 +383,9 @@ class TestNormalInput:
         nt.links.new(norm.outputs["Vector"], scm.group_node(mat).inputs["Normal"])
         bumpy = render_cli._read_exr_rgb(render_cli.render_scene(scene, str(tmp_path / "c.exr"))["output"])
         assert flat.std(axis=(0, 1)).max() < 1e-6  # a flat patch: every pixel alike
-        assert bumpy.std(axis=(0, 1)).max() > 0.1
+        # Relative to the colour's level (the Rayleigh–Rice default is 1.5× dimmer here than the
+        # Kirchhoff factor this threshold was first set against, issue 12).
+        assert (bumpy.std(axis=(0, 1)) / bumpy.mean(axis=(0, 1))).max() > 0.25, (bumpy.std(axis=(0, 1)), bumpy.mean(axis=(0, 1)))
         assert np.isfinite(bumpy).all()
 
 
