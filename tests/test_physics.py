@@ -308,9 +308,10 @@ def test_directional_albedo_bounded_by_fresnel(n1, units):
 
     The glossy alone is within 2.5 % of F (the Beckmann microfacets average the exact F); the
     Rayleigh–Rice diffraction falls to nothing at grazing incidence (≤ 1e-3 F at 89.9°) instead of
-    growing as 1/cos θi like the Kirchhoff factor (the paper model here: 1.67 F at 89.9° in air,
-    relative units).  The sum exceeds F by the diffraction itself (≤ 7 % of F at 30° in water,
-    relative units), because the glossy keeps the energy the diffraction scatters: see the xfail below.
+    growing as 1/cos θi like the Kirchhoff factor (the paper model here: 0.29 F at 89.9° in air,
+    physical units).  The sum exceeds F by the diffraction itself (physical units: 1.024 F at 30° in
+    water), because the glossy keeps the energy the diffraction scatters: see the xfail below.
+    Relative units (issue 14's brightness rule) exceed F by far: xfail.  Figures: bench/furnace.py.
     """
     t = _furnace_tables(n1, units)
     assert brdf.diffraction_efficiency(t, brdf.direction(60.0, 0.0), FURNACE_LAM).max() > 0
