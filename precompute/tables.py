@@ -875,6 +875,8 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "shading.n2": lambda v: _number(v) and 1.0 <= v <= 4.0,
     "shading.glossy_exponent": lambda v: _number(v) and v >= 0,
     "shading.glossy_alpha": lambda v: _number(v) and v > 0,
+    "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,
+    "shading.model": lambda v: v in MODELS,
     "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
     "direct.s_max": lambda v: _number(v) and v >= 2.0,  # 2 × the largest period scale served (issue 17)
     "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,  # issue 12's fields, read by Tables
