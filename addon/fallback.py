@@ -106,7 +106,11 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     n = m.vec("NORMALIZE", m.vec("ADD", m.vec("SCALE", n_in, scale=use_in),
                                  m.vec("SCALE", geo.outputs["Normal"], scale=m.math("SUBTRACT", 1.0, use_in))))
     tan = gin.outputs["Tangent"]
-    t = m.vec("NORMALIZE", m.vec("SUBTRACT", tan, m.vec("SCALE", n, scale=m.vec("DOT_PRODUCT", tan, n))))
+    t0 = m.vec("NORMALIZE", m.vec("SUBTRACT", tan, m.vec("SCALE", n, scale=m.vec("DOT_PRODUCT", tan, n))))
+    # Orientation ψ turns the grating axis towards the bitangent (the shader's, issue 17).
+    psi = m.math("RADIANS", gin.outputs["Orientation"])
+    t = m.vec("ADD", m.vec("SCALE", t0, scale=m.math("COSINE", psi)),
+              m.vec("SCALE", m.vec("CROSS_PRODUCT", n, t0), scale=m.math("SINE", psi)))
     b = m.vec("CROSS_PRODUCT", n, t)
     wo = geo.outputs["Incoming"]
     # Key light: a sun (direction), a point (position, 1/d²) or, with no such light, a
@@ -124,11 +128,19 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
                                      m.vec("SCALE", geo.outputs["Incoming"], scale=is_head)))
     atten = m.math("ADD", m.math("ADD", is_sun, is_head), m.math("DIVIDE", is_point, m.math("MAXIMUM", d2, 1e-8)))
     h = m.vec("ADD", l_dir, wo)
-    sx = m.vec("DOT_PRODUCT", h, t)
-    sy = m.vec("DOT_PRODUCT", h, b)
+    # Period Scale c (issue 17): the structure scaled by c reads c² L(c s).
+    c_scale = m.math("MAXIMUM", gin.outputs["Period Scale"], 1e-3)
+    sx = m.math("MULTIPLY", m.vec("DOT_PRODUCT", h, t), c_scale)
+    sy = m.math("MULTIPLY", m.vec("DOT_PRODUCT", h, b), c_scale)
     q2 = m.vec("DOT_PRODUCT", h, h)
-    # Texture coordinates of the table (tables.build_direct_table: rows along s_y; EXR row 0 at v = 1).
-    uv = m.combine(m.math("MULTIPLY_ADD", sx, 0.25, 0.5), m.math("MULTIPLY_ADD", sy, -0.25, 0.5), 0.0)
+    # Texture coordinates of the table over s ∈ [−s_max, s_max]² (tables.build_direct_table: rows
+    # along s_y; EXR row 0 at v = 1); sc_s_inv = 1/(2 s_max), set from the manifest.
+    s_inv = m.value("sc_s_inv", 0.25)
+    uv = m.combine(m.math("MULTIPLY_ADD", sx, s_inv, 0.5),
+                   m.math("MULTIPLY_ADD", sy, m.math("MULTIPLY", s_inv, -1.0), 0.5), 0.0)
+    # 0 beyond the table's disk |c s| ≤ s_max (EXTEND would repeat its edge).
+    inside = m.math("LESS_THAN", m.math("MULTIPLY", m.math("MULTIPLY_ADD", sx, sx, m.math("MULTIPLY", sy, sy)),
+                                        m.math("MULTIPLY", s_inv, s_inv)), 0.25 + 1e-6)
     img = m.new("ShaderNodeTexImage", DIRECT_IMAGE_NODE, interpolation="Linear", extension="EXTEND")
     group.links.new(uv, img.inputs["Vector"])
     cos_i = m.vec("DOT_PRODUCT", n, l_dir)
@@ -171,6 +183,7 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     model = m.math("MINIMUM", m.math("MAXIMUM", gin.outputs["Model"], 0.0), 1.0)
     geom = m.math("MULTIPLY_ADD", model, m.math("SUBTRACT", geom_paper, geom_rr), geom_rr)
     scalar = m.math("MULTIPLY", m.math("MULTIPLY", geom, m.math("MULTIPLY", lit, atten)), gain)
+    scalar = m.math("MULTIPLY", scalar, m.math("MULTIPLY", inside, m.math("MULTIPLY", c_scale, c_scale)))
     rgb = m.vec("MULTIPLY", m.vec("SCALE", img.outputs["Color"], scale=scalar), key_rgb)
     emit = m.new("ShaderNodeEmission")
     group.links.new(rgb, emit.inputs["Color"])
@@ -186,8 +199,8 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     group.links.new(add.outputs[0], gout.inputs[FALLBACK_OUTPUT])
 
 
-def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict) -> None:
-    """Point the fallback's Image Texture at the direct table; copy the optics constants."""
+def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: float = 2.0) -> None:
+    """Point the fallback's Image Texture at the direct table (over |s| ≤ ``s_max``); copy the optics constants."""
     img_node = group.nodes[DIRECT_IMAGE_NODE]
     img = bpy.data.images.load(str(direct_path), check_existing=True)
     if img.colorspace_settings.name != "Non-Color":
@@ -195,6 +208,7 @@ def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict) -> None:
     img_node.image = img
     group.nodes["sc_r0"].outputs[0].default_value = float(sh.get("r0", r0_of(sh["n1"], sh["n2"])))
     group.nodes["sc_eps"].outputs[0].default_value = (float(sh["n2"]) / float(sh["n1"])) ** 2
+    group.nodes["sc_s_inv"].outputs[0].default_value = 0.5 / float(s_max)
     bsdf = group.nodes["sc_principled"]
     bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
     bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])

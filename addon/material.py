@@ -391,7 +391,7 @@ def apply_material(
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
     model_index = MODEL_INDEX[model or sh.get("model", "rayleigh-rice")]
 
-    fallback.set_tables(group, d / files["direct"], sh)
+    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"])
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)

@@ -277,3 +277,27 @@ def test_render_with_scale_equals_render_of_rescaled_scan(tmp_path_factory, tmp_
     m0, m1 = imgs[0].mean(axis=0), imgs[1].mean(axis=0)
     se = np.hypot(imgs[0].std(axis=0, ddof=1), imgs[1].std(axis=0, ddof=1)) / math.sqrt(imgs[0].shape[0])
     assert np.all(np.abs(m0 - m1) <= 5 * se + SYSTEMATIC * m1 + 1e-7), (m0, m1, se)
+
+
+# --- the preview fallback (no OSL) --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("c,psi", [(1.25, 0.0), (0.8, 30.0)])
+def test_fallback_takes_period_scale_and_orientation(grating, egg, tmp_path, c, psi):
+    """The group's Eevee output (plain nodes, rendered by Cycles without OSL) reads c² L(c s) in the
+    frame turned by ψ: its diffraction against brdf.direct_diffraction_rgb_per_sr (glossy off)."""
+    tables = egg if psi == 0.0 else grating
+    wi_deg, wo_deg = ((60, 0), (60, 0)) if psi == 0.0 else ((55, 30), (55, 30))
+    scene, mat = _patch(tables, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=c, orientation=psi)
+    g = _group(mat)
+    g.inputs["Glossy"].default_value = 0.0
+    nt = mat.node_tree
+    nt.links.new(g.outputs[scm.FALLBACK_OUTPUT], nt.nodes["Output (Cycles)"].inputs["Surface"])
+    scene.cycles.shading_system = False
+    mean = _render(scene, tmp_path).reshape(-1, 3).mean(axis=0)
+    t = load_tables(tables)
+    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+    ref = brdf.direct_diffraction_rgb_per_sr(t, wi, wo, period_scale=c, orientation_deg=psi) * SUN * wi[2]
+    unscaled = brdf.direct_diffraction_rgb_per_sr(t, wi, wo) * SUN * wi[2]
+    assert np.abs(unscaled - ref).max() > 0.2 * ref.max()  # the inputs matter here
+    assert np.all(np.abs(mean - ref) <= 0.05 * ref.max()), (mean, ref)
