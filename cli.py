@@ -18,8 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
+import traceback
+import warnings
 from pathlib import Path
 
 from .precompute.errors import UserError
@@ -59,17 +62,27 @@ def _wavelengths(text: str) -> list[float]:
 
 
 def _pixel_size(text: str | None) -> tuple[float, float] | None:
-    from .precompute.units import parse_length_m
+    from .precompute.limits import parse_length_option
 
     if text is None:
         return None
     parts = text.split(",")
     if len(parts) == 1:
-        v = parse_length_m(parts[0], "--pixel-size")
+        v = parse_length_option(parts[0], "pixel_size_m", "--pixel-size")
         return (v, v)
     if len(parts) == 2:
-        return (parse_length_m(parts[0], "--pixel-size"), parse_length_m(parts[1], "--pixel-size"))
+        return tuple(parse_length_option(p, "pixel_size_m", "--pixel-size") for p in parts)  # type: ignore[return-value]
     raise UserError(f"--pixel-size: '{text}' is not one length or dy,dx")
+
+
+def _note_ignored_pixel_size(hf, given: tuple[float, float] | None) -> str | None:
+    """A note when ``--pixel-size`` was given but the file carries its own calibration."""
+    from .precompute.units import format_length
+
+    if given is None or all(math.isclose(a, b, rel_tol=1e-9) for a, b in zip(hf.pixel_size_m, given)):
+        return None
+    own = " x ".join(format_length(p) for p in hf.pixel_size_m)
+    return f"--pixel-size ignored: {Path(hf.source).name or hf.format} gives its own pixel size ({own})"
 
 
 def _emit(data: dict, as_json: bool) -> None:
@@ -90,7 +103,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     from .precompute.detect import detect_period
     from .precompute.readers import list_channels, read_scan
 
-    hf = read_scan(args.file, channel=args.channel, pixel_size_m=_pixel_size(args.pixel_size))
+    given = _pixel_size(args.pixel_size)
+    hf = read_scan(args.file, channel=args.channel, pixel_size_m=given)
+    note = _note_ignored_pixel_size(hf, given)
+    if note:
+        sys.stderr.write(f"structcolor: note: {note}\n")
     per = detect_period(hf)
     v = hf.heights_m[hf.valid]
     try:
@@ -111,6 +128,7 @@ def cmd_info(args: argparse.Namespace) -> int:
             "invalid_count": hf.invalid_count,
             "dominant_period_m": _finite(per.period_m),
             "dominant_orientation_deg": _finite(per.orientation_deg),
+            **({"note": note} if note else {}),
         },
         args.json,
     )
@@ -120,28 +138,31 @@ def cmd_info(args: argparse.Namespace) -> int:
 # --- build ------------------------------------------------------------------------------------------
 def build_params_from_args(args: argparse.Namespace):
     """BuildParams from the build options (shared by build, render and demo)."""
+    from .precompute.limits import check, check_band, parse_length_option
     from .precompute.params import BuildParams, parse_medium
-    from .precompute.units import parse_length_m
 
     kw: dict[str, object] = {}
     if getattr(args, "period_mean", None):
-        kw["period_mean_m"] = parse_length_m(args.period_mean, "--period-mean")
+        kw["period_mean_m"] = parse_length_option(args.period_mean, "period_mean_m", "--period-mean")
     if getattr(args, "period_std", None):
-        kw["period_std_m"] = parse_length_m(args.period_std, "--period-std", positive=False)
+        kw["period_std_m"] = parse_length_option(args.period_std, "period_std_m", "--period-std")
     if getattr(args, "filter", None):
         kw["filter"] = args.filter
     if getattr(args, "layers_sigma", None) is not None:
-        kw["layers_sigma_per_um"] = float(args.layers_sigma)
+        kw["layers_sigma_per_um"] = check("layers_sigma_per_um", args.layers_sigma, "--layers-sigma")
     if getattr(args, "coherence_fwhm", None):
         kw["coherence_fwhm_m"] = (
-            float("inf") if args.coherence_fwhm in ("inf", "off") else parse_length_m(args.coherence_fwhm, "--coherence-fwhm")
+            float("inf") if args.coherence_fwhm in ("inf", "off")
+            else parse_length_option(args.coherence_fwhm, "coherence_fwhm_m", "--coherence-fwhm")
         )
     if getattr(args, "medium", None):
         kw["medium_ior"] = parse_medium(args.medium)
     if getattr(args, "material_ior", None) is not None:
-        kw["material_ior"] = float(args.material_ior)
+        kw["material_ior"] = check("material_ior", args.material_ior, "--material-ior")
     if getattr(args, "resolution", None) is not None:
-        kw["resolution"] = int(args.resolution)
+        kw["resolution"] = int(check("resolution", args.resolution, "--resolution"))
+    if "period_mean_m" in kw and "period_std_m" in kw:
+        check_band(kw["period_mean_m"], kw["period_std_m"], ("--period-mean", "--period-std"))  # type: ignore[arg-type]
     if getattr(args, "remove_lines", False):
         kw["remove_lines"] = True
     if getattr(args, "no_level", False):
@@ -155,7 +176,7 @@ def _add_build_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--period-mean", help="band centre μ (default: detected), e.g. 230nm")
     p.add_argument("--period-std", help="band spread σ (default 30%% of μ), e.g. 72nm")
     p.add_argument("--filter", choices=("ideal", "gaussian", "butterworth"), help="band-pass kernel (ideal)")
-    p.add_argument("--layers-sigma", type=float, help="layer blur σ_m in cycles/µm (0.41; 0 = off)")
+    p.add_argument("--layers-sigma", type=float, help="layer blur σ_m in cycles/µm (0.41; 0 = off; 0..100)")
     p.add_argument("--coherence-fwhm", help="coherence window FWHM (65um; 'off' = none)")
     p.add_argument("--medium", help="air | water | refractive index (water = 1.33)")
     p.add_argument("--material-ior", type=float, help="material refractive index n2 (1.56)")
@@ -171,7 +192,12 @@ def load_scan_or_default(file: str | None, channel: str | None = None, pixel_siz
 
     if file is None:
         return egg_sac_like()
-    return read_scan(file, channel=channel, pixel_size_m=_pixel_size(pixel_size))
+    given = _pixel_size(pixel_size)
+    hf = read_scan(file, channel=channel, pixel_size_m=given)
+    note = _note_ignored_pixel_size(hf, given)
+    if note:
+        sys.stderr.write(f"structcolor: note: {note}\n")
+    return hf
 
 
 def cmd_build(args: argparse.Namespace) -> int:
@@ -305,21 +331,58 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if argv and argv[0] == "render":
-            return cmd_render(argv[1:])
-        if argv and argv[0] == "demo":
-            from .demo import main as demo_main
+def _debug_requested(argv: list[str]) -> bool:
+    """``--debug`` anywhere on the line (removed from it), or STRUCTCOLOR_DEBUG=1."""
+    found = "--debug" in argv
+    while "--debug" in argv:
+        argv.remove("--debug")
+    return found or os.environ.get("STRUCTCOLOR_DEBUG", "") not in ("", "0")
 
-            return int(demo_main(argv[1:]) or 0)
-        args = make_parser().parse_args(argv)
-        return int(args.func(args) or 0)
-    except UserError as exc:
-        sys.stderr.write(f"structcolor: {exc}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("structcolor: interrupted\n")
-        return 130
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    A user error is one line on stderr and exit 2.  Anything else (a bug, or a
+    failure no check foresaw) is one line too, exit 1, naming ``--debug``: with
+    ``--debug`` (or ``STRUCTCOLOR_DEBUG=1``) the traceback and every Python
+    warning are printed as well; without it warnings are not shown.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = _debug_requested(argv)
+    with warnings.catch_warnings():
+        if not debug:
+            warnings.simplefilter("ignore")
+        try:
+            return _dispatch(argv)
+        except UserError as exc:
+            if debug:
+                traceback.print_exc()
+            sys.stderr.write(f"structcolor: {exc}\n")
+            return 2
+        except KeyboardInterrupt:
+            sys.stderr.write("structcolor: interrupted\n")
+            return 130
+        except MemoryError:
+            if debug:
+                traceback.print_exc()
+            sys.stderr.write("structcolor: out of memory (the input asks for more than this machine has); "
+                             "rerun with --debug for the traceback\n")
+            return 2
+        except Exception as exc:  # noqa: BLE001 - a traceback is for --debug, the user gets one line
+            if debug:
+                traceback.print_exc()
+            text = " ".join(str(exc).split())[:160]
+            sys.stderr.write(f"structcolor: internal error ({type(exc).__name__}: {text}); "
+                             "rerun with --debug for the traceback\n")
+            return 1
+
+
+def _dispatch(argv: list[str]) -> int:
+    if argv and argv[0] == "render":
+        return cmd_render(argv[1:])
+    if argv and argv[0] == "demo":
+        from .demo import main as demo_main
+
+        return int(demo_main(argv[1:]) or 0)
+    args = make_parser().parse_args(argv)
+    return int(args.func(args) or 0)

@@ -13,6 +13,8 @@ scans (ISVC), Steps 2-5.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -125,12 +127,21 @@ def coherence_window(shape: tuple[int, int], pixel_size_m: tuple[float, float], 
 
 def _gaussian_blur_axis(a: NDArray[np.float64], sigma_px: float, axis: int) -> NDArray[np.float64]:
     n = a.shape[axis]
-    radius = int(np.ceil(4 * sigma_px))
-    if radius < 1:
+    full_radius = 4.0 * sigma_px
+    if full_radius < 1:
         return a
+    # Within the grid an output texel only sees kernel taps |x| < n: a wider
+    # kernel is cut there (bounded memory for any σ) and normalised by the sum
+    # of the whole ±4σ kernel (σ√(2π)·erf(4/√2) once σ > n ≥ 1: the Riemann
+    # sum of a Gaussian that wide equals its integral to rounding).
+    radius = int(min(np.ceil(full_radius), n))
     x = np.arange(-radius, radius + 1)
     k = np.exp(-0.5 * (x / sigma_px) ** 2)
-    k /= k.sum()
+    if radius < np.ceil(full_radius):
+        r_full = math.ceil(full_radius) + 0.5
+        k /= sigma_px * math.sqrt(2.0 * math.pi) * math.erf(r_full / (sigma_px * math.sqrt(2.0)))
+    else:
+        k /= k.sum()
     m = n + 2 * radius
     size = 1 << int(np.ceil(np.log2(m + len(k))))
     pad = [(0, 0)] * a.ndim

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import UserError
+from .limits import check
 
 __all__ = [
     "HeightField",
@@ -145,7 +146,13 @@ def make_heightfield(
         pixel = tuple(float(p) for p in pixel_size_m)  # type: ignore[union-attr]
     if len(pixel) != 2 or not all(np.isfinite(p) and p > 0 for p in pixel):
         raise UserError(f"{name}: pixel size must be two positive lengths, got {pixel_size_m}")
-    h = arr.astype(np.float64) * float(height_scale_m)
+    for p in pixel:  # a damaged header's scan size, or a wrong unit: refused before any FFT
+        check("pixel_size_m", p, f"{name}: pixel size")
+    if not (np.isfinite(height_scale_m) and height_scale_m > 0):
+        raise UserError(f"{name}: the height scale {height_scale_m} m per unit is not a positive number")
+    # A damaged scale overflows some values to ±inf: they become invalid pixels, silently.
+    with np.errstate(over="ignore", invalid="ignore"):
+        h = arr.astype(np.float64) * float(height_scale_m)
     valid = np.isfinite(h)
     if not valid.any():
         raise UserError(f"{name}: no valid height in the scan (all NaN or Inf)")

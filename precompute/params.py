@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 from .errors import UserError
 from .filters import FILTER_TYPES
+from .limits import LIMITS, check, check_band
 
 __all__ = ["BuildParams", "MEDIA", "parse_medium", "VISIBLE_NM"]
 
@@ -29,9 +30,7 @@ def parse_medium(text: str | float) -> float:
             n = float(key)
         except ValueError:
             raise UserError(f"medium: '{text}' is not air, water or a refractive index") from None
-    if not math.isfinite(n) or not 1.0 <= n <= 4.0:
-        raise UserError(f"medium: refractive index {n:g} is outside [1, 4]")
-    return n
+    return check("medium_ior", n, "medium")
 
 
 @dataclass(frozen=True)
@@ -86,27 +85,25 @@ class BuildParams:
     def __post_init__(self) -> None:
         if self.filter not in FILTER_TYPES:
             raise UserError(f"filter: '{self.filter}' is not one of {', '.join(FILTER_TYPES)}")
-        if self.period_mean_m is not None and not (math.isfinite(self.period_mean_m) and self.period_mean_m > 0):
-            raise UserError(f"period-mean: must be a positive length, got {self.period_mean_m}")
-        if self.period_std_m is not None and not (math.isfinite(self.period_std_m) and self.period_std_m >= 0):
-            raise UserError(f"period-std: must be a length >= 0, got {self.period_std_m}")
-        if not (math.isfinite(self.layers_sigma_per_um) and self.layers_sigma_per_um >= 0):
-            raise UserError(f"layers-sigma: must be >= 0 cycles/µm, got {self.layers_sigma_per_um}")
-        if not (self.coherence_fwhm_m > 0):
-            raise UserError(f"coherence-fwhm: must be a positive length, got {self.coherence_fwhm_m}")
-        for name, n in (("medium", self.medium_ior), ("material-ior", self.material_ior)):
-            if not (math.isfinite(n) and 1.0 <= n <= 4.0):
-                raise UserError(f"{name}: refractive index {n} is outside [1, 4]")
-        if not (16 <= int(self.resolution) <= 4096):
-            raise UserError(f"resolution: {self.resolution} is outside 16..4096 texels")
-        if not (16 <= int(self.direct_resolution) <= 2048):
-            raise UserError(f"direct-resolution: {self.direct_resolution} is outside 16..2048 texels")
+        if self.period_mean_m is not None:
+            check("period_mean_m", self.period_mean_m)
+        if self.period_std_m is not None:
+            check("period_std_m", self.period_std_m)
+        if self.period_mean_m is not None and self.period_std_m is not None:
+            check_band(self.period_mean_m, self.period_std_m)
+        check("layers_sigma_per_um", self.layers_sigma_per_um)
+        check("coherence_fwhm_m", self.coherence_fwhm_m)
+        check("medium_ior", self.medium_ior, "medium")
+        check("material_ior", self.material_ior)
+        for key in ("resolution", "direct_resolution"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+                raise UserError(f"{LIMITS[key].name}: {value!r} is not a whole number of texels")
+            check(key, value)
         if self.units not in ("relative", "physical"):
             raise UserError(f"units: '{self.units}' is not relative or physical")
-        if not (math.isfinite(self.glossy_exponent) and self.glossy_exponent >= 0):
-            raise UserError(f"glossy-exponent: must be a finite number >= 0, got {self.glossy_exponent}")
-        if not (math.isfinite(self.reference_rms_m) and self.reference_rms_m > 0):
-            raise UserError(f"reference-rms: must be a positive length, got {self.reference_rms_m}")
+        check("glossy_exponent", self.glossy_exponent)
+        check("reference_rms_m", self.reference_rms_m)
 
     def to_json(self) -> dict[str, object]:
         """Plain dict for the manifest (``inf`` written as ``null``)."""

@@ -38,6 +38,7 @@ from . import __version__
 from .brdf import blinn_phong_to_beckmann, r0_from_ior
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
+from .limits import check_band, check_build_memory
 from .errors import UserError
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
@@ -444,6 +445,8 @@ def build_tables(
     if mu is None or not math.isfinite(mu):
         raise UserError(f"{hf.source or hf.format}: no periodic structure found; give --period-mean")
     sigma = params.period_std_m if params.period_std_m is not None else 0.3 * mu
+    check_band(mu, sigma, ("period-mean (detected)" if params.period_mean_m is None else "period-mean", "period-std"))
+    check_build_memory(hf.source or hf.format, hf.shape, params.resolution, params.direct_resolution)
     spec = compute_spectrum(hf, params, mu, sigma, progress=lambda f, m: report(0.05 + 0.7 * f, m))
     f_lo, f_hi = spec.band_per_m
     band_area = math.pi * (f_hi**2 - f_lo**2)

@@ -12,10 +12,15 @@ starts with the file name.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import stat
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import UserError
 from ..heightfield import HeightField
@@ -38,6 +43,9 @@ class Reader:
 
 
 READERS: list[Reader] = []
+
+#: Largest file read: a 6000² float64 scan is 288 MB; text exports take ~3x that.
+MAX_FILE_BYTES = 2 * 1024**3
 
 
 def register(reader: Reader) -> Reader:
@@ -72,14 +80,58 @@ def _find_reader(path: Path) -> Reader:
 
 
 def _check_path(path: str | os.PathLike) -> Path:
+    """The path as a readable regular file, refused at once otherwise.
+
+    Checked with ``stat`` before anything opens it: opening a FIFO blocks until
+    a writer comes, and a device such as ``/dev/zero`` never ends.
+    """
     p = Path(path)
-    if not p.exists():
-        raise UserError(f"{p}: no such file")
-    if p.is_dir():
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such file") from None
+    except OSError as exc:
+        raise UserError(f"{p}: cannot access ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(st.st_mode):
         raise UserError(f"{p}: is a folder, not a scan file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else (
+            "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a socket or special file")
+        raise UserError(f"{p}: is {kind}, not a regular scan file")
+    if st.st_size > MAX_FILE_BYTES:
+        raise UserError(
+            f"{p.name}: the file is {st.st_size / 2**30:.1f} GiB, more than the {MAX_FILE_BYTES / 2**30:.0f} GiB "
+            "a scan of at most 6000x6000 pixels needs (not a scan, or crop it first)"
+        )
     if not os.access(p, os.R_OK):
         raise UserError(f"{p}: not readable (permission denied)")
     return p
+
+
+@contextlib.contextmanager
+def _quiet_numbers():
+    """Overflow to ``inf`` in a damaged file's scaling is handled (masked or refused), not printed."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
+
+
+def _call(reader: Reader, p: Path, func: Callable[..., object], *args: object, **kw: object):
+    """Run a reader function; anything it raises on a damaged file becomes one line."""
+    try:
+        with _quiet_numbers():
+            return func(p, *args, **kw)
+    except UserError:
+        raise
+    except MemoryError as exc:
+        raise UserError(f"{p.name}: {reader.name}: cannot read (out of memory: the header declares "
+                        "more data than fits; the file is damaged)") from exc
+    except RecursionError as exc:
+        raise UserError(f"{p.name}: {reader.name}: cannot read (nesting too deep; the file is damaged)") from exc
+    except Exception as exc:  # noqa: BLE001 - third-party parsers raise anything on damage
+        text = " ".join(str(exc).split())[:120]
+        raise UserError(f"{p.name}: {reader.name}: cannot read ({type(exc).__name__}: {text}); "
+                        "the file is truncated or corrupted") from exc
 
 
 def read_scan(
@@ -107,13 +159,7 @@ def read_scan(
     """
     p = _check_path(path)
     reader = _find_reader(p)
-    try:
-        return reader.read(p, channel=channel, pixel_size_m=pixel_size_m)
-    except UserError:
-        raise
-    except (OSError, ValueError, KeyError, IndexError, EOFError, TypeError) as exc:
-        # Third-party readers raise all sorts on damaged files; the user needs one line.
-        raise UserError(f"{p.name}: cannot read as {reader.name} ({type(exc).__name__}: {exc})") from exc
+    return _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
 
 
 def list_channels(path: str | os.PathLike) -> list[str]:
@@ -121,8 +167,8 @@ def list_channels(path: str | os.PathLike) -> list[str]:
     p = _check_path(path)
     reader = _find_reader(p)
     if reader.channels is None:
-        return [reader.read(p).channel]
-    return reader.channels(p)
+        return [_call(reader, p, reader.read).channel]
+    return _call(reader, p, reader.channels)
 
 
 # Import order is signature priority: specific containers before generic arrays.

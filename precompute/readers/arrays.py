@@ -7,12 +7,15 @@ as metres unless ``height_unit`` is given through the ``.npy`` side-car-free API
 
 from __future__ import annotations
 
+import math
+import struct
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UserError
 from ..heightfield import HeightField, make_heightfield
+from ..limits import check_grid
 from . import Reader, register
 
 __all__ = ["read_npy", "read_text_array"]
@@ -26,13 +29,50 @@ def _need_pixel(path: Path, pixel_size_m: object) -> tuple[float, float] | float
     return pixel_size_m  # type: ignore[return-value]
 
 
+def _npy_layout(path: Path) -> tuple[np.dtype, tuple[int, ...], bool, int]:
+    """dtype, shape, Fortran order and data offset of a ``.npy``, checked against the file size."""
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(f, max_header_size=10000)
+            elif version in ((2, 0), (3, 0)):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(f, max_header_size=10000)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+        except (ValueError, SyntaxError, EOFError, OSError, TypeError, struct.error) as exc:
+            text = " ".join(str(exc).split())[:100]
+            raise UserError(f"{path.name}: not a valid .npy array (header: {text})") from None
+        offset = f.tell()
+    if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
+        raise UserError(f"{path.name}: .npy holds {dtype} values (Python objects or records), not heights; "
+                        "refused (no pickle is ever loaded)")
+    if any(int(n) < 0 for n in shape):
+        raise UserError(f"{path.name}: .npy header declares the negative shape {shape} (the file is damaged)")
+    count = math.prod(int(n) for n in shape)
+    if count * dtype.itemsize > size - offset:
+        raise UserError(
+            f"{path.name}: file is truncated: shape {shape} of {dtype} needs {count * dtype.itemsize} bytes "
+            f"after the header, the file has {size - offset}"
+        )
+    return dtype, tuple(int(n) for n in shape), bool(fortran), offset
+
+
 def read_npy(path: Path, channel: str | None = None, pixel_size_m=None) -> HeightField:
-    """Read a 2-D ``.npy`` array of heights in metres."""
+    """Read a 2-D ``.npy`` array of heights in metres.
+
+    The header is checked against the file size before anything is mapped;
+    object (pickle) arrays are refused, never loaded.
+    """
     pixel = _need_pixel(path, pixel_size_m)
-    try:
-        arr = np.load(path, allow_pickle=False, mmap_mode="r")  # size checked before reading it all
-    except (ValueError, OSError, EOFError) as exc:
-        raise UserError(f"{path.name}: not a valid .npy array ({exc})") from exc
+    dtype, shape, fortran, offset = _npy_layout(path)
+    if len(shape) != 2:
+        raise UserError(f"{path.name}: height data must be 2-D, got shape {shape}")
+    check_grid(f"{path.name}: npy", shape[1], shape[0])
+    if not np.issubdtype(dtype, np.number) or np.issubdtype(dtype, np.complexfloating):
+        raise UserError(f"{path.name}: height data must be real numbers, got {dtype}")
+    arr = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C")
     return make_heightfield(arr, pixel, format="npy", channel=channel or "Height", source=str(path))
 
 
