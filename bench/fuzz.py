@@ -135,6 +135,122 @@ def mutate(data: bytes, rng: random.Random, kind: str) -> bytes:
     return bytes(b)
 
 
+def _tiff_tag_value_offset(data: bytes, code: int) -> int | None:
+    """Byte offset of the (out-of-line) value of tag ``code`` in the first IFD of a classic TIFF."""
+    if data[:4] not in (b"II*\0", b"MM\0*"):
+        return None
+    e = "<" if data[:2] == b"II" else ">"
+    (ifd,) = struct.unpack_from(e + "I", data, 4)
+    (n,) = struct.unpack_from(e + "H", data, ifd)
+    for i in range(n):
+        tag, typ, count, value = struct.unpack_from(e + "HHII", data, ifd + 2 + 12 * i)
+        if tag == code:
+            return value if typ == 12 else ifd + 2 + 12 * i + 8
+    return None
+
+
+def _set_double(data: bytes, off: int | None, value: float) -> bytes:
+    if off is None:
+        return data
+    b = bytearray(data)
+    struct.pack_into(("<" if data[:2] == b"II" else ">") + "d", b, off, value)
+    return bytes(b)
+
+
+def _set_int(data: bytes, off: int, value: int, fmt: str = "<I") -> bytes:
+    b = bytearray(data)
+    struct.pack_into(fmt, b, off, value)
+    return bytes(b)
+
+
+def _sub(pattern: bytes, value: bytes, every: bool = False):
+    """Replace group 1 of the first (or every) match of ``pattern`` in the header by ``value``."""
+    def edit(data: bytes) -> bytes:
+        head, tail = data[:65536], data[65536:]
+        spans = [m.span(1) for m in re.finditer(pattern, head)][: None if every else 1]
+        for s, e in reversed(spans):  # padded with spaces: byte offsets after it stay valid
+            head = head[:s] + value.ljust(e - s) + head[e:]
+        return head + tail
+    return edit
+
+
+def _gwy_int(key: bytes, value: int):
+    def edit(data: bytes) -> bytes:
+        i = data.find(key + b"\0i")
+        return data if i < 0 else _set_int(data, i + len(key) + 2, value, "<i")
+    return edit
+
+
+_HUGE = b"4000000000"
+#: Header-field edits the issue names, by file suffix: (label, edit).
+TARGETED: dict[str, list[tuple[str, object]]] = {
+    ".ibw": [
+        ("noteSize=2^31-1", lambda d: _set_int(d, 12, 0x7FFFFFFF)),
+        ("dimLabelsSize[2]=2^31-1", lambda d: _set_int(d, 44, 0x7FFFFFFF)),
+        ("wfmSize=-1", lambda d: _set_int(d, 4, 0xFFFFFFFF)),
+        ("version=9", lambda d: _set_int(d, 0, 9, "<h")),
+    ],
+    ".nid": [
+        ("GroupCount huge", _sub(rb"GroupCount=(\d+)", _HUGE)),
+        ("Gr0-Count huge", _sub(rb"Gr0-Count=(\d+)", _HUGE)),
+        ("Points=0", _sub(rb"\nPoints=(\d+)", b"0", True)),
+        ("Lines=0", _sub(rb"\nLines=(\d+)", b"0", True)),
+        ("Points huge", _sub(rb"\nPoints=(\d+)", _HUGE, True)),
+        ("Dim0Range=0", _sub(rb"Dim0Range=([^\r\n]+)", b"0", True)),
+        ("Dim0Range=nan", _sub(rb"Dim0Range=([^\r\n]+)", b"nan", True)),
+        ("SaveBits=7", _sub(rb"SaveBits=(\d+)", b"7", True)),
+    ],
+    "nanoscope": [
+        ("Samps/line=0", _sub(rb"Samps/line: (\d+)", b"0", True)),
+        ("Number of lines=0", _sub(rb"Number of lines: (\d+)", b"0", True)),
+        ("Number of lines huge", _sub(rb"Number of lines: (\d+)", _HUGE)),
+        ("Scan Size=0", _sub(rb"Scan Size: ([\d.]+)", b"0")),
+        ("Data offset huge", _sub(rb"Data offset: (\d+)", _HUGE)),
+        ("Data length huge", _sub(rb"Data length: (\d+)", _HUGE, True)),
+        ("Bytes/pixel=3", _sub(rb"Bytes/pixel: (\d+)", b"3")),
+    ],
+    ".mi": [
+        ("xPixels=0", _sub(rb"xPixels +(\d+)", b"0")),
+        ("yPixels huge", _sub(rb"yPixels +(\d+)", _HUGE)),
+        ("xLength=0", _sub(rb"xLength +(\S+)", b"0")),
+        ("xLength=nan", _sub(rb"xLength +(\S+)", b"nan")),
+    ],
+    "wsxm": [
+        ("columns=0", _sub(rb"Number of columns: (\d+)", b"0")),
+        ("rows huge", _sub(rb"Number of rows: (\d+)", _HUGE)),
+        ("X Amplitude=0", _sub(rb"X Amplitude: ([\d.]+)", b"0")),
+        ("header size huge", _sub(rb"Image header size: (\d+)", _HUGE)),
+    ],
+    ".jpk": [
+        (f"ulength={v}", (lambda v: lambda d: _set_double(d, _tiff_tag_value_offset(d, 32834), v))(v))
+        for v in (float("nan"), float("inf"), 5e-324, 1e300, 0.0, -1.0)
+    ] + [("ilength huge", lambda d: _set_int(d, _tiff_tag_value_offset(d, 32838) or 0, 0x7FFFFFFF))],
+    ".gwy": [
+        ("xres=0", _gwy_int(b"xres", 0)),
+        ("xres huge", _gwy_int(b"xres", 0x7FFFFFFF)),
+        ("yres=-1", _gwy_int(b"yres", -1)),
+    ],
+    ".gsf": [
+        ("XRes=0", _sub(rb"XRes = (\d+)", b"0")),
+        ("YRes huge", _sub(rb"YRes = (\d+)", _HUGE)),
+        ("XReal=nan", _sub(rb"XReal = (\S+)", b"nan")),
+    ],
+    ".txt": [
+        ("Width=0", _sub(rb"Width ?: ([\d.]+)", b"0")),
+        ("Image Width huge", _sub(rb"Image Width : (\d+)", _HUGE)),
+    ],
+}
+
+
+def _targeted(path: Path) -> list[tuple[str, object]]:
+    name = path.name.lower()
+    if name.endswith((".di", ".000", ".003", ".spm")):
+        return TARGETED["nanoscope"]
+    if name.endswith((".stp", ".top")):
+        return TARGETED["wsxm"]
+    return TARGETED.get(path.suffix.lower(), [])
+
+
 def _file_cases(path: Path, rng: random.Random, per_file: int) -> list[Case]:
     data = path.read_bytes()
     kinds = ("truncate", "flip", "header")
@@ -143,6 +259,10 @@ def _file_cases(path: Path, rng: random.Random, per_file: int) -> list[Case]:
         kind = kinds[i % 3]
         m = mutate(data, rng, kind)
         out.append(Case(f"{path.name}:{kind}:{i}", ["info", "{file}"], m.hex(), suffix=path.name))
+    for label, edit in _targeted(path):
+        m = edit(data)  # type: ignore[operator]
+        if m != data:
+            out.append(Case(f"{path.name}:field:{label}", ["info", "{file}"], m.hex(), suffix=path.name))
     return out
 
 

@@ -145,7 +145,9 @@ def make_heightfield(
     else:
         pixel = tuple(float(p) for p in pixel_size_m)  # type: ignore[union-attr]
     if len(pixel) != 2 or not all(np.isfinite(p) and p > 0 for p in pixel):
-        raise UserError(f"{name}: pixel size must be two positive lengths, got {pixel_size_m}")
+        shown = ", ".join(f"{p:.3g} m" for p in pixel) if len(pixel) == 2 else str(pixel_size_m)
+        raise UserError(f"{name}: pixel size ({shown}) is not two positive lengths "
+                        "(a scan size of zero, negative or NaN: the file is damaged)")
     for p in pixel:  # a damaged header's scan size, or a wrong unit: refused before any FFT
         check("pixel_size_m", p, f"{name}: pixel size")
     if not (np.isfinite(height_scale_m) and height_scale_m > 0):

@@ -65,7 +65,7 @@ class Range:
         if self.unit == "m":
             from .units import format_length
 
-            return f"{format_length(self.lo)} … {format_length(self.hi)}"
+            return f"{format_length(self.lo) if self.lo else '0'} … {format_length(self.hi)}"
         unit = f" {self.unit}" if self.unit else ""
         return f"{self.lo:g} … {self.hi:g}{unit}"
 

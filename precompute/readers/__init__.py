@@ -13,6 +13,7 @@ starts with the file name.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import stat
 import warnings
@@ -108,12 +109,25 @@ def _check_path(path: str | os.PathLike) -> Path:
     return p
 
 
+#: Third-party parsers that log (kilobytes, sometimes) about a damaged file.
+_CHATTY_LOGGERS = ("tifffile", "igor2", "h5py", "gwyfile")
+
+
 @contextlib.contextmanager
 def _quiet_numbers():
-    """Overflow to ``inf`` in a damaged file's scaling is handled (masked or refused), not printed."""
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        yield
+    """Overflow to ``inf`` in a damaged file's scaling is handled (masked or refused), not printed;
+    the parsers' own log lines are held back too (the error line says what went wrong)."""
+    loggers = [logging.getLogger(n) for n in _CHATTY_LOGGERS]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            yield
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
 
 
 def _call(reader: Reader, p: Path, func: Callable[..., object], *args: object, **kw: object):

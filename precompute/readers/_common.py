@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import UserError
+from ..limits import check_grid
 from ..units import LENGTH_UNITS_M
 
 __all__ = [
@@ -20,6 +21,7 @@ __all__ = [
     "pick_channel",
     "length_unit_m",
     "need_bytes",
+    "need_grid",
     "fail",
 ]
 
@@ -105,6 +107,11 @@ def length_unit_m(unit: str | None) -> float | None:
     u = unit.strip().replace("\u00b5", "u").replace("\u03bc", "u").lower()
     u = {"um": "um", "micron": "um", "microns": "um", "~m": "um", "angstrom": "a"}.get(u, u)
     return LENGTH_UNITS_M.get(u)
+
+
+def need_grid(path: Path, fmt: str, nx: object, ny: object) -> tuple[int, int]:
+    """The header's grid ``(nx, ny)`` as ints in 1 … 6000² pixels, checked before any allocation."""
+    return check_grid(f"{path.name}: {fmt}", nx, ny)
 
 
 def need_bytes(path: Path, fmt: str, buf: bytes | memoryview, end: int, what: str = "data") -> None:

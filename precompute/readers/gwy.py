@@ -28,7 +28,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, pick_channel
+from ._common import fail, length_unit_m, need_grid, pick_channel
 
 __all__ = ["read_gwy", "gwy_channels"]
 
@@ -109,6 +109,8 @@ class _Parser:
                 self._need(pos, 4)
                 (count,) = struct.unpack_from("<I", self.buf, pos)
                 pos += 4
+                if count > len(self.buf) - pos:  # every item takes at least a byte
+                    raise _Truncated(pos + count)
                 if t in _ARRAY:
                     dt, n = _ARRAY[t]
                     self._need(pos, count * n)
@@ -181,6 +183,7 @@ def read_gwy(path: Path, channel: str | None = None, pixel_size_m=None) -> Heigh
         data = np.asarray(f["data"], dtype=np.float64)
     except KeyError as exc:
         raise fail(path, FMT, f"channel '{name}' lacks {exc.args[0]}") from None
+    need_grid(path, FMT, xres, yres)
     if data.size != xres * yres:
         raise fail(path, FMT, f"channel '{name}' has {data.size} values for {xres}x{yres} pixels")
     data = data.reshape(yres, xres)

@@ -18,6 +18,7 @@ row 0 is the image top, as Gwyddion shows it.
 from __future__ import annotations
 
 import logging
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -32,11 +33,35 @@ __all__ = ["read_ibw", "ibw_channels"]
 FMT = "ibw"
 
 
+#: Byte offsets of the int32 size fields in the binary header of each Igor
+#: version (PTN003): v5 wfm, formula, note, data units, 4 dim units, 4 dim
+#: labels, sIndices, options 1 and 2.
+_SIZE_FIELDS = {
+    1: (2,),
+    2: (2, 6, 10),
+    3: (2, 6, 10, 14),
+    5: (4, 8, 12, 16, 20, 24, 28, 32, 36, 40, 44, 48, 52, 56, 60),
+}
+
+
+def _check_sizes(path: Path, buf: bytes) -> None:
+    """Every size the binary header declares fits in the file (before igor2 allocates it)."""
+    endian = "<" if buf[0] != 0 else ">"  # Igor writes the version in the file's byte order
+    (version,) = struct.unpack_from(endian + "h", buf, 0)
+    if version not in _SIZE_FIELDS:
+        raise fail(path, FMT, f"unknown Igor binary wave version {version} (the file is damaged)")
+    sizes = [struct.unpack_from(endian + "i", buf, off)[0] for off in _SIZE_FIELDS[version]]
+    if any(n < 0 for n in sizes) or sum(sizes) > len(buf):
+        raise fail(path, FMT, f"the header declares {sum(sizes)} bytes of wave, note and labels "
+                   f"({', '.join(map(str, sizes))}); the file has {len(buf)} (damaged or truncated)")
+
+
 def _load(path: Path) -> tuple[dict[str, Any], list[str], bytes]:
     from igor2 import binarywave
 
     buf = path.read_bytes()
     need_bytes(path, FMT, buf, 64 + 320, "the Igor headers")
+    _check_sizes(path, buf)
     log = logging.getLogger("igor2")
     level = log.level
     log.setLevel(logging.CRITICAL)  # igor2 logs kilobytes of raw bytes on a damaged wave

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, pick_channel
+from ._common import fail, need_grid, pick_channel
 
 __all__ = ["read_h5jpk", "h5jpk_channels"]
 
@@ -93,6 +93,7 @@ def read_h5jpk(path: Path, channel: str | None = None, pixel_size_m=None) -> Hei
             ulen, vlen = float(ma["position-pattern.grid.ulength"]), float(ma["position-pattern.grid.vlength"])
         except KeyError as exc:
             raise fail(path, "h5-jpk", f"no scan grid in the header ({exc})") from exc
+        ni, nj = need_grid(path, "h5-jpk", ni, nj)
         data = g[datasets[0]]
         if data.ndim != 2 or data.shape[0] != ni * nj:
             raise fail(path, "h5-jpk", f"data of shape {data.shape} does not fit the {ni}x{nj} grid")

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, need_bytes, pick_channel
+from ._common import fail, length_unit_m, need_bytes, need_grid, pick_channel
 
 __all__ = ["read_mi", "mi_channels"]
 
@@ -71,6 +71,7 @@ def read_mi(path: Path, channel: str | None = None, pixel_size_m=None) -> Height
         rng = float(buffers[i]["bufferRange"])
     except (KeyError, ValueError) as exc:
         raise fail(path, FMT, f"header lacks a valid {exc}") from None
+    nx, ny = need_grid(path, FMT, nx, ny)
     n = nx * ny
     if kind in ("BINARY", "BINARY_32"):
         bits = 32 if kind == "BINARY_32" else 16

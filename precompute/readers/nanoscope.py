@@ -33,7 +33,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, need_bytes, pick_channel
+from ._common import fail, length_unit_m, need_bytes, need_grid, pick_channel
 
 __all__ = ["read_nanoscope", "nanoscope_channels"]
 
@@ -163,8 +163,7 @@ def read_nanoscope(path: Path, channel: str | None = None, pixel_size_m=None) ->
             o = int(_num(path, other, "data offset"))
             n = int(_num(path, other, "data length", 0))
             need_bytes(path, FMT, buf, o + n, f"channel '{oname}'")
-    nx = int(_num(path, sec, "samps/line"))
-    ny = int(_num(path, sec, "number of lines"))
+    nx, ny = need_grid(path, FMT, _num(path, sec, "samps/line"), _num(path, sec, "number of lines"))
     bpp = int(_num(path, sec, "bytes/pixel", 2))
     if bpp not in (2, 4):
         raise fail(path, FMT, f"unsupported {bpp} bytes per pixel")

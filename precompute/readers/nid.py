@@ -22,7 +22,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, need_bytes, pick_channel
+from ._common import fail, length_unit_m, need_bytes, need_grid, pick_channel
 
 __all__ = ["read_nid", "nid_channels"]
 
@@ -47,13 +47,23 @@ def _parse(path: Path) -> tuple[bytes, int, list[tuple[str, dict[str, str]]]]:
     if ds is None:
         raise fail(path, FMT, "no [DataSet] section")
     images: list[tuple[str, dict[str, str]]] = []
-    for g in range(int(ds.get("GroupCount", 0))):
-        for c in range(int(ds.get(f"Gr{g}-Count", 0))):
-            ref = ds.get(f"Gr{g}-Ch{c}")
-            if ref and ref in sections:
-                s = sections[ref]
-                images.append((f"{s.get('Dim2Name', ref)} ({s.get('Frame', ds.get(f'Gr{g}-Name', g))})", s))
+    # Walk the Gr<g>-Ch<c> entries the header has, not range(GroupCount): a
+    # damaged count (4e9) must not drive a loop.
+    groups = _count(path, ds, "GroupCount")
+    refs = sorted((int(m.group(1)), int(m.group(2)), v) for k, v in ds.items()
+                  if (m := re.fullmatch(r"Gr(\d+)-Ch(\d+)", k)))
+    for g, c, ref in refs:
+        if g < groups and c < _count(path, ds, f"Gr{g}-Count") and ref in sections:
+            s = sections[ref]
+            images.append((f"{s.get('Dim2Name', ref)} ({s.get('Frame', ds.get(f'Gr{g}-Name', g))})", s))
     return buf, end + 2, images
+
+
+def _count(path: Path, ds: dict[str, str], key: str) -> int:
+    try:
+        return int(ds.get(key, 0))
+    except ValueError:
+        raise fail(path, FMT, f"'{key}={ds.get(key)}' is not a whole number") from None
 
 
 def nid_channels(path: Path) -> list[str]:
@@ -74,6 +84,8 @@ def read_nid(path: Path, channel: str | None = None, pixel_size_m=None) -> Heigh
     names = [n for n, _ in images]
     idx = pick_channel(path, FMT, names, channel)
     # Check the whole data block, not just this channel: a cut file is damaged.
+    for _, s in images:
+        need_grid(path, FMT, _f(path, s, "Points"), _f(path, s, "Lines"))
     total = sum(int(_f(path, s, "Points")) * int(_f(path, s, "Lines"))
                 * (int(_f(path, s, "SaveBits")) if "SaveBits" in s else 32) // 8 for _, s in images)
     need_bytes(path, FMT, buf, pos + total, f"{len(images)} images")

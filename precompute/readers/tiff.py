@@ -38,7 +38,7 @@ import numpy as np
 from ..errors import UserError
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, pick_channel
+from ._common import fail, length_unit_m, need_grid, pick_channel
 
 __all__ = ["read_tiff", "tiff_channels"]
 
@@ -120,8 +120,9 @@ def _park(path: Path, tif: Any, channel: str | None) -> HeightField:
     xreal, yreal = struct.unpack_from("<dd", head, 140)  # µm
     gain, z_scale, z_offset = struct.unpack_from("<ddd", head, 220)
     z_unit = _wstr(head, 244, 8)
+    xres, yres = need_grid(path, "park", xres, yres)
     n = xres * yres
-    if n <= 0 or xreal <= 0 or yreal <= 0:
+    if n <= 0 or not xreal > 0 or not yreal > 0:
         raise fail(path, "park", f"bad size {xres}x{yres} / {xreal}x{yreal} µm in the header")
     if len(data) == 4 * n:
         raw = np.frombuffer(data, dtype="<f4", count=n)

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, need_bytes
+from ._common import fail, length_unit_m, need_bytes, need_grid
 
 __all__ = ["read_wsxm"]
 
@@ -67,6 +67,7 @@ def read_wsxm(path: Path, channel: str | None = None, pixel_size_m=None) -> Heig
     dtype = _DTYPES.get(head.get("image data type", "short").lower())
     if dtype is None:
         raise fail(path, FMT, f"unsupported Image Data Type '{head['image data type']}'")
+    nx, ny = need_grid(path, FMT, nx, ny)
     n = nx * ny
     need_bytes(path, FMT, buf, start + n * np.dtype(dtype).itemsize, f"{nx}x{ny} {dtype} values")
     raw = np.frombuffer(buf, dtype=dtype, count=n, offset=start).reshape(ny, nx).astype(np.float64)
