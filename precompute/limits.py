@@ -206,8 +206,10 @@ def estimate_build_bytes(shape: tuple[int, int], resolution: int = 512, direct_r
     Counted from :func:`precompute.spectrum.compute_spectrum`: the scan and its
     levelled copy (float64), the half-spectrum (complex128) and the power and
     band-pass arrays over it (float64, a few at once), then the resampling and
-    blur buffers per table texel and the direct table.  ``bench/fuzz.py`` and
-    tests/test_fuzz.py compare it with the peak measured by the OS.
+    blur buffers per table texel and the direct table, plus a fixed overhead.
+    tests/test_fuzz.py holds it above the peak the OS measures for a build
+    (``ru_maxrss``): 1024² → 98 MiB measured, 148 MiB estimated; 3000² → 274
+    vs 519 MiB; 512² at resolution 2048 → 501 vs 591 MiB.
     """
     ny, nx = (int(s) for s in shape)
     n = ny * nx
@@ -216,7 +218,8 @@ def estimate_build_bytes(shape: tuple[int, int], resolution: int = 512, direct_r
     fourier = 16 * half + 4 * 8 * half  # spectrum, power, |f|, kernel
     table = 12 * 8 * resolution * resolution + 4 * 8 * resolution * resolution  # resample, blur (padded), outputs
     direct = 6 * 8 * direct_resolution * direct_resolution
-    return int(scan + fourier + table + direct)
+    fixed = 64 * 1024**2  # colour tables, EXR encoding, interpreter growth (measured ≈ 50 MiB at 1024²)
+    return int(scan + fourier + table + direct + fixed)
 
 
 def _cgroup_limit() -> float:

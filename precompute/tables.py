@@ -21,6 +21,7 @@ paper's relative units: every scan has the same mean power in μ±σ).
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -601,17 +602,34 @@ def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
             _write_exr(tmp / "direct.exr", tables.direct)
         with open(tmp / "manifest.json", "w") as f:
             json.dump(tables.manifest, f, indent=2, allow_nan=False)
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        _swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def _swap_in(tmp: Path, out: Path) -> None:
+    """Rename the finished ``tmp`` to ``out``, replacing an old folder.
+
+    Two builds of one folder at once race here: the other may create ``out``
+    between our check and our rename (ENOTEMPTY/EEXIST) or move it away
+    (ENOENT); each is retried, and the last complete folder wins.
+    """
+    old = out.with_name(f".{out.name}.old-{os.getpid()}")
+    for attempt in range(5):
+        shutil.rmtree(old, ignore_errors=True)
+        try:
+            if out.exists():
+                os.replace(out, old)
+                os.replace(tmp, out)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, out)
+            return
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOENT) or attempt == 4:
+                raise
 
 
 def read_manifest(folder: str | os.PathLike) -> dict:
