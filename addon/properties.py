@@ -14,7 +14,7 @@ import math
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from ..precompute.errors import UserError
+from ..precompute.limits import check_band
 from ..precompute.params import MEDIA, BuildParams
 
 __all__ = ["StructcolorSettings", "build_params", "scan_spec", "medium_ior", "classes", "register", "unregister"]
@@ -210,11 +210,7 @@ def build_params(settings: StructcolorSettings) -> BuildParams:
     else:
         mean_m = settings.period_mean_nm * 1e-9
         std_m = settings.period_std_nm * 1e-9
-        if settings.period_std_nm >= settings.period_mean_nm:
-            raise UserError(
-                f"Period Spread σ ({settings.period_std_nm:g} nm) must be below Period Mean μ "
-                f"({settings.period_mean_nm:g} nm); lower σ"
-            )
+        check_band(mean_m, std_m, ("Period Mean μ", "Period Spread σ"))  # the CLI's rule, named as in the panel
     coherence_m = settings.coherence_um * 1e-6 if settings.coherence_um > 0 else math.inf
     return BuildParams(
         period_mean_m=mean_m,

@@ -242,11 +242,22 @@ class TestSpectraAndBands:
         assert psd[near].sum() > 0.99 * psd.sum()  # the power sits at the grating's period
 
     @pytest.mark.parametrize("sigma", [400e-9, 600e-9, 4e-6])
-    def test_sigma_at_least_mu(self, sigma):
-        t = build_tables(grating(), P.replace(period_std_m=sigma))
-        assert_tables_finite(t)
-        f_lo, f_hi = t.manifest["band"]["band_per_m"]
-        assert np.isfinite(f_hi) and f_hi <= t.f_max_per_m and t.spectrum.sum() > 0
+    def test_sigma_at_least_mu_refused(self, sigma):
+        """σ ≥ μ leaves the band 1/(μ+σ)…1/(μ−σ) without an upper edge: refused by
+        the one rule the CLI and the panel share (precompute.limits.check_band)."""
+        with pytest.raises(UserError, match="period-std: σ = .* must be below the period mean"):
+            P.replace(period_std_m=sigma)
+
+    def test_sigma_at_least_detected_mu_refused(self):
+        """The same rule when μ is detected from the scan (grating of 400 nm)."""
+        with pytest.raises(UserError, match=r"must be below the period mean μ = 40\d nm \(period-mean \(detected\)\)"):
+            build_tables(grating(), BuildParams(period_std_m=500e-9, resolution=64))
+
+    def test_band_limits_unbounded_edge_still_capped(self):
+        """band_limits itself still returns inf for kσ ≥ μ (the caller caps it)."""
+        from structcolor.precompute.filters import band_limits
+
+        assert band_limits(400e-9, 400e-9)[1] == np.inf
 
     def test_single_bright_texel_delta_spectrum(self):
         w = np.zeros((32, 32))
@@ -437,7 +448,7 @@ class TestFuzzedSweep:
         holes=st.booleans(),
         n1=st.floats(1.0, 4.0),
         n2=st.floats(1.0, 4.0),
-        sigma_frac=st.sampled_from([0.0, 0.3, 1.0, 2.0]),
+        sigma_frac=st.sampled_from([0.0, 0.3, 0.6, 0.95]),
         seed=st.integers(0, 2**16),
     )
     def test_tables_finite_on_small_random_scans(self, ny, nx, px_nm, aspect, rms_nm, holes, n1, n2, sigma_frac, seed):

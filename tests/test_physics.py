@@ -110,7 +110,9 @@ def test_bennett_porteus_total_integrated_scatter():
     """TIS = R (4π σ n1/λ)² at normal incidence when all scatter propagates."""
     hf = random_rough(2e-9, 2e-6, size_px=512, pixel_m=100e-9)
     lam = 550.0
-    params = BuildParams(period_mean_m=20e-6, period_std_m=20e-6, medium_ior=1.0, **SHARP)
+    # σ just below μ (σ < μ is the one band rule): the upper edge 1/(μ−σ) lies far above
+    # Nyquist, so the band is every frequency above 1/(2μ), as an open band would be.
+    params = BuildParams(period_mean_m=20e-6, period_std_m=0.999 * 20e-6, medium_ior=1.0, **SHARP)
     tables = build_tables(hf, params, units="physical")
     wi = brdf.direction(0.0, 0.0)
     tis = first_order_efficiency(tables, wi, lam, 1.0) + first_order_efficiency(tables, wi, lam, -1.0)
