@@ -11,8 +11,8 @@ and a fresh one continues).
 
 A case passes when it either reads (exit 0) or ends with exit 2 and exactly one
 stderr line beginning ``structcolor:``, with no traceback and no MemoryError;
-the worker's peak resident memory (``ru_maxrss`` of the worker, and the
-parent's ``getrusage(RUSAGE_CHILDREN)``) must stay under the bound.
+the worker's peak resident memory (its ``VmHWM`` after each case; the
+parent also reports ``getrusage(RUSAGE_CHILDREN)``) must stay under the bound.
 
 Usage::
 
@@ -62,11 +62,30 @@ class Case:
 
     name: str
     argv: list[str]
-    #: Bytes of the input file (hex), written to ``{file}`` in ``argv``; None: no file.
+    #: Bytes of the input file (hex), written to ``{file}`` in ``argv``; None: see ``source``.
     data_hex: str | None = None
     suffix: str = ""
     #: ``fifo`` | ``dir`` | ``empty`` | ``device`` | ``""``: a special input.
     special: str = ""
+    #: The real file the input is made from, and how: ``copy``, ``truncate:SEED``,
+    #: ``flip:SEED``, ``header:SEED`` or ``field:INDEX`` (made in the worker, so a
+    #: long run never holds thousands of mutated copies in memory).
+    source: str = ""
+    recipe: str = ""
+
+    def data(self) -> bytes | None:
+        """The input file's bytes (None: no regular file)."""
+        if self.data_hex is not None:
+            return bytes.fromhex(self.data_hex)
+        if not self.source:
+            return None
+        raw = Path(self.source).read_bytes()
+        kind, _, arg = self.recipe.partition(":")
+        if kind == "copy":
+            return raw
+        if kind == "field":
+            return _targeted(Path(self.source))[int(arg)][1](raw)  # type: ignore[operator]
+        return mutate(raw, random.Random(int(arg)), kind)
 
 
 @dataclass
@@ -252,17 +271,15 @@ def _targeted(path: Path) -> list[tuple[str, object]]:
 
 
 def _file_cases(path: Path, rng: random.Random, per_file: int) -> list[Case]:
-    data = path.read_bytes()
     kinds = ("truncate", "flip", "header")
-    out = []
-    for i in range(per_file):
-        kind = kinds[i % 3]
-        m = mutate(data, rng, kind)
-        out.append(Case(f"{path.name}:{kind}:{i}", ["info", "{file}"], m.hex(), suffix=path.name))
-    for label, edit in _targeted(path):
-        m = edit(data)  # type: ignore[operator]
-        if m != data:
-            out.append(Case(f"{path.name}:field:{label}", ["info", "{file}"], m.hex(), suffix=path.name))
+    src = str(path)
+    out = [Case(f"{path.name}:{kinds[i % 3]}:{i}", ["info", "{file}"], suffix=path.name, source=src,
+                recipe=f"{kinds[i % 3]}:{rng.randrange(2**32)}") for i in range(per_file)]
+    data = path.read_bytes()
+    for j, (label, edit) in enumerate(_targeted(path)):
+        if edit(data) != data:  # type: ignore[operator]
+            out.append(Case(f"{path.name}:field:{label}", ["info", "{file}"], suffix=path.name, source=src,
+                            recipe=f"field:{j}"))
     return out
 
 
@@ -288,13 +305,12 @@ OPTION_EXTREMES: list[list[str]] = [
 
 def option_cases(valid_file: Path) -> list[Case]:
     """Every option extreme as a ``build`` of a small valid array."""
-    data = valid_file.read_bytes().hex()
     out = []
     for extra in OPTION_EXTREMES:
         argv = ["build", "{file}", "-o", "{out}", "--resolution", "64", *extra]
         if "--pixel-size" not in extra:
             argv += ["--pixel-size", "20nm"]
-        out.append(Case("option:" + " ".join(extra), argv, data, suffix="grating.npy"))
+        out.append(Case("option:" + " ".join(extra), argv, suffix="grating.npy", source=str(valid_file), recipe="copy"))
     return out
 
 
@@ -350,11 +366,26 @@ def _materialise(case: Case, work: Path) -> tuple[list[str], Path | None]:
         os.mkfifo(target)
     elif case.special == "dir":
         target.mkdir()
-    elif case.data_hex is not None:
-        target.write_bytes(bytes.fromhex(case.data_hex))
+    else:
+        data = case.data()
+        if data is not None:
+            target.write_bytes(data)
     out = work / "out"
     argv = [a.replace("{file}", str(target)).replace("{out}", str(out)) for a in case.argv]
     return argv, target
+
+
+def peak_rss_bytes() -> int:
+    """This process's peak resident memory: ``VmHWM`` of its own address space.
+
+    (``ru_maxrss`` would do, but Linux carries the forking parent's RSS into a
+    child's ``ru_maxrss`` at exec; ``VmHWM`` starts afresh with the new image.)
+    """
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # pragma: no cover
 
 
 def _worker() -> int:
@@ -391,7 +422,7 @@ def _worker() -> int:
             left = sorted(q.name for q in work.iterdir() if q.name not in keep)
         finally:
             shutil.rmtree(work, ignore_errors=True)
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        rss = peak_rss_bytes()
         sys.__stdout__.write(json.dumps({"name": case.name, "rc": rc, "stderr": err.getvalue(),
                                          "seconds": seconds, "maxrss_bytes": rss, "leftover": left}) + "\n")
         sys.__stdout__.flush()
@@ -505,10 +536,10 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="scfuzz-ref-"))
     try:
         cases = make_cases(a.seed, a.per_file, valid_file=valid_grating(tmp / "grating.npy"))
+        t0 = time.perf_counter()
+        results = run_cases(cases)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    t0 = time.perf_counter()
-    results = run_cases(cases)
     summary = summarise(results)
     summary["seed"], summary["per_file"], summary["wall_s"] = a.seed, a.per_file, time.perf_counter() - t0
     text = json.dumps(summary, indent=1)
