@@ -16,7 +16,7 @@ parent also reports ``getrusage(RUSAGE_CHILDREN)``) must stay under the bound.
 
 Usage::
 
-    .venv/bin/python bench/fuzz.py                      # the long run (≈1,500 cases)
+    .venv/bin/python bench/fuzz.py                      # the long run (≈8,300 cases)
     .venv/bin/python bench/fuzz.py --per-file 8 --json  # a short run
 
 The test suite (tests/test_fuzz.py) runs a small seeded sample of the same
@@ -48,6 +48,8 @@ AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "a
 RLIMIT_AS_BYTES = 2 * 1024**3 + 512 * 1024**2
 #: Peak resident memory a worker may reach over all its cases.
 PEAK_RSS_BOUND_BYTES = 2 * 1024**3
+#: One mutation in this many runs ``build`` instead of ``info``.
+BUILD_EVERY = 8
 #: Seconds one case may take before it counts as a hang.
 CASE_TIMEOUT_S = 20.0
 
@@ -273,8 +275,11 @@ def _targeted(path: Path) -> list[tuple[str, object]]:
 def _file_cases(path: Path, rng: random.Random, per_file: int) -> list[Case]:
     kinds = ("truncate", "flip", "header")
     src = str(path)
-    out = [Case(f"{path.name}:{kinds[i % 3]}:{i}", ["info", "{file}"], suffix=path.name, source=src,
-                recipe=f"{kinds[i % 3]}:{rng.randrange(2**32)}") for i in range(per_file)]
+    # Every BUILD_EVERY-th mutation is built (tables at 64²), so header-derived values
+    # (pixel size, heights) go through the whole pipeline; the rest are read by ``info``.
+    build = ["build", "{file}", "-o", "{out}", "--resolution", "64"]
+    out = [Case(f"{path.name}:{kinds[i % 3]}:{i}", build if i % BUILD_EVERY == BUILD_EVERY - 1 else ["info", "{file}"],
+                suffix=path.name, source=src, recipe=f"{kinds[i % 3]}:{rng.randrange(2**32)}") for i in range(per_file)]
     data = path.read_bytes()
     for j, (label, edit) in enumerate(_targeted(path)):
         if edit(data) != data:  # type: ignore[operator]
@@ -300,6 +305,11 @@ OPTION_EXTREMES: list[list[str]] = [
     ["--medium", v] for v in ("0", "nan", "inf", "-1", "1e300", "vacuum")
 ] + [
     ["--material-ior", v] for v in ("0", "nan", "inf", "1e300", "-1")
+] + [
+    ["--channel", "x" * 10000], ["--channel", "\u00b5\u2603\U0001f600"], ["--channel", ""], ["--filter", "bogus"],
+    ["--period-mean", "230nm", "--period-std", "0", "--filter", "butterworth", "--layers-sigma", "100",
+     "--coherence-fwhm", "100nm", "--medium", "4", "--material-ior", "1"],
+    ["--period-mean", "1mm"], ["--coherence-fwhm", "off"], ["--resolution", "4096", "--period-mean", "230nm"],
 ]
 
 
@@ -527,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=18)
-    ap.add_argument("--per-file", type=int, default=72, help="mutations per real file (72 → ≈1,500 cases)")
+    ap.add_argument("--per-file", type=int, default=400, help="mutations per real file (400 → ≈8,300 cases)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     ap.add_argument("--out", type=Path, help="write the summary JSON here")
     a = ap.parse_args(argv)

@@ -207,18 +207,22 @@ def estimate_build_bytes(shape: tuple[int, int], resolution: int = 512, direct_r
     levelled copy (float64), the half-spectrum (complex128) and the power and
     band-pass arrays over it (float64, a few at once), then the resampling and
     blur buffers per table texel and the direct table, plus a fixed overhead.
-    tests/test_fuzz.py holds it above the peak the OS measures for a build
-    (``ru_maxrss``): 1024² → 98 MiB measured, 148 MiB estimated; 3000² → 274
-    vs 519 MiB; 512² at resolution 2048 → 501 vs 591 MiB.
+    Measured on builds (resident peak ``VmHWM`` / address-space growth
+    ``VmPeak`` − start, against this estimate): 1024² scan 98 / 228 MiB vs 260
+    MiB; 3000² 274 / 311 vs 631 MiB; 256² at resolution 2048 474 / 670 vs 934
+    MiB.  tests/test_fuzz.py holds the estimate above the measured peak.
     """
     ny, nx = (int(s) for s in shape)
     n = ny * nx
     half = ny * (nx // 2 + 1)
     scan = 3 * 8 * n + n  # heights, levelled copy, a temporary; the mask
     fourier = 16 * half + 4 * 8 * half  # spectrum, power, |f|, kernel
-    table = 12 * 8 * resolution * resolution + 4 * 8 * resolution * resolution  # resample, blur (padded), outputs
+    # Resampling sums/counts, blur (padded), spectrum, alias table and its work arrays:
+    # ≈ 113 B per texel resident at 2048² and ≈ 160 B of address space; 192 B keeps
+    # the estimate above both (an RLIMIT_AS counts address space).
+    table = 24 * 8 * resolution * resolution
     direct = 6 * 8 * direct_resolution * direct_resolution
-    fixed = 64 * 1024**2  # colour tables, EXR encoding, interpreter growth (measured ≈ 50 MiB at 1024²)
+    fixed = 160 * 1024**2  # colour tables, EXR encoding, allocator and library address space (≈ 130 MiB seen)
     return int(scan + fourier + table + direct + fixed)
 
 

@@ -43,7 +43,7 @@ CLI = str(ROOT / "structcolor")
 CASE_SECONDS_BOUND = 10.0
 PEAK_RSS_BOUND = fuzz.PEAK_RSS_BOUND_BYTES
 #: Mutations per real file in the fast tier (the bench default is 72).
-FAST_PER_FILE = 24
+FAST_PER_FILE = 48
 
 
 def _show(results: list[fuzz.Result]) -> str:
