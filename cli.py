@@ -26,6 +26,7 @@ import warnings
 from pathlib import Path
 
 from .precompute.errors import UserError
+from .precompute.limits import LIMITS
 
 __all__ = ["main"]
 
@@ -45,8 +46,9 @@ def _angles(text: str, name: str) -> tuple[float, float]:
         raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)") from None
     if len(parts) != 2 or not all(math.isfinite(p) for p in parts):
         raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)")
-    if not 0.0 <= parts[0] <= 90.0:
-        raise UserError(f"{name}: θ = {parts[0]:g}° is outside 0..90 (directions point away from the surface)")
+    theta = LIMITS["theta_deg"]
+    if not theta.lo <= parts[0] <= theta.hi:
+        raise UserError(f"{name}: θ = {parts[0]:g}° is outside {theta.lo:g}..{theta.hi:g} (directions point away from the surface)")
     return parts[0], parts[1]
 
 

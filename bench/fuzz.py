@@ -156,18 +156,32 @@ def mutate(data: bytes, rng: random.Random, kind: str) -> bytes:
     return bytes(b)
 
 
-def _tiff_tag_value_offset(data: bytes, code: int) -> int | None:
-    """Byte offset of the (out-of-line) value of tag ``code`` in the first IFD of a classic TIFF."""
+def _tiff_tag_value_offset(data: bytes, code: int, page: int = 0) -> int | None:
+    """Byte offset of the value of tag ``code`` in IFD ``page`` of a classic TIFF
+    (the value field itself when the value fits in it)."""
     if data[:4] not in (b"II*\0", b"MM\0*"):
         return None
     e = "<" if data[:2] == b"II" else ">"
     (ifd,) = struct.unpack_from(e + "I", data, 4)
+    for _ in range(page):
+        (n,) = struct.unpack_from(e + "H", data, ifd)
+        (ifd,) = struct.unpack_from(e + "I", data, ifd + 2 + 12 * n)
+        if not ifd:
+            return None
     (n,) = struct.unpack_from(e + "H", data, ifd)
+    sizes = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 6: 1, 7: 1, 8: 2, 9: 4, 10: 8, 11: 4, 12: 8}
     for i in range(n):
         tag, typ, count, value = struct.unpack_from(e + "HHII", data, ifd + 2 + 12 * i)
         if tag == code:
-            return value if typ == 12 else ifd + 2 + 12 * i + 8
+            return value if sizes.get(typ, 1) * count > 4 else ifd + 2 + 12 * i + 8
     return None
+
+
+def _set_tag_int(code: int, page: int, value: int):
+    def edit(data: bytes) -> bytes:
+        off = _tiff_tag_value_offset(data, code, page)
+        return data if off is None else _set_int(data, off, value, ("<" if data[:2] == b"II" else ">") + "I")
+    return edit
 
 
 def _set_double(data: bytes, off: int | None, value: float) -> bytes:
@@ -245,7 +259,17 @@ TARGETED: dict[str, list[tuple[str, object]]] = {
     ".jpk": [
         (f"ulength={v}", (lambda v: lambda d: _set_double(d, _tiff_tag_value_offset(d, 32834), v))(v))
         for v in (float("nan"), float("inf"), 5e-324, 1e300, 0.0, -1.0)
-    ] + [("ilength huge", lambda d: _set_int(d, _tiff_tag_value_offset(d, 32838) or 0, 0x7FFFFFFF))],
+    ] + [("ilength huge", _set_tag_int(32838, 0, 0x7FFFFFFF)),
+         ("slot count huge", _set_tag_int(32896, 1, 0x7FFFFFFF)),
+         ("page-1 width huge", _set_tag_int(256, 1, 0x7FFFFFFF))],
+    ".tiff": [
+        ("park xres huge", lambda d: _set_int(d, (_tiff_tag_value_offset(d, 50435) or 0) + 100, 0x7FFFFFFF)),
+        ("park yres=0", lambda d: _set_int(d, (_tiff_tag_value_offset(d, 50435) or 0) + 104, 0)),
+        ("park gain 1e308", lambda d: _set_double(_set_double(d, (_tiff_tag_value_offset(d, 50435) or 0) + 220, 1e308),
+                                                  (_tiff_tag_value_offset(d, 50435) or 0) + 228, 1e308)),
+        ("park x size nan", lambda d: _set_double(d, (_tiff_tag_value_offset(d, 50435) or 0) + 140, float("nan"))),
+        ("width huge", _set_tag_int(256, 0, 0x7FFFFFFF)),
+    ],
     ".gwy": [
         ("xres=0", _gwy_int(b"xres", 0)),
         ("xres huge", _gwy_int(b"xres", 0x7FFFFFFF)),

@@ -29,6 +29,7 @@ Plain TIFF: the first page as metres; needs ``pixel_size_m``.
 
 from __future__ import annotations
 
+import math
 import struct
 from pathlib import Path
 from typing import Any
@@ -83,6 +84,14 @@ def _open(path: Path) -> Any:
             tif.close()
             raise fail(path, FMT, f"file is truncated: image data run to byte {end}, the file has {size}")
     return tif
+
+
+def _check_page(path: Path, fmt: str, page: Any) -> None:
+    """The page's declared size is bounded before tifffile allocates it (width 2³¹ → 2 TiB)."""
+    need_grid(path, fmt, page.imagewidth, page.imagelength)
+    samples = max(1, math.prod(int(n) for n in page.shape) // max(1, page.imagewidth * page.imagelength))
+    if samples > 4:
+        raise fail(path, fmt, f"image page declares {samples} samples per pixel (the file is damaged)")
 
 
 def _tag(page: Any, code: int, default: Any = None) -> Any:
@@ -157,7 +166,9 @@ def _jpk_pages(tif: Any) -> list[tuple[str, Any]]:
 
 
 def _jpk_slot(page: Any) -> tuple[str, float, float, str]:
-    nslots = int(_tag(page, 32896, 0) or 0)
+    # Slot tags run from 32912 in steps of 48 up to the last tag code 65535: at most
+    # 680 slots, whatever a damaged count says.
+    nslots = max(0, min(int(_tag(page, 32896, 0) or 0), (65535 - 32912) // 48 + 1))
     slots: dict[str, tuple[float, float, str]] = {}
     for i in range(nslots):
         base = 32912 + 48 * i
@@ -192,6 +203,7 @@ def _jpk(path: Path, tif: Any, channel: str | None) -> HeightField:
     end = max((o + c for o, c in zip(page.dataoffsets, page.databytecounts)), default=0)
     if end > path.stat().st_size:
         raise fail(path, "jpk", f"file is truncated: channel '{label}' needs {end} bytes")
+    _check_page(path, "jpk", page)
     try:
         raw = page.asarray()
     except Exception as exc:
@@ -235,6 +247,7 @@ def read_tiff(path: Path, channel: str | None = None, pixel_size_m=None) -> Heig
             if pixel_size_m is None:
                 raise fail(path, FMT, "a plain TIFF has no calibration; give --pixel-size "
                            "(heights are taken as metres)")
+            _check_page(path, FMT, tif.pages[0])
             arr = tif.pages[0].asarray()
         except UserError:
             raise
