@@ -10,7 +10,7 @@ FILE ?=
 PYTHON313 ?= $(shell for p in python3.13 $$HOME/.pyenv/versions/3.13*/bin/python3.13 /root/.pyenv/versions/3.13*/bin/python3.13 /usr/local/bin/python3.13 /usr/bin/python3.13; do \
 	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 13))' 2>/dev/null; then command -v $$p; break; fi; done)
 
-.PHONY: venv demo test test-fast bench bench-quick extension clean
+.PHONY: venv demo test test-fast bench bench-quick fuzz extension clean
 
 $(PY): requirements.txt
 	@if [ -z "$(PYTHON313)" ]; then \
@@ -37,6 +37,10 @@ bench: $(PY)
 
 bench-quick: $(PY)
 	$(PY) bench/run.py --quick
+
+# The long seeded mutation fuzz of every real file (tests/test_fuzz.py runs a sample).
+fuzz: $(PY)
+	$(PY) bench/fuzz.py --out bench/results/fuzz.json
 
 extension: $(PY)
 	$(PY) build_extension.py

@@ -540,6 +540,7 @@ def summarise(results: list[Result]) -> dict[str, object]:
         "memory_errors": sum("memory" in r.problems for r in results),
         "max_case_seconds": max((r.seconds for r in results if r.rc is not None), default=0.0),
         "peak_rss_bytes_children": children,
+        "peak_rss_bytes_worker_vmhwm": max((r.maxrss_bytes for r in results), default=0),
         "rlimit_as_bytes": RLIMIT_AS_BYTES,
         "peak_rss_bound_bytes": PEAK_RSS_BOUND_BYTES,
         "case_timeout_s": CASE_TIMEOUT_S,
