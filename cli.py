@@ -10,7 +10,9 @@ Commands (angles in degrees, θ from the normal, φ from the tangent X)::
     demo [-o out] [FILE]                     (tables + slice, then the render)
 
 Bad input exits with status 2 and one line on stderr naming the file or
-option; no traceback for user errors.
+option; no traceback and no Python warning reach the user unless ``--debug``
+(anywhere on the line) or ``STRUCTCOLOR_DEBUG=1`` asks for them.  Valid
+ranges of every option: :mod:`precompute.limits`.
 """
 
 from __future__ import annotations
