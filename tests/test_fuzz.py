@@ -348,3 +348,20 @@ def test_two_builds_of_one_folder_at_once(afm_dir, tmp_path):
     assert [p.returncode for p in procs] == [0, 0], results
     assert sorted(p.name for p in out.iterdir()) == ["alias.exr", "direct.exr", "manifest.json", "rgb_weights.exr", "spectrum.exr"]
     assert [p.name for p in tmp_path.iterdir()] == ["tables"]  # no temporary or old folder left
+
+
+def test_panel_obeys_the_same_ranges():
+    """The panel's settings go through the same checks (issue 14: one rule for both)."""
+    pytest.importorskip("bpy")
+    from types import SimpleNamespace
+
+    from structcolor.addon import properties
+
+    base = dict(use_detected_period=False, period_mean_nm=230.0, period_std_nm=72.0, coherence_um=65.0,
+                layers_sigma_per_um=0.41, filter="ideal", medium="WATER", medium_ior_custom=1.0,
+                material_ior=1.56, resolution=512)
+    assert properties.build_params(SimpleNamespace(**base)).period_std_m == pytest.approx(72e-9)
+    with pytest.raises(UserError, match="Period Spread σ: σ = 300 nm must be below the period mean μ = 230 nm"):
+        properties.build_params(SimpleNamespace(**{**base, "period_std_nm": 300.0}))
+    with pytest.raises(UserError, match="layers-sigma: 10000 cycles/µm is outside the valid range 0 … 100"):
+        properties.build_params(SimpleNamespace(**{**base, "layers_sigma_per_um": 1e4}))
