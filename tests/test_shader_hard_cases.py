@@ -71,8 +71,9 @@ def weak(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def wide(tmp_path_factory):
-    """σ > μ: the band reaches f_max, the outermost texels of the table carry power."""
-    return _write(tmp_path_factory, "wide", _small_egg(), period_mean_m=200e-9, period_std_m=250e-9)
+    """σ → μ (σ < μ is the one band rule): the upper edge 1/(μ−σ) = 1/(1 nm) lies far
+    beyond f_max, so the band reaches it and the outermost texels of the table carry power."""
+    return _write(tmp_path_factory, "wide", _small_egg(), period_mean_m=200e-9, period_std_m=199e-9)
 
 
 @pytest.fixture(scope="module")
