@@ -436,7 +436,7 @@ def _worker() -> int:
 
     for line in sys.stdin:
         case = Case(**json.loads(line))
-        work = Path(tempfile.mkdtemp(prefix="scfuzz-"))
+        work = Path(tempfile.mkdtemp(prefix="case-", dir=os.environ.get("SCFUZZ_BASE")))
         try:
             argv, _ = _materialise(case, work)
             err = io.StringIO()
@@ -489,17 +489,30 @@ def classify(r: Result) -> Result:
     return r
 
 
-def _spawn() -> subprocess.Popen:
+def _spawn(base: Path) -> subprocess.Popen:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
-               PYTHONWARNINGS="default")
+               PYTHONWARNINGS="default", SCFUZZ_BASE=str(base))
     return subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env, bufsize=1)
 
 
 def run_cases(cases: list[Case], timeout_s: float = CASE_TIMEOUT_S) -> list[Result]:
-    """Run the cases one after another in a worker; respawn it after a hang."""
+    """Run the cases one after another in a worker; respawn it after a hang.
+
+    Every case's folder lives in one run folder, removed at the end (a killed
+    worker cannot clean up after itself); the worker reports what a case left
+    behind in its own folder.
+    """
+    base = Path(tempfile.mkdtemp(prefix="scfuzz-run-"))
+    try:
+        return _run_cases(cases, timeout_s, base)
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
+
+
+def _run_cases(cases: list[Case], timeout_s: float, base: Path) -> list[Result]:
     results: list[Result] = []
-    proc = _spawn()
+    proc = _spawn(base)
     i = 0
     while i < len(cases):
         case = cases[i]
@@ -519,7 +532,7 @@ def run_cases(cases: list[Case], timeout_s: float = CASE_TIMEOUT_S) -> list[Resu
             proc.wait()
             results.append(classify(Result(case.name, None if not crashed else -9,
                                            "" if not crashed else "worker died", timeout_s, 0)))
-            proc = _spawn()
+            proc = _spawn(base)
         i += 1
     assert proc.stdin is not None
     proc.stdin.close()
