@@ -444,7 +444,7 @@ def build_tables(
         period = detect_period(hf)
     mu = params.period_mean_m if params.period_mean_m is not None else period.period_m
     if mu is None or not math.isfinite(mu):
-        raise UserError(f"{hf.source or hf.format}: no periodic structure found; give --period-mean")
+        raise UserError(f"{hf.source or hf.format}: {period.reason or 'no periodic structure found'}; give --period-mean")
     sigma = params.period_std_m if params.period_std_m is not None else 0.3 * mu
     check_band(mu, sigma, ("period-mean (detected)" if params.period_mean_m is None else "period-mean", "period-std"))
     check_build_memory(hf.source or hf.format, hf.shape, params.resolution, params.direct_resolution)
