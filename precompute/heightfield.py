@@ -149,7 +149,7 @@ def make_heightfield(
         raise UserError(f"{name}: pixel size ({shown}) is not two positive lengths "
                         "(a scan size of zero, negative or NaN: the file is damaged)")
     for p in pixel:  # a damaged header's scan size, or a wrong unit: refused before any FFT
-        check("pixel_size_m", p, f"{name}: pixel size")
+        check("file_pixel_size_m", p, f"{name}: pixel size")
     if not (np.isfinite(height_scale_m) and height_scale_m > 0):
         raise UserError(f"{name}: the height scale {height_scale_m} m per unit is not a positive number")
     # A damaged scale overflows some values to ±inf: they become invalid pixels, silently.

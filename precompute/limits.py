@@ -11,7 +11,11 @@ before anything is allocated.
 quantity               valid range                 why
 =====================  ==========================  ================================
 pixel size             1 pm … 100 µm               no AFM resolves finer; 6000 px of
-                                                   100 µm is already 0.6 m
+                                                   100 µm is already 0.6 m (options,
+                                                   and every build)
+pixel size read        1 fm … 10 m                 wider, so unit-less XYZ lists (1 m
+from a file                                        steps) still read; beyond it the
+                                                   header is damaged (1e-300, 1e300)
 period mean μ          1 nm … 1 mm                 the scan limits it further
                                                    (Nyquist, scan length)
 period spread σ        0 ≤ σ < μ                   the band 1/(μ+σ)…1/(μ−σ) must be
@@ -73,6 +77,7 @@ class Range:
 #: Every numeric input, by its BuildParams / header name.
 LIMITS: dict[str, Range] = {
     "pixel_size_m": Range("pixel-size", 1e-12, 1e-4, "m"),
+    "file_pixel_size_m": Range("pixel size", 1e-15, 10.0, "m"),
     "period_mean_m": Range("period-mean", 1e-9, 1e-3, "m"),
     "period_std_m": Range("period-std", 0.0, 1e-3, "m"),
     "layers_sigma_per_um": Range("layers-sigma", 0.0, 100.0, "cycles/µm"),

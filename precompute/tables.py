@@ -39,7 +39,7 @@ from . import __version__
 from .brdf import blinn_phong_to_beckmann, r0_from_ior
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
-from .limits import check_band, check_build_memory
+from .limits import check, check_band, check_build_memory
 from .errors import UserError
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
@@ -436,6 +436,10 @@ def build_tables(
     )
     units, glossy_exponent = params.units, params.glossy_exponent
     check_plausible_heights(hf)
+    for px in hf.pixel_size_m:  # a file may read with 1 m steps (unit-less XYZ); tables need an AFM's scale
+        check("pixel_size_m", px, f"{hf.source or hf.format}: pixel size",
+              "the file's lateral unit is probably not metres; give --pixel-size")
+    check_build_memory(hf.source or hf.format, hf.shape, params.resolution, params.direct_resolution)
     if params.period_mean_m is not None and params.period_std_m is not None:
         # The band is given: detection would only fill the manifest's "detected" entry.
         period = Periodicity(float("nan"), float("nan"), 0.0)
@@ -447,7 +451,6 @@ def build_tables(
         raise UserError(f"{hf.source or hf.format}: {period.reason or 'no periodic structure found'}; give --period-mean")
     sigma = params.period_std_m if params.period_std_m is not None else 0.3 * mu
     check_band(mu, sigma, ("period-mean (detected)" if params.period_mean_m is None else "period-mean", "period-std"))
-    check_build_memory(hf.source or hf.format, hf.shape, params.resolution, params.direct_resolution)
     spec = compute_spectrum(hf, params, mu, sigma, progress=lambda f, m: report(0.05 + 0.7 * f, m))
     f_lo, f_hi = spec.band_per_m
     band_area = math.pi * (f_hi**2 - f_lo**2)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail
+from ._common import fail, need_grid
 
 __all__ = ["read_x3p"]
 
@@ -33,6 +33,8 @@ FMT = "x3p"
 _DTYPES = {"I": "<i2", "L": "<i4", "F": "<f4", "D": "<f8"}
 #: The archive's matrix may not exceed this many bytes (a 16k x 16k float64 scan).
 MAX_DATA_BYTES = 16384 * 16384 * 8
+#: main.xml is a few kB; a member that unpacks to more is damaged.
+MAX_XML_BYTES = 16 * 1024**2
 
 
 def _strip(tag: str) -> str:
@@ -89,6 +91,8 @@ def _read(path: Path, channel: str | None) -> HeightField:
         if not mains:
             raise fail(path, FMT, "the archive has no main.xml")
         base = posixpath.dirname(mains[0])
+        if zf.getinfo(mains[0]).file_size > MAX_XML_BYTES:  # zipfile reads no more than it declares
+            raise fail(path, FMT, f"main.xml unpacks to {zf.getinfo(mains[0]).file_size} bytes (damaged or a zip bomb)")
         try:
             root = ET.fromstring(zf.read(mains[0]))
         except ET.ParseError as exc:
@@ -103,6 +107,7 @@ def _read(path: Path, channel: str | None) -> HeightField:
         nz = int(_float(path, root, "Record3/MatrixDimension/SizeZ", 1.0))
         if nx < 1 or ny < 1 or nz != 1:
             raise fail(path, FMT, f"matrix {nx}x{ny}x{nz} is not one 2-D layer")
+        nx, ny = need_grid(path, FMT, nx, ny)  # before the data member is unpacked
         for ax in ("CX", "CY"):
             kind = _text(path, root, f"Record1/Axes/{ax}/AxisType", "I")
             if kind.upper() != "I":
