@@ -2,7 +2,7 @@
 
 Seeded and deterministic: the cases are truncations, byte flips and header
 field edits (numbers in text headers, integers and doubles in binary headers
-set to 0, -1, huge, NaN, Inf, denormal) of every file in ``../shared/afm/``,
+set to 0, -1, huge, NaN, Inf, denormal) of every file in ``../shared/afm/`` and ``tests/data/afm/``,
 plus extremes of every build option, a FIFO, a device, an empty file and a
 folder.  Each case runs ``cli.main`` in a worker process that holds an address
 space limit (``RLIMIT_AS``), so an allocation above the bound fails instead of
@@ -16,7 +16,7 @@ parent also reports ``getrusage(RUSAGE_CHILDREN)``) must stay under the bound.
 
 Usage::
 
-    .venv/bin/python bench/fuzz.py                      # the long run (≈8,300 cases)
+    .venv/bin/python bench/fuzz.py                      # the long run (≈9,300 cases)
     .venv/bin/python bench/fuzz.py --per-file 8 --json  # a short run
 
 The test suite (tests/test_fuzz.py) runs a small seeded sample of the same
@@ -43,6 +43,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "afm"))
+#: The repository's own small reader samples (XYZ lists, .mdt, .sur, .x3p, localised exports).
+DATA_DIR = ROOT / "tests" / "data" / "afm"
+
+
+def real_files() -> list[Path]:
+    """Every instrument file the fuzz mutates: ../shared/afm and tests/data/afm."""
+    return sorted(p for d in (AFM_DIR, DATA_DIR) if d.is_dir() for p in d.iterdir()
+                  if p.is_file() and p.suffix not in (".md", ".py"))
 
 #: Address-space limit of a worker: an allocation that would exceed it fails.
 RLIMIT_AS_BYTES = 2 * 1024**3 + 512 * 1024**2
@@ -383,7 +391,7 @@ def make_cases(seed: int, per_file: int, files: list[Path] | None = None,
                valid_file: Path | None = None) -> list[Case]:
     """All cases, in a fixed order for a given seed."""
     rng = random.Random(seed)
-    files = sorted(files if files is not None else (p for p in AFM_DIR.iterdir() if p.suffix != ".md"))
+    files = sorted(files if files is not None else real_files())
     cases: list[Case] = []
     for p in files:
         cases += _file_cases(p, rng, per_file)
@@ -575,7 +583,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=18)
-    ap.add_argument("--per-file", type=int, default=400, help="mutations per real file (400 → ≈8,300 cases)")
+    ap.add_argument("--per-file", type=int, default=300, help="mutations per real file (300 → ≈9,300 cases)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     ap.add_argument("--out", type=Path, help="write the summary JSON here")
     a = ap.parse_args(argv)

@@ -54,7 +54,7 @@ def _show(results: list[fuzz.Result]) -> str:
 
 @pytest.fixture(scope="module")
 def fast_run(afm_dir, tmp_path_factory) -> tuple[list[fuzz.Case], list[fuzz.Result], float]:
-    files = sorted(p for p in afm_dir.iterdir() if p.suffix != ".md")
+    files = fuzz.real_files()
     valid = fuzz.valid_grating(tmp_path_factory.mktemp("fuzz") / "grating.npy")
     cases = fuzz.make_cases(18, FAST_PER_FILE, files=files, valid_file=valid)
     t0 = time.perf_counter()
