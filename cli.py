@@ -21,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
 import traceback
@@ -33,12 +34,29 @@ from .precompute.limits import LIMITS
 __all__ = ["main"]
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad option in one line (exit 2), no usage dump."""
+#: A value that starts like a negative number (``-5``, ``-5,180``, ``-5nm``, ``-.5``) is a value, not an option.
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of every verb: a bad option is one line (exit 2), no usage dump; negative values parse.
+
+    argparse alone takes ``--wi -5,180`` for two options ("expected one
+    argument"); here anything starting ``-<digit>`` is a value, so the option's
+    own check names what is wrong with it.
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"structcolor {self.prog.split()[-1]}: {message}\n")
+        sys.stderr.write(f"{self.prog}: {message}\n")
         raise SystemExit(2)
+
+    def _parse_optional(self, arg_string: str):  # type: ignore[no-untyped-def]
+        if _NEGATIVE_VALUE.match(arg_string):
+            return None
+        return super()._parse_optional(arg_string)
+
+
+_Parser = Parser  # older name
 
 
 def _angles(text: str, name: str) -> tuple[float, float]:
@@ -54,13 +72,21 @@ def _angles(text: str, name: str) -> tuple[float, float]:
     return parts[0], parts[1]
 
 
+#: Finest step of ``brdf --wavelengths`` (nm): at most 4001 wavelengths over the visible range.
+MIN_WAVELENGTH_STEP_NM = 0.1
+
+
 def _wavelengths(text: str) -> list[float]:
     try:
         lo, hi, step = (float(p) for p in text.split(":"))
     except ValueError:
         raise UserError(f"--wavelengths: '{text}' is not START:STOP:STEP in nm") from None
+    if not all(math.isfinite(v) for v in (lo, hi, step)):
+        raise UserError(f"--wavelengths: '{text}' needs finite numbers (START:STOP:STEP in nm)")
     if not (380.0 <= lo <= hi <= 780.0) or step <= 0:
         raise UserError(f"--wavelengths: '{text}' must lie within 380:780 with a positive step")
+    if step < MIN_WAVELENGTH_STEP_NM:
+        raise UserError(f"--wavelengths: step {step:g} nm is below {MIN_WAVELENGTH_STEP_NM:g} nm")
     n = int(math.floor((hi - lo) / step + 1e-9)) + 1
     return [lo + i * step for i in range(n)]
 
@@ -209,15 +235,16 @@ def load_scan_or_default(file: str | None, channel: str | None = None, pixel_siz
 
 def cmd_build(args: argparse.Namespace) -> int:
     """Build a table folder from a scan (cached: unchanged inputs are not rebuilt)."""
-    from .precompute.tables import build_tables, cache_key, tables_up_to_date, write_tables
+    from .precompute.tables import build_tables, cache_key, check_table_target, tables_up_to_date, verify_tables, write_tables
 
     t0 = time.perf_counter()
+    check_table_target(args.output, "-o")  # before the build, not after it
     params = build_params_from_args(args)
     hf = load_scan_or_default(args.file, args.channel, args.pixel_size)
     key = cache_key(hf.content_hash(), params)
     cached = tables_up_to_date(args.output, key)
     if cached:
-        manifest = json.loads((Path(args.output) / "manifest.json").read_text())
+        manifest = verify_tables(args.output)
     else:
         progress = None
         if not args.json and sys.stderr.isatty():
@@ -283,11 +310,13 @@ def cmd_slice(args: argparse.Namespace) -> int:
     theta, phi = _angles(args.wi, "--wi")
     if args.size < 8 or args.size > 4096:
         raise UserError(f"--size: {args.size} is outside 8..4096")
-    out = Path(args.output)
-    if out.suffix.lower() != ".png":
-        raise UserError(f"-o: '{out}' must end in .png")
+    from .precompute.validate import check_output_file
+
+    out = check_output_file(args.output, "-o", (".png",))
     tables = load_tables(args.dir)
-    write_png(out, slice_image(tables, theta, phi, args.size))
+    image = slice_image(tables, theta, phi, args.size)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_png(out, image)
     _emit({"output": str(out.resolve())}, args.json)
     return 0
 
@@ -303,8 +332,8 @@ def cmd_render(argv: list[str]) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="structcolor", description="Structural colour from AFM scans.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog="structcolor", description="Structural colour from AFM scans.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     p = sub.add_parser("info", help="read a scan and report it")
     p.add_argument("file")
@@ -335,6 +364,10 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_slice)
+
+    # Listed for --help and the unknown-command message; main() hands their arguments over untouched.
+    sub.add_parser("render", help="render a test scene with Cycles (structcolor render --help)", add_help=False)
+    sub.add_parser("demo", help="tables, a BRDF slice and a render of the default scan (structcolor demo --help)", add_help=False)
     return parser
 
 
@@ -366,9 +399,20 @@ def main(argv: list[str] | None = None) -> int:
                 traceback.print_exc()
             sys.stderr.write(f"structcolor: {exc}\n")
             return 2
+        except SystemExit as exc:  # argparse: --help (0) or a usage error already printed (2)
+            return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
         except KeyboardInterrupt:
             sys.stderr.write("structcolor: interrupted\n")
             return 130
+        except OSError as exc:  # the system refused (disk full, read-only, permissions): one line, not a traceback
+            if debug:
+                traceback.print_exc()
+            if isinstance(exc, BrokenPipeError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `... | head`: the reader left
+                return 141
+            where = f"{exc.filename}: " if exc.filename else ""
+            sys.stderr.write(f"structcolor: {where}{exc.strerror or exc}\n")
+            return 1
         except MemoryError:
             if debug:
                 traceback.print_exc()

@@ -27,6 +27,9 @@ __all__ = [
     "TableJob",
     "build_sync",
     "cache_root",
+    "cache_size",
+    "clear_cache",
+    "human_size",
     "load_scan",
     "remember",
     "table_location",
@@ -36,7 +39,7 @@ __all__ = [
 #: Overrides the user folder (tables, presets); used by tests and render farms.
 ENV_USER_DIR = "STRUCTCOLOR_USER_DIR"
 #: Units the add-on builds tables in (the paper's relative convention).
-UNITS = "relative"
+UNITS = "relative"  # the default; the panel's Brightness Units may choose "physical"
 
 
 class Cancelled(Exception):
@@ -72,6 +75,45 @@ def user_folder(sub: str) -> Path:
 def cache_root() -> Path:
     """Where table folders are cached, one per cache key."""
     return user_folder("tables")
+
+
+def cache_size() -> tuple[int, int]:
+    """Bytes and number of table sets in the cache."""
+    total, count = 0, 0
+    root = cache_root()
+    for d in root.iterdir():
+        if d.is_dir():
+            count += 1
+            total += sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+    return total, count
+
+
+def clear_cache(keep: set[Path] | None = None) -> tuple[int, int]:
+    """Delete the cached table sets except those in ``keep``; returns (bytes freed, sets kept)."""
+    import shutil
+
+    keep = {Path(p).resolve() for p in (keep or set())}
+    freed, kept = 0, 0
+    for d in cache_root().iterdir():
+        if not d.is_dir():
+            continue
+        if d.resolve() in keep:
+            kept += 1
+            continue
+        size = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+        shutil.rmtree(d, ignore_errors=True)
+        if not d.exists():
+            freed += size
+    return freed, kept
+
+
+def human_size(n: int) -> str:
+    """``1.9 MB``-style size."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000.0
+    return f"{n:.1f} GB"
 
 
 @dataclass(frozen=True)
@@ -138,7 +180,7 @@ def table_location(hf: HeightField, params: BuildParams, glossy_exponent: float)
     """
     from ..precompute.tables import cache_key
 
-    key = cache_key(hf.content_hash(), params.replace(glossy_exponent=float(glossy_exponent), units=UNITS))
+    key = cache_key(hf.content_hash(), params.replace(glossy_exponent=float(glossy_exponent)))
     return cache_root() / key[:24], key
 
 
@@ -154,7 +196,7 @@ def build_sync(
     folder, key = table_location(hf, params, glossy_exponent)
     if tables_up_to_date(folder, key):
         return folder
-    tables = build_tables(hf, params, progress=progress, units=UNITS, glossy_exponent=glossy_exponent)
+    tables = build_tables(hf, params, progress=progress, units=params.units, glossy_exponent=glossy_exponent)
     return write_tables(tables, folder)
 
 

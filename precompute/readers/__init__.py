@@ -13,7 +13,6 @@ starts with the file name.
 from __future__ import annotations
 
 import contextlib
-import logging
 import os
 import stat
 import warnings
@@ -23,8 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError
+from ..errors import UserError, library_logs_captured
 from ..heightfield import HeightField
+
+#: Loggers of the reader libraries: their warnings about damaged files are captured, not printed.
+THIRD_PARTY_LOGGERS = ("tifffile", "h5py", "igor2", "gwyfile")
 
 __all__ = ["Reader", "register", "read_scan", "READERS", "supported_suffixes", "list_channels"]
 
@@ -126,25 +128,14 @@ def _check_path(path: str | os.PathLike) -> Path:
     return p
 
 
-#: Third-party parsers that log (kilobytes, sometimes) about a damaged file.
-_CHATTY_LOGGERS = ("tifffile", "igor2", "h5py", "gwyfile")
-
-
 @contextlib.contextmanager
 def _quiet_numbers():
     """Overflow to ``inf`` in a damaged file's scaling is handled (masked or refused), not printed;
-    the parsers' own log lines are held back too (the error line says what went wrong)."""
-    loggers = [logging.getLogger(n) for n in _CHATTY_LOGGERS]
-    levels = [lg.level for lg in loggers]
-    for lg in loggers:
-        lg.setLevel(logging.CRITICAL + 1)
-    try:
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            yield
-    finally:
-        for lg, level in zip(loggers, levels):
-            lg.setLevel(level)
+    the parsers' own log lines are collected, not printed (the error line says what went wrong)."""
+    with library_logs_captured(*THIRD_PARTY_LOGGERS), warnings.catch_warnings(), \
+            np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
 
 
 def _call(reader: Reader, p: Path, func: Callable[..., object], *args: object, **kw: object):

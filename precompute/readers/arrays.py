@@ -47,7 +47,7 @@ def _npy_layout(path: Path) -> tuple[np.dtype, tuple[int, ...], bool, int]:
             raise UserError(f"{path.name}: not a valid .npy array (header: {text})") from None
         offset = f.tell()
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
-        raise UserError(f"{path.name}: .npy holds {dtype} values (Python objects or records), not heights; "
+        raise UserError(f"{path.name}: .npy holds Python objects or records ({dtype}), not heights; "
                         "refused (no pickle is ever loaded)")
     if any(int(n) < 0 for n in shape):
         raise UserError(f"{path.name}: .npy header declares the negative shape {shape} (the file is damaged)")
@@ -67,6 +67,13 @@ def read_npy(path: Path, channel: str | None = None, pixel_size_m=None) -> Heigh
     object (pickle) arrays are refused, never loaded.
     """
     pixel = _need_pixel(path, pixel_size_m)
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(6)
+    except OSError as exc:
+        raise UserError(f"{path.name}: cannot read ({exc.strerror or exc})") from exc
+    if magic != b"\x93NUMPY":  # numpy would take it for a pickle and talk of allow_pickle
+        raise UserError(f"{path.name}: not a .npy array (no NumPy header); save heights with numpy.save")
     dtype, shape, fortran, offset = _npy_layout(path)
     if len(shape) != 2:
         raise UserError(f"{path.name}: height data must be 2-D, got shape {shape}")
