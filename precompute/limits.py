@@ -212,10 +212,11 @@ def estimate_build_bytes(shape: tuple[int, int], resolution: int = 512, direct_r
     levelled copy (float64), the half-spectrum (complex128) and the power and
     band-pass arrays over it (float64, a few at once), then the resampling and
     blur buffers per table texel and the direct table, plus a fixed overhead.
-    Measured on builds (resident peak ``VmHWM`` / address-space growth
-    ``VmPeak`` − start, against this estimate): 1024² scan 98 / 228 MiB vs 260
-    MiB; 3000² 274 / 311 vs 631 MiB; 256² at resolution 2048 474 / 670 vs 934
-    MiB.  tests/test_fuzz.py holds the estimate above the measured peak.
+    Measured by ``bench/build_memory.py`` (resident growth ``VmHWM`` /
+    address-space growth ``VmPeak``, against this estimate): 1024² scan +116 /
+    +245 MiB vs 260 MiB; 3000² +210 / +310 vs 632 MiB; 256² at resolution 2048
+    +474 / +670 vs 934 MiB.  tests/test_fuzz.py holds the estimate above the
+    resident peak of a 1024² build.
     """
     ny, nx = (int(s) for s in shape)
     n = ny * nx
