@@ -29,6 +29,7 @@ Plain TIFF: the first page as metres; needs ``pixel_size_m``.
 
 from __future__ import annotations
 
+import math
 import struct
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,7 @@ import numpy as np
 from ..errors import UserError
 from ..heightfield import HeightField, make_heightfield
 from . import Reader, register
-from ._common import fail, length_unit_m, pick_channel
+from ._common import fail, length_unit_m, need_grid, pick_channel
 
 __all__ = ["read_tiff", "tiff_channels"]
 
@@ -85,6 +86,14 @@ def _open(path: Path) -> Any:
     return tif
 
 
+def _check_page(path: Path, fmt: str, page: Any) -> None:
+    """The page's declared size is bounded before tifffile allocates it (width 2³¹ → 2 TiB)."""
+    need_grid(path, fmt, page.imagewidth, page.imagelength)
+    samples = max(1, math.prod(int(n) for n in page.shape) // max(1, page.imagewidth * page.imagelength))
+    if samples > 4:
+        raise fail(path, fmt, f"image page declares {samples} samples per pixel (the file is damaged)")
+
+
 def _tag(page: Any, code: int, default: Any = None) -> Any:
     t = page.tags.get(code)
     return default if t is None else t.value
@@ -120,8 +129,9 @@ def _park(path: Path, tif: Any, channel: str | None) -> HeightField:
     xreal, yreal = struct.unpack_from("<dd", head, 140)  # µm
     gain, z_scale, z_offset = struct.unpack_from("<ddd", head, 220)
     z_unit = _wstr(head, 244, 8)
+    xres, yres = need_grid(path, "park", xres, yres)
     n = xres * yres
-    if n <= 0 or xreal <= 0 or yreal <= 0:
+    if n <= 0 or not xreal > 0 or not yreal > 0:
         raise fail(path, "park", f"bad size {xres}x{yres} / {xreal}x{yreal} µm in the header")
     if len(data) == 4 * n:
         raw = np.frombuffer(data, dtype="<f4", count=n)
@@ -156,7 +166,9 @@ def _jpk_pages(tif: Any) -> list[tuple[str, Any]]:
 
 
 def _jpk_slot(page: Any) -> tuple[str, float, float, str]:
-    nslots = int(_tag(page, 32896, 0) or 0)
+    # Slot tags run from 32912 in steps of 48 up to the last tag code 65535: at most
+    # 680 slots, whatever a damaged count says.
+    nslots = max(0, min(int(_tag(page, 32896, 0) or 0), (65535 - 32912) // 48 + 1))
     slots: dict[str, tuple[float, float, str]] = {}
     for i in range(nslots):
         base = 32912 + 48 * i
@@ -191,6 +203,7 @@ def _jpk(path: Path, tif: Any, channel: str | None) -> HeightField:
     end = max((o + c for o, c in zip(page.dataoffsets, page.databytecounts)), default=0)
     if end > path.stat().st_size:
         raise fail(path, "jpk", f"file is truncated: channel '{label}' needs {end} bytes")
+    _check_page(path, "jpk", page)
     try:
         raw = page.asarray()
     except Exception as exc:
@@ -234,6 +247,7 @@ def read_tiff(path: Path, channel: str | None = None, pixel_size_m=None) -> Heig
             if pixel_size_m is None:
                 raise fail(path, FMT, "a plain TIFF has no calibration; give --pixel-size "
                            "(heights are taken as metres)")
+            _check_page(path, FMT, tif.pages[0])
             arr = tif.pages[0].asarray()
         except UserError:
             raise
