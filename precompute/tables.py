@@ -582,7 +582,8 @@ def build_tables(
     for px in hf.pixel_size_m:  # a file may read with 1 m steps (unit-less XYZ); tables need an AFM's scale
         check("pixel_size_m", px, f"{hf.source or hf.format}: pixel size",
               "the file's lateral unit is probably not metres; give --pixel-size")
-    check_build_memory(hf.source or hf.format, hf.shape, params.resolution, params.direct_resolution)
+    # the direct table's actual side: direct_resolution × period_scale_max (issue 17)
+    check_build_memory(hf.source or hf.format, hf.shape, params.resolution, direct_table_resolution(params))
     if params.period_mean_m is not None and params.period_std_m is not None:
         # The band is given: detection would only fill the manifest's "detected" entry.
         period = Periodicity(float("nan"), float("nan"), 0.0)
