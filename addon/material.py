@@ -85,7 +85,10 @@ _GROUP_INPUTS = (
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48,
      "As Lobes (sampled directions), for light bounced off other surfaces"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
+    ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick)"),
 )
+#: Shader's Model input per diffraction model name (precompute.brdf.MODELS).
+MODEL_INDEX = {"rayleigh-rice": 0, "paper": 1}
 #: Hidden (no value field) group inputs: they take the geometry's own vector when unlinked.
 _VECTOR_INPUTS = ("Normal", "Tangent")
 GROUP_NODE = "structcolor"
@@ -297,6 +300,8 @@ def apply_material(
     slot: int | None = None,
     setup_render: bool = True,
     report: Report | None = None,
+    model: str | None = None,
+    units: str | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
@@ -306,7 +311,10 @@ def apply_material(
     Strength (the diffraction gain; None keeps it).  The material goes into
     material slot ``slot`` (default: the active slot; a new slot when the
     object has none).  ``setup_render`` switches the scene to Cycles + OSL
-    (never the device).
+    (never the device).  ``model``
+    (``rayleigh-rice`` | ``paper``) and ``units`` (``physical`` | ``relative``)
+    override what the manifest records (L(s), written in the manifest's units,
+    is rescaled).
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -349,7 +357,15 @@ def apply_material(
     _set_input(sn, "FMax", grid["f_max_per_m"])
     _set_input(sn, "Resolution", grid["resolution"])
     _set_input(sn, "DirectResolution", manifest["direct"]["resolution"])
-    _set_input(sn, "PsdScale", norm["psd_scale_m4"][norm.get("units_used", "relative")])
+    if model is not None and model not in MODEL_INDEX:
+        raise UserError(f"model: '{model}' is not one of {', '.join(MODEL_INDEX)}")
+    if units is not None and units not in norm["psd_scale_m4"]:
+        raise UserError(f"units: '{units}' is not one of {', '.join(norm['psd_scale_m4'])}")
+    used = norm.get("units_used", "relative")
+    scale = norm["psd_scale_m4"][units or used]
+    _set_input(sn, "PsdScale", scale)
+    written = norm["psd_scale_m4"][manifest["direct"].get("units", used)]
+    _set_input(sn, "DirectScale", scale / written if written > 0 else 0.0)
     _set_input(sn, "SpectrumSum", norm["spectrum_sum"])
     f_lo, f_hi = _band_extent(d, manifest)
     _set_input(sn, "BandLow", f_lo)
@@ -358,6 +374,7 @@ def apply_material(
     _set_input(sn, "MaterialIOR", sh["n2"])
     _set_input(sn, "GlossyRoughness", sh["glossy_alpha"])
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
+    model_index = MODEL_INDEX[model or sh.get("model", "rayleigh-rice")]
 
     fallback.set_tables(group, d / files["direct"], sh)
 
@@ -398,6 +415,7 @@ def apply_material(
         c = tuple(base_color)[:3]
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
     gnode.inputs["Base Alpha"].default_value = float(base_alpha)
+    gnode.inputs["Model"].default_value = model_index
     if strength is not None:
         gnode.inputs["Strength"].default_value = float(strength)
     if not manifest.get("diffraction_visible", True):

@@ -36,6 +36,10 @@ FILTERS = (
     ("gaussian", "Gaussian", "Gaussian band-pass centred on 1/μ"),
     ("butterworth", "Butterworth", "Smooth 4th-order band-pass"),
 )
+MODELS = (
+    ("rayleigh-rice", "Rayleigh–Rice", "Small-perturbation theory, exact Fresnel glossy: matches RCWA within 1–7 % on shallow gratings (default)"),
+    ("paper", "Paper (Kirchhoff)", "The paper's Kirchhoff/Stam factor and Schlick Fresnel, to reproduce its figures (too bright at grazing)"),
+)
 MEDIUMS = (
     ("AIR", "Air", f"Surrounding medium air, n₁ = {MEDIA['air']:g}"),
     ("WATER", "Water", f"Surrounding medium water, n₁ = {MEDIA['water']:g}"),
@@ -153,6 +157,8 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     material_ior: FloatProperty(name="Surface IOR", default=1.56, min=1.0, max=4.0, precision=3,
                                 update=_params_changed,
                                 description="Refractive index n₂ of the surface material (chitin ≈ 1.56)")  # type: ignore[valid-type]
+    model: EnumProperty(name="Model", items=MODELS, default="rayleigh-rice", update=_params_changed,
+                        description="Diffraction model the tables are shaded with")  # type: ignore[valid-type]
     units: EnumProperty(name="Brightness", items=UNIT_ITEMS, default="relative", update=_params_changed,
                         description="How bright the structural colour is: the paper's normalisation or the scan's "
                         "measured heights")  # type: ignore[valid-type]
@@ -173,7 +179,7 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     direct_step_nm: FloatProperty(name="Reference Step (nm)", default=0.0, min=0.0, max=100.0, unit="NONE",
                                   description="Direct path: 0 (or below 0.5) reads the precomputed spectral integral L(s) (fast); "
                                   "0.5–100 nm sums the spectrum at that fixed step, as the paper's pixel shader "
-                                  "(reference, slower: 5 nm costs 4–7× the table; no lobe blur)")  # type: ignore[valid-type]
+                                  "(reference, slower: 5 nm costs 4–7× the table)")  # type: ignore[valid-type]
     resolution: EnumProperty(name="Table Resolution", items=RESOLUTIONS, default="512", update=_params_changed,
                              description="Detail of the precomputed colour tables (texels per side): higher = finer "
                              "colour detail, slower to build, more disk")  # type: ignore[valid-type]
@@ -290,6 +296,7 @@ def build_params(settings: StructcolorSettings) -> BuildParams:
         material_ior=float(settings.material_ior),
         resolution=int(settings.resolution),
         units=str(settings.units),
+        model=str(settings.model),
     )
 
 

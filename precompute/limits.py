@@ -88,6 +88,7 @@ LIMITS: dict[str, Range] = {
     "material_ior": Range("material-ior", 1.0, 4.0),
     "reference_rms_m": Range("reference-rms", 1e-12, 1e-3, "m"),
     "glossy_exponent": Range("glossy-exponent", 0.0, 1e6),
+    "scatter_blur": Range("scatter-blur", 0.0, 1.0),
     "theta_deg": Range("θ", 0.0, 90.0, "°"),
 }
 

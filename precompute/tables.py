@@ -39,14 +39,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
 from .atomic import fault_point, folder_lock, recover_folder, replace_folder
-from .brdf import blinn_phong_to_beckmann, direct_geometry, direct_table_lookup, direction, r0_from_ior, specular_per_sr
+from .brdf import DEFAULT_MODEL, blinn_phong_to_beckmann, check_model, direct_geometry, direct_table_lookup, direction, r0_from_ior, specular_per_sr
 from .colour_tables import rgb_weights, wavelengths_nm
 from .detect import Periodicity, detect_period
 from .errors import UserError, native_output_captured
 from .limits import check, check_band, check_build_memory
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
-from .params import VISIBLE_NM, BuildParams
+from .params import MODELS, SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
 from .spectrum import SpectrumResult, compute_spectrum, table_axis
 
 __all__ = [
@@ -71,8 +71,9 @@ __all__ = [
 UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
 #: 5: the manifest records each file's size and SHA-256 ("integrity", issue 19; 3 and 4 are
-#: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule.
-TABLES_FORMAT = 6
+#: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule; 7: 6 plus issue 12's
+#: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s).
+TABLES_FORMAT = 7
 #: Largest angle from the normal of the retro-reflection geometries the relative
 #: normalisation searches for the diffraction peak (grazing views would let the
 #: 1/cos growth of the geometry factor set the scale).
@@ -91,6 +92,11 @@ RELATIVE_RULE = (
 DIRECT_LAM_STEP_NM = 2.0
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
+#: GGX roughness of each diffraction lobe: near-delta, because the spectrum already
+#: carries the incoherent-scattering blur (spectrum.scattering_blur).  Wider lobes
+#: blur a second time, anisotropically and with heavy tails, which is what made the
+#: lobes and the direct table disagree (DESIGN.md §1, measured 2026-12-16).
+LOBE_ALPHA = 0.01
 
 Progress = Callable[[float, str], None]
 
@@ -121,6 +127,7 @@ class Tables:
     units: str = "relative"
     glossy_exponent: float = DEFAULT_GLOSSY_EXPONENT
     manifest: dict = field(default_factory=dict)
+    model: str = DEFAULT_MODEL
     alias: NDArray[np.float32] | None = None
     direct: NDArray[np.float32] | None = None
 
@@ -142,8 +149,16 @@ class Tables:
 
     @property
     def lobe_alpha(self) -> float:
-        """Roughness of the diffraction lobes: tied to the glossy roughness."""
-        return self.glossy_alpha
+        """Roughness of the diffraction lobes (near-delta, :data:`LOBE_ALPHA`)."""
+        return float(self.manifest.get("shading", {}).get("lobe_alpha", LOBE_ALPHA))
+
+    def with_model(self, model: str | None) -> "Tables":
+        """The same tables shaded with another diffraction model (``None``: unchanged)."""
+        if model is None or model == self.model:
+            return self
+        import dataclasses
+
+        return dataclasses.replace(self, model=check_model(model))
 
     def _scale(self, units: str | None) -> float:
         u = units or self.units
@@ -260,16 +275,6 @@ def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     return out.reshape(n_rows, n_cols, 3).astype(np.float32)
 
 
-def direct_table_blur_sigma_s(lobe_alpha: float) -> float:
-    """Width (in s) of the incoherent-scattering blur folded into L(s).
-
-    A GGX lobe of roughness α about the half vector spreads the reflected
-    direction by about 2α in the projected disk near normal view; its
-    Gaussian equivalent (same second moment within the core) is ~α.
-    """
-    return float(lobe_alpha)
-
-
 def build_direct_table(
     spectrum: NDArray[np.float64],
     f_max_per_m: float,
@@ -285,15 +290,17 @@ def build_direct_table(
     as in the lobe path, whose lobe of frequency f sits at s = −λ f/n1.
 
     With it the direct-light path needs one lookup per light:
-    ``RGB = F(θh) q⁴/(4 cos θi cos θo) · L(s)``, ``s = (wi + wo)_xy``.
+    ``RGB = g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``, g the model's λ-free
+    angular factor (:func:`.brdf.direct_geometry`); L(s) itself does not
+    depend on the model.
     Grid: ``resolution²`` texels over ``s ∈ [−2, 2]²``, centres at
     ``−2 + (j+½)·4/resolution``; outside the disk the value is 0.
 
     Parameters
     ----------
     blur_sigma_s
-        Gaussian blur (in s units) standing for the lobes' incoherent
-        scattering; 0 = none.
+        Gaussian blur in s units (0 = none, the default: the spectrum already
+        carries the incoherent-scattering blur, in frequency space).
     """
     n = int(resolution)
     c = -2.0 + (np.arange(n) + 0.5) * 4.0 / n
@@ -420,9 +427,11 @@ def _visible_reach(spec: SpectrumResult, n1: float) -> dict[str, object]:
     The first order of frequency |f| reaches the hemisphere for λ ≤ 2 n1/|f|
     (grazing in, grazing out); the highest such λ comes from the lowest
     frequency that carries power, taken as the radius below which only
-    :data:`REACH_POWER_FRACTION` of the power lies.
+    :data:`REACH_POWER_FRACTION` of the power lies, in the spectrum before the
+    scattering blur (the structure's own; the blur's tails past the reach are
+    the glossy microfacets' spread, not a diffraction order).
     """
-    power = spec.psd_m4
+    power = spec.band_psd_m4 if spec.band_psd_m4 is not None else spec.psd_m4
     total = float(power.sum())
     if not total > 0:
         return {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
@@ -494,12 +503,13 @@ def build_tables(
     progress: Progress | None = None,
     units: str | None = None,
     glossy_exponent: float | None = None,
+    model: str | None = None,
 ) -> Tables:
     """Compute all tables of a scan in memory (nothing written).
 
-    ``units`` and ``glossy_exponent`` override ``params.units`` and
-    ``params.glossy_exponent`` (the overridden values are what the manifest
-    and its cache key record).
+    ``units``, ``glossy_exponent`` and ``model`` override ``params.units``,
+    ``params.glossy_exponent`` and ``params.model`` (the overridden values are
+    what the manifest and its cache key record).
 
     The period defaults to the detected one when ``params.period_mean_m`` is
     ``None`` (and σ to 30 % of it when ``period_std_m`` is ``None``).
@@ -509,8 +519,9 @@ def build_tables(
     params = params.replace(
         units=params.units if units is None else units,
         glossy_exponent=params.glossy_exponent if glossy_exponent is None else float(glossy_exponent),
+        model=params.model if model is None else model,
     )
-    units, glossy_exponent = params.units, params.glossy_exponent
+    units, glossy_exponent, model = params.units, params.glossy_exponent, params.model
     check_plausible_heights(hf)
     for px in hf.pixel_size_m:  # a file may read with 1 m steps (unit-less XYZ); tables need an AFM's scale
         check("pixel_size_m", px, f"{hf.source or hf.format}: pixel size",
@@ -542,13 +553,13 @@ def build_tables(
     report(0.8, "alias table")
     alias = build_alias_table(spectrum)
     report(0.9, "direct-light table")
-    lobe_alpha = blinn_phong_to_beckmann(glossy_exponent)
-    blur_s = direct_table_blur_sigma_s(lobe_alpha)
+    glossy_alpha = blinn_phong_to_beckmann(glossy_exponent)
     # L(s) is linear in the PSD scale: build it once at the band-RMS scale, then set the
-    # relative scale by the paper's rule (peak = planar reflectance) and rescale.
+    # relative scale by the paper's rule (peak = planar reflectance) and rescale.  No blur of
+    # its own: the spectrum carries the scattering blur.
     band_rms_scale = scales["relative"]
     direct = build_direct_table(
-        spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, params.direct_resolution, blur_s,
+        spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, params.direct_resolution, 0.0,
         DIRECT_LAM_STEP_NM,
     )
     rel_info: dict[str, object] = {"rule": "no power"}
@@ -556,9 +567,9 @@ def build_tables(
         unit = direct.astype(np.float64) / band_rms_scale
         n1, n2 = params.medium_ior, params.material_ior
         normal = np.array([0.0, 0.0, 1.0])
-        planar = float(specular_per_sr(normal, normal, lobe_alpha, r0_from_ior(n1, n2)))
+        planar = float(specular_per_sr(normal, normal, glossy_alpha, n1, n2, model))
         scales["relative"], rel_info = relative_scale_m4(
-            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2), planar, band_rms_scale)
+            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2, model), planar, band_rms_scale)
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
@@ -603,7 +614,7 @@ def build_tables(
             "relative_peak": rel_info,
             "spectrum_sum": float(spectrum.sum()),
             "description": {
-                "physical": "PSD of the measured heights (first-order Kirchhoff scale)",
+                "physical": "PSD of the measured heights (the first-order model's absolute scale)",
                 "relative": RELATIVE_RULE,
             },
         },
@@ -612,13 +623,18 @@ def build_tables(
             "n2": params.material_ior,
             "r0": r0_from_ior(params.medium_ior, params.material_ior),
             "glossy_exponent": glossy_exponent,
-            "glossy_alpha": lobe_alpha,
-            "lobe_alpha": lobe_alpha,
+            "glossy_alpha": glossy_alpha,
+            "lobe_alpha": LOBE_ALPHA,
+            "model": model,
+            "glossy_fresnel": "exact dielectric" if model == "rayleigh-rice" else "schlick",
+            "scatter_blur_s": params.scatter_blur_s,
+            "scatter_blur_per_m": params.scatter_blur_per_m,
+            "scatter_blur_ref_nm": SCATTER_BLUR_REF_NM,
         },
         "direct": {
             "resolution": params.direct_resolution,
             "s_max": 2.0,
-            "blur_sigma_s": blur_s,
+            "blur_sigma_s": 0.0,
             "lam_step_nm": DIRECT_LAM_STEP_NM,
             "units": units,
         },
@@ -646,6 +662,7 @@ def build_tables(
         manifest=manifest,
         alias=alias,
         direct=direct,
+        model=model,
     )
 
 
@@ -803,6 +820,8 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "shading.n2": lambda v: _number(v) and 1.0 <= v <= 4.0,
     "shading.glossy_exponent": lambda v: _number(v) and v >= 0,
     "shading.glossy_alpha": lambda v: _number(v) and v > 0,
+    "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,
+    "shading.model": lambda v: v in MODELS,
     "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
     "band.period_mean_m": lambda v: _number(v) and v > 0,
     "band.period_std_m": lambda v: _number(v) and v >= 0,
@@ -919,6 +938,7 @@ def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
         manifest=manifest,
         alias=arrays["alias"],
         direct=arrays["direct"],
+        model=sh.get("model", DEFAULT_MODEL),
     )
 
 

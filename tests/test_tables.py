@@ -165,15 +165,19 @@ class TestReferenceValues:
         rgb = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0, 781.0, 10.0))
         assert np.all(np.isfinite(rgb)) and rgb.min() >= 0
 
-    def test_rendered_expectation_matches_exact_brdf_where_smooth(self, egg_tables):
-        """Away from spectrum edges the lobe blur changes the colour little."""
-        wi, wo = brdf.direction(50.0, 180.0), brdf.direction(50.0, 180.0)
-        exact = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0 + 2.5, 780.0, 5.0))
-        spec = brdf.specular_per_sr(wi, wo, egg_tables.glossy_alpha, egg_tables.r0)
-        rendered = brdf.rendered_rgb_per_sr(egg_tables, wi, wo)
+    @pytest.mark.parametrize("wi_deg, wo_deg", [((50.0, 180.0), (50.0, 180.0)), ((60.0, 0.0), (60.0, 0.0)), ((70.0, 20.0), (40.0, -10.0))])
+    def test_rendered_expectation_matches_material(self, egg_tables, wi_deg, wo_deg):
+        """The near-delta lobes (α = 0.01) estimate the material's BRDF: their NumPy expectation
+        within 3 % of the 1 nm sum (the lobes used to blur it a second time: 25 %).  Lobes this
+        narrow need the texels subsampled (the shader jitters inside them); what is left is
+        the lobes' own blur (1–1.6 % low)."""
+        wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
+        exact = brdf.material_rgb_per_sr(egg_tables, wi, wo)
+        spec = brdf.glossy_per_sr(egg_tables, wi, wo)
+        rendered = brdf.rendered_rgb_per_sr(egg_tables, wi, wo, texel_subsamples=3)
         diff_exact, diff_rendered = exact - spec, rendered - spec
         assert diff_exact.sum() > 0
-        np.testing.assert_allclose(diff_rendered.sum(), diff_exact.sum(), rtol=0.25)
+        np.testing.assert_allclose(diff_rendered, diff_exact, rtol=0.03)
 
 
 def _afm_files(afm_dir: Path) -> list[Path]:
@@ -260,7 +264,7 @@ class TestRelativeUnitsRule:
         w = direction(tt, pp)
         peak = direct_diffraction_rgb_per_sr(egg, w, w).max()
         n = np.array([0.0, 0.0, 1.0])
-        planar = float(specular_per_sr(n, n, egg.glossy_alpha, egg.r0))
+        planar = float(specular_per_sr(n, n, egg.glossy_alpha, egg.n1, egg.n2, egg.model))
         assert peak == pytest.approx(planar, rel=0.02)
         # Beyond the searched cone the diffraction may exceed it (grazing), never inside.
         assert egg.manifest["normalisation"]["relative_peak"]["rule"] == "diffraction peak = planar peak"
@@ -275,3 +279,20 @@ class TestRelativeUnitsRule:
         np.testing.assert_allclose(phys.direct, egg.direct * ratio, rtol=1e-5, atol=1e-12 * egg.direct.max())
         # 10 nm RMS folds under water: the paper's rule is far brighter than band-RMS units (~60x).
         assert 20 < s["relative"] / (1e-16 / (np.pi * np.diff(np.square(egg.manifest["band"]["band_per_m"]))[0])) < 300
+
+
+@pytest.mark.parametrize("size_px, resolution", [(256, 512), (1024, 128), (1000, 300)], ids=["texels-finer", "texels-coarser", "incommensurate"])
+def test_resampling_keeps_a_gratings_power(size_px, resolution):
+    """FFT bins → table grid by area overlap: the table holds the grating's variance A²/8 exactly
+    (copying the nearest bin lost 6.4 % of it, DESIGN.md §1), texels finer or coarser than the bins."""
+    from structcolor.precompute.synthetic import sinusoidal_grating
+
+    period, amplitude = 230e-9, 20e-9
+    hf = sinusoidal_grating(period, amplitude, size_px=size_px, pixel_m=period / 16)
+    # A band wide enough to hold the Blackman–Harris main lobe (±4 bins) of the smallest scan.
+    params = BuildParams(period_mean_m=period, period_std_m=0.3 * period, layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"),
+                         resolution=resolution, direct_resolution=64)
+    for blur in (0.0, None):  # without and with the scattering blur (it keeps the power inside the grid)
+        t = build_tables(hf, params.replace(scatter_blur=blur), units="physical")
+        variance = t.spectrum.sum() * t.texel_per_m**2 * t.psd_scale_m4["physical"]
+        np.testing.assert_allclose(variance, amplitude**2 / 8, rtol=1e-6)
