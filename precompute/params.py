@@ -129,8 +129,8 @@ class BuildParams:
             raise UserError(f"units: '{self.units}' is not relative or physical")
         check("glossy_exponent", self.glossy_exponent)
         check("reference_rms_m", self.reference_rms_m)
-        if self.scatter_blur is not None and not (math.isfinite(self.scatter_blur) and 0.0 <= self.scatter_blur <= 1.0):
-            raise UserError(f"scatter-blur: must be in [0, 1] (σ in s units), got {self.scatter_blur}")
+        if self.scatter_blur is not None:
+            check("scatter_blur", self.scatter_blur)
         if self.model not in MODELS:
             raise UserError(f"model: '{self.model}' is not one of {', '.join(MODELS)}")
         if not (math.isfinite(self.period_scale_max) and 1.0 <= self.period_scale_max <= 4.0):
