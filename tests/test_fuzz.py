@@ -359,7 +359,7 @@ def test_panel_obeys_the_same_ranges():
 
     base = dict(use_detected_period=False, period_mean_nm=230.0, period_std_nm=72.0, coherence_um=65.0,
                 layers_sigma_per_um=0.41, filter="ideal", medium="WATER", medium_ior_custom=1.0,
-                material_ior=1.56, resolution=512, units="relative")
+                material_ior=1.56, resolution=512, units="relative", model="rayleigh-rice")
     assert properties.build_params(SimpleNamespace(**base)).period_std_m == pytest.approx(72e-9)
     with pytest.raises(UserError, match="Period Spread σ: σ = 300 nm must be below the period mean μ = 230 nm"):
         properties.build_params(SimpleNamespace(**{**base, "period_std_nm": 300.0}))
