@@ -16,6 +16,10 @@ import numpy as np
 import pytest
 
 from structcolor.precompute.detect import MIN_PIXELS_PER_PERIOD, detect_period, profile_autocorrelation
+
+#: The limit issue 13 asks for, written here rather than read from detect.py, so that
+#: loosening the module's constant makes these tests fail.
+REQUIRED_PIXELS_PER_PERIOD = 4.0
 from structcolor.precompute.heightfield import make_heightfield
 from structcolor.precompute.readers import read_scan
 from structcolor.precompute.synthetic import egg_sac_like
@@ -99,7 +103,8 @@ class TestSynthetic:
         n, px = 256, 10 * NM
         h = grating(n, px, 3 * px, 20.0, 5 * NM) + pink(n, 2.0, 5 * NM, 9)
         per = detect_period(hf(h, px))
-        assert not per.found or per.period_m >= MIN_PIXELS_PER_PERIOD * px
+        assert MIN_PIXELS_PER_PERIOD >= REQUIRED_PIXELS_PER_PERIOD
+        assert not per.found or per.period_m >= REQUIRED_PIXELS_PER_PERIOD * px
 
     def test_hexagonal_lattice(self):
         """Pits on a hexagonal lattice: the row spacing of the strongest row set."""
@@ -181,7 +186,7 @@ def test_real_scan_period(name, afm_dir):
     else:
         assert per.found, f"{name}: {per.reason}"
         assert per.period_m == pytest.approx(expected * NM, rel=tol)
-        assert per.period_m >= MIN_PIXELS_PER_PERIOD * max(read_scan(path).pixel_size_m)
+        assert per.period_m >= REQUIRED_PIXELS_PER_PERIOD * max(read_scan(path).pixel_size_m)
 
 
 class TestInfo:
