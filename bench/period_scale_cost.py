@@ -34,11 +34,12 @@ _bootstrap.load()
 import bpy  # noqa: E402
 
 from structcolor.addon import material as scm  # noqa: E402
-from structcolor.addon import scene_setup as ss  # noqa: E402
 from structcolor.addon.render_cli import render_scene  # noqa: E402
 from structcolor.precompute.params import BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
 from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
+
+from shader_cost import _patch_scene  # noqa: E402  (bench/ is on sys.path: the script's own folder)
 
 
 def _group(mat):
@@ -76,15 +77,6 @@ def link_noise(mat, socket: str, lo: float, hi: float) -> None:
     rng.inputs["To Max"].default_value = hi
     nt.links.new(noise.outputs["Fac"], rng.inputs["Value"])
     nt.links.new(rng.outputs["Result"], _group(mat).inputs[socket])
-
-
-def _patch(args, wi, wo):
-    scene = ss.new_scene()
-    ss.configure_render(scene, args.samples, (args.resolution, args.resolution))
-    ob = ss.add_mesh(scene, "plane")
-    ss.add_camera(scene, *wo)
-    ss.add_sun(scene, *wi, 3.0)
-    return scene, ob
 
 
 CONFIGS = (
@@ -130,12 +122,12 @@ def main(argv: list[str] | None = None) -> dict:
     res: dict[str, object] = {"samples": args.samples, "resolution": args.resolution, "repeats": args.repeats, "rows": []}
 
     def patch_scene(mode, kind):
-        scene, ob = _patch(args, (60, 0), (60, 0))
+        scene, ob = _patch_scene(args, (60, 0), (60, 0))
         _apply(ob, egg, mode, kind)
         return scene
 
     def skip_scene(kind, skip):
-        scene, ob = _patch(args, (70, 180), (10, 180))
+        scene, ob = _patch_scene(args, (70, 180), (10, 180))
         mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8)
         scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
         if kind == "image":
