@@ -23,3 +23,16 @@ def afm_dir() -> Path:
     if not AFM_DIR.is_dir():
         pytest.skip(f"no AFM sample folder at {AFM_DIR}")
     return AFM_DIR
+
+
+@pytest.fixture()
+def user_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The add-on's tables and presets in a temporary user folder, shared by the session (cache hits across tests).
+
+    Add-on test modules use it for every test with ``pytestmark = pytest.mark.usefixtures("user_dir")``.
+    """
+    from structcolor.addon import jobs
+
+    root = tmp_path_factory.getbasetemp() / "structcolor-user"
+    monkeypatch.setenv(jobs.ENV_USER_DIR, str(root))
+    return root

@@ -30,12 +30,7 @@ def _has_apply_material() -> bool:
 needs_material = pytest.mark.skipif(not _has_apply_material(), reason="addon/material.py (apply_material) not there yet")
 
 
-@pytest.fixture(autouse=True)
-def user_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """Tables and presets in a temporary user folder, shared by the session (cache hits across tests)."""
-    root = tmp_path_factory.getbasetemp() / "structcolor-user"
-    monkeypatch.setenv(jobs.ENV_USER_DIR, str(root))
-    return root
+pytestmark = pytest.mark.usefixtures("user_dir")
 
 
 @pytest.fixture()

@@ -21,11 +21,7 @@ from structcolor.addon.properties import settings_for  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(autouse=True)
-def user_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
-    root = tmp_path_factory.getbasetemp() / "structcolor-user"
-    monkeypatch.setenv(jobs.ENV_USER_DIR, str(root))
-    return root
+pytestmark = pytest.mark.usefixtures("user_dir")
 
 
 @pytest.fixture()
