@@ -311,13 +311,17 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     c, psi = args.period_scale, args.orientation
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam, period_scale=c, orientation_deg=psi)
     spec = float(brdf.glossy_per_sr(tables, wi, wo))
-    rgb = integrate_rgb(diff, lam) + spec
+    if tables.model == "rayleigh-rice":  # the glossy less what the diffraction scatters
+        spec_lam = spec * brdf.specular_loss(brdf.scattered_variance_m2(tables), wo, lam, tables.n1)
+    else:
+        spec_lam = np.full(lam.shape, spec)
+    rgb = integrate_rgb(diff, lam) + brdf.glossy_rgb_per_sr(tables, wi, wo)
     rendered = brdf.rendered_rgb_per_sr(tables, wi, wo, period_scale=c, orientation_deg=psi)
     _emit(
         {
             "wavelength_nm": lam.tolist(),
             "diffraction_per_sr": diff.tolist(),
-            "specular_per_sr": [spec] * len(lam),
+            "specular_per_sr": np.asarray(spec_lam).tolist(),
             "rgb_per_sr": rgb.tolist(),
             "rgb_rendered_per_sr": np.asarray(rendered).tolist(),
             "rgb_material_per_sr": np.asarray(

@@ -41,7 +41,12 @@ both models integrate to Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``.
 
 Glossy highlight: Cycles' Beckmann microfacet lobe (α from the paper's
 Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with the model's Fresnel at
-``wo·h`` and the height-correlated Smith shadowing Cycles uses.
+``wo·h`` and the height-correlated Smith shadowing Cycles uses.  In the
+``rayleigh-rice`` model the glossy loses what the diffraction scatters
+(first-order perturbation theory, the Debye–Waller / total-integrated-scatter
+loss ``1 − (4π n1 σ cos θo/λ)²``, σ² the spectrum's height variance:
+:func:`specular_loss`), so glossy + diffraction stays within the Fresnel
+reflectance of the interface (the white furnace in tests/test_physics.py).
 
 :func:`material_rgb_per_sr` is the one BRDF both shading paths estimate:
 the direct-light path (``g · L(s)``, :func:`direct_rgb_per_sr`) and the
@@ -72,6 +77,7 @@ Stover, J. C. (2012). Optical Scattering: Measurement and Analysis, 3rd ed., ch.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -100,6 +106,11 @@ __all__ = [
     "diffraction_per_sr",
     "specular_per_sr",
     "glossy_per_sr",
+    "scattered_variance_m2",
+    "inv_lambda2_rgb",
+    "specular_loss",
+    "specular_loss_rgb",
+    "glossy_rgb_per_sr",
     "beckmann_D",
     "ggx_D",
     "smith_G",
@@ -395,6 +406,77 @@ def glossy_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.
     return specular_per_sr(wi, wo, tables.glossy_alpha, tables.n1, tables.n2, tables.model)
 
 
+def scattered_variance_m2(tables: "Tables", units: str | None = None) -> float:
+    """Height variance σ² (m²) of the tables' spectrum, ``∫ PSD d²f``: what the diffraction scatters.
+
+    0 where no visible wavelength can diffract into the hemisphere (the
+    manifest's ``diffraction_visible`` false: the add-on then sets Strength 0,
+    and the glossy loses nothing, as in the shader).
+    """
+    if tables.manifest.get("diffraction_visible", True) is False:
+        return 0.0
+    _, psd, cell = tables.nonzero_texels(units)
+    return float(np.sum(psd) * cell)
+
+
+@functools.lru_cache(maxsize=1)
+def _inv_lambda2_rgb() -> tuple[float, float, float]:
+    lam = wavelengths_nm(1.0)
+    m = (1e3 / lam) ** 2 @ rgb_weights(lam)  # weights sum to 1 per channel (white stays white)
+    return float(m[0]), float(m[1]), float(m[2])
+
+
+def inv_lambda2_rgb() -> NDArray[np.float64]:
+    """``⟨(1 µm/λ)²⟩`` per linear Rec.709 channel of a white D65 light, 1 nm steps (the OSL's SC_INV_LAM2_UM2)."""
+    return np.array(_inv_lambda2_rgb())
+
+
+def _loss_exponent(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
+    """``(4π n1 σ cos θo)²`` in µm² (divide by λ² in µm² for the total integrated scatter)."""
+    cos_o = np.clip(np.asarray(wo, dtype=np.float64)[..., 2], 0.0, 1.0)
+    return (4.0 * np.pi * n1 * cos_o) ** 2 * (max(float(sigma2_m2), 0.0) * 1e12)
+
+
+def specular_loss(sigma2_m2: float, wo: ArrayLike, lam_nm: ArrayLike, n1: float) -> NDArray[np.float64]:
+    """What the glossy keeps of the specular reflection: ``max(0, 1 − TIS)``, shape ``(..., L)``.
+
+    First-order perturbation theory (the Debye–Waller factor to first order,
+    Bennett–Porteus): a surface of height variance σ² scatters the fraction
+    ``TIS = (4π n1 σ cos θ / λ)²`` of its specular reflection into the
+    diffraction, and the specular beam loses it.  The same order as the
+    Rayleigh–Rice diffraction (both ∝ σ²), so glossy + diffraction stays at
+    the Fresnel reflectance (tests/test_physics.py's furnace).  θ is the view
+    direction's (a closure's weight cannot depend on the light; the highlight
+    is near-specular, θo ≈ θi).
+    """
+    a = _loss_exponent(sigma2_m2, wo, n1)[..., None]
+    lam_um = np.asarray(lam_nm, dtype=np.float64) * 1e-3
+    return np.clip(1.0 - a / (lam_um * lam_um), 0.0, 1.0)
+
+
+def specular_loss_rgb(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
+    """:func:`specular_loss` against a white D65 light, per linear Rec.709 channel, shape ``(..., 3)``.
+
+    TIS is linear in λ⁻², so its channel average is ``(4π n1 σ cos θo)² ⟨λ⁻²⟩``
+    exactly (:func:`inv_lambda2_rgb`); clamped to [0, 1] per channel.
+    """
+    a = _loss_exponent(sigma2_m2, wo, n1)[..., None]
+    return np.clip(1.0 - a * inv_lambda2_rgb(), 0.0, 1.0)
+
+
+def glossy_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+    """The glossy highlight against a white D65 light (1/sr, RGB), less what the diffraction scatters.
+
+    ``rayleigh-rice``: :func:`glossy_per_sr` × :func:`specular_loss_rgb` of
+    the tables' spectrum in ``units`` (energy: the furnace bound); ``paper``:
+    the paper's glossy as it is (no loss term), grey.
+    """
+    spec = np.asarray(glossy_per_sr(tables, wi, wo), dtype=np.float64)[..., None]
+    if tables.model != "rayleigh-rice":
+        return np.repeat(spec, 3, axis=-1)
+    return spec * specular_loss_rgb(scattered_variance_m2(tables, units), wo, tables.n1)
+
+
 def integrate_rgb_diffraction(
     tables: "Tables",
     wi: ArrayLike,
@@ -417,9 +499,9 @@ def brdf_rgb_per_sr(
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
-    """Total BRDF (diffraction + glossy) against a white D65 light, linear Rec.709 (1/sr)."""
+    """Total BRDF (diffraction + glossy less its scatter loss) against a white D65 light, linear Rec.709 (1/sr)."""
     diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units, period_scale, orientation_deg)
-    return diff + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
+    return diff + glossy_rgb_per_sr(tables, wi, wo, units)
 
 
 def direct_table_lookup(table: NDArray, s_xy: ArrayLike, s_max: float = 2.0) -> NDArray[np.float64]:
@@ -483,7 +565,7 @@ def direct_rgb_per_sr(
 ) -> NDArray[np.float64]:
     """What the direct-light path renders per unit irradiance·cos θi: table diffraction + glossy (1/sr, RGB)."""
     diff = direct_diffraction_rgb_per_sr(tables, wi, wo, period_scale=period_scale, orientation_deg=orientation_deg)
-    return diff + np.asarray(glossy_per_sr(tables, wi, wo))[..., None]
+    return diff + glossy_rgb_per_sr(tables, wi, wo)
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -565,12 +647,12 @@ def rendered_rgb_per_sr(
     orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
     """Expected value of the whole material for one direction pair (lobes + glossy)."""
-    spec = glossy_per_sr(tables, wi, wo)
+    spec = glossy_rgb_per_sr(tables, wi, wo, units)
     diff = rendered_diffraction_rgb_per_sr(
         tables, wi, wo, lam_step_nm, units=units, texel_subsamples=texel_subsamples,
         period_scale=period_scale, orientation_deg=orientation_deg,
     )
-    return diff + np.asarray(spec)[..., None]
+    return diff + spec
 
 
 def material_rgb_per_sr(

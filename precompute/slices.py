@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .brdf import direction, glossy_per_sr, integrate_rgb_diffraction
+from .brdf import direction, glossy_rgb_per_sr, integrate_rgb_diffraction
 
 if TYPE_CHECKING:
     from .tables import Tables
@@ -44,7 +44,7 @@ def slice_rgb_per_sr(
         part = wo[start : start + 8192]
         rgb[start : start + 8192] = integrate_rgb_diffraction(tables, wi, part, lam)
         if include_specular:
-            rgb[start : start + 8192] += glossy_per_sr(tables, wi, part)[:, None]
+            rgb[start : start + 8192] += glossy_rgb_per_sr(tables, wi, part)
     out[inside] = rgb * wo[:, 2:3]
     return np.where(np.isfinite(out), out, 0.0)
 

@@ -21,6 +21,10 @@ the brightest diffraction colour just saturates the planar reflectance, i.e.
 at its peak (retro-reflection, θ ≤ 60°, brightest channel) the diffraction
 BRDF equals the specular peak of the flat surface (light and view along the
 normal).  Every scan then shows its colour at the highlight's brightness.
+Energy wins over that rule (:func:`relative_energy_cap_m4`): the scale is
+capped where the glossy's total integrated scatter reaches 1 (normal
+incidence, 380 nm), which keeps glossy + diffraction within the Fresnel
+reflectance; on every scan measured the cap applies (bench/relative_cap.py).
 """
 
 from __future__ import annotations
@@ -63,6 +67,7 @@ __all__ = [
     "TABLE_FILES",
     "cache_key",
     "relative_scale_m4",
+    "relative_energy_cap_m4",
     "RELATIVE_RULE",
     "UNITS",
     "TABLES_FORMAT",
@@ -75,8 +80,9 @@ UNITS = ("relative", "physical")
 #: Bumped when the folder layout or a formula behind a table changes (invalidates caches).
 #: 5: the manifest records each file's size and SHA-256 ("integrity", issue 19; 3 and 4 are
 #: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule; 7: 6 plus issue 12's
-#: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s).
-TABLES_FORMAT = 7
+#: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s);
+#: 8: relative units capped by energy (relative_energy_cap_m4, issue 12's furnace).
+TABLES_FORMAT = 8
 #: Largest angle from the normal of the retro-reflection geometries the relative
 #: normalisation searches for the diffraction peak (grazing views would let the
 #: 1/cos growth of the geometry factor set the scale).
@@ -86,7 +92,10 @@ RELATIVE_RULE = (
     "relative units (the paper's normalisation): the diffraction just saturates the planar reflectance — "
     "the peak of the diffraction BRDF (retro-reflection, light at the camera, theta <= 60 deg, brightest "
     "RGB channel) equals the specular peak of the flat surface (light and view along the normal); "
-    "Strength scales it from there"
+    "Strength scales it from there. Energy wins over that rule: the scale is capped where the glossy's "
+    "total integrated scatter (4 pi n1 sigma / lambda)^2 reaches 1 at normal incidence and 380 nm, so glossy + "
+    "diffraction stay within the Fresnel reflectance (the manifest's relative_peak says whether the cap "
+    "applied and the diffraction peak over the planar peak it leaves: peak_over_planar)"
 )
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
@@ -372,6 +381,7 @@ def relative_scale_m4(
     planar_peak_per_sr: float,
     fallback_m4: float,
     s_max: float = 2.0,
+    energy_cap_m4: float | None = None,
 ) -> tuple[float, dict[str, object]]:
     """PSD scale (m⁴ per unit of T) of the paper's relative units: diffraction peak = planar peak.
 
@@ -392,6 +402,9 @@ def relative_scale_m4(
     s_max
         Half extent of ``direct_unit``'s s grid (2 c_max for tables serving period
         scales up to c_max; the rule is set at scale 1).
+    energy_cap_m4
+        The largest scale energy allows (:func:`relative_energy_cap_m4`); the
+        peak rule yields to it (``None``: no cap, the paper model).
 
     Returns
     -------
@@ -420,8 +433,32 @@ def relative_scale_m4(
     if not (peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
         info["rule"] = "fallback: no diffraction at retro-reflection within 60 deg (band RMS units)"
         return float(fallback_m4), info
+    scale = planar / peak_unit
     info["rule"] = "diffraction peak = planar peak"
-    return planar / peak_unit, info
+    if energy_cap_m4 is not None and scale > energy_cap_m4:
+        info["rule"] = "energy cap: total integrated scatter 1 at normal incidence, 380 nm (the peak rule yields)"
+        info["peak_rule_scale_m4"] = scale
+        scale = float(energy_cap_m4)
+    info["peak_over_planar"] = scale * peak_unit / planar
+    return scale, info
+
+
+def relative_energy_cap_m4(variance_per_unit_m2: float, n1: float) -> float:
+    """Largest relative PSD scale (m⁴ per unit of T) that keeps glossy + diffraction within the Fresnel reflectance.
+
+    The glossy loses the total integrated scatter ``TIS = (4π n1 σ cos θ/λ)²``
+    (:func:`.brdf.specular_loss`); the scale at which TIS reaches 1 at normal
+    incidence and the shortest visible wavelength is where the diffraction
+    has taken the whole specular reflection.  Beyond it the diffraction would
+    add energy the glossy can no longer give up (the white furnace of
+    tests/test_physics.py fails), so relative units stop there:
+    ``σ² = (λ_min / (4π n1))²``.  ``variance_per_unit_m2`` is ``∫ T d²f``
+    (the spectrum's sum × texel area).
+    """
+    if not (variance_per_unit_m2 > 0.0 and math.isfinite(variance_per_unit_m2)):
+        return math.inf
+    sigma_m = VISIBLE_NM[0] * 1e-9 / (4.0 * math.pi * n1)
+    return sigma_m * sigma_m / variance_per_unit_m2
 
 
 def cache_key(scan_hash: str, params: BuildParams) -> str:
@@ -629,8 +666,10 @@ def build_tables(
         n1, n2 = params.medium_ior, params.material_ior
         normal = np.array([0.0, 0.0, 1.0])
         planar = float(specular_per_sr(normal, normal, glossy_alpha, n1, n2, model))
+        cap = relative_energy_cap_m4(float(spectrum.sum()) * spec.texel_per_m**2, n1) if model == "rayleigh-rice" else None
         scales["relative"], rel_info = relative_scale_m4(
-            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2, model), planar, band_rms_scale, s_max=direct_s_max)
+            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2, model), planar, band_rms_scale, s_max=direct_s_max,
+            energy_cap_m4=cap)
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = _visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power

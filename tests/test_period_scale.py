@@ -71,7 +71,7 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     wi, wo = _pairs(300, 17)
     ref = brdf.material_rgb_per_sr(t_c, wi, wo)
     got = brdf.material_rgb_per_sr(t, wi, wo, period_scale=c)
-    diff_ref = ref - brdf.glossy_per_sr(t_c, wi, wo)[:, None]
+    diff_ref = ref - brdf.glossy_rgb_per_sr(t_c, wi, wo)
     peak = diff_ref.max()
     assert peak > 1e-4  # the pairs see the scaled band's colour
     # The 1 nm sum: both tables sample the same structure, on grids scaled by c where neither
@@ -114,8 +114,8 @@ def gratings():
 def test_orientation_equals_rotated_scan(gratings):
     t0, t30 = gratings
     wi, wo = _pairs(4000, 3)
-    ref = brdf.material_rgb_per_sr(t30, wi, wo) - brdf.glossy_per_sr(t30, wi, wo)[:, None]
-    got = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=30.0) - brdf.glossy_per_sr(t0, wi, wo)[:, None]
+    ref = brdf.material_rgb_per_sr(t30, wi, wo) - brdf.glossy_rgb_per_sr(t30, wi, wo)
+    got = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
     peak = ref.max()
     lit = ref.max(axis=1) > 0.05 * peak
     assert lit.sum() >= 20  # the grating's colour is seen by enough pairs
@@ -125,7 +125,7 @@ def test_orientation_equals_rotated_scan(gratings):
     # Summed over the pairs, the energy agrees to 2 %.
     np.testing.assert_allclose(got.sum(axis=0), ref.sum(axis=0), rtol=0.02)
     # The opposite turn puts the colour elsewhere (a sign error would pass otherwise).
-    wrong = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=-30.0) - brdf.glossy_per_sr(t0, wi, wo)[:, None]
+    wrong = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=-30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
     assert np.abs(wrong - ref).max() > 0.5 * peak
     # The direct path turns the same way.
     d_got = brdf.direct_diffraction_rgb_per_sr(t0, wi, wo, orientation_deg=30.0)
@@ -196,7 +196,7 @@ def test_scale_out_of_visible_is_glossy_only(gratings):
     """T = 230 nm in water at c = 0.5 (115 nm): first order needs λ < 2·n1·cT = 306 nm."""
     t0, _ = gratings
     wi, wo = _pairs(500, 9, theta_max=89.9)
-    glossy = np.repeat(brdf.glossy_per_sr(t0, wi, wo)[:, None], 3, axis=1)
+    glossy = brdf.glossy_rgb_per_sr(t0, wi, wo)
     peak = (brdf.material_rgb_per_sr(t0, wi, wo) - glossy).max()  # the colour at c = 1
     assert peak > 1e-4
     for c in (0.5, 1e-3):
@@ -231,7 +231,7 @@ def test_reach_follows_the_scale():
     assert not reach_over_scales(medium, 1.0, (0.5, 1.0))["diffraction_visible"]
     # and the tables hold the scaled-up band: colour at c = 1.25 where the grating equation puts it
     wi = brdf.direction(70, 0)
-    rgb = brdf.material_rgb_per_sr(t, wi, wi, period_scale=1.25) - brdf.glossy_per_sr(t, wi, wi)
+    rgb = brdf.material_rgb_per_sr(t, wi, wi, period_scale=1.25) - brdf.glossy_rgb_per_sr(t, wi, wi)
     assert rgb[2] > 0 and rgb[2] > 3 * rgb[0]
 
 

@@ -282,15 +282,22 @@ def _furnace_tables(n1: float, units: str):
                         units=units)
 
 
-def glossy_albedo(tables, wi, n_theta: int = 600, n_phi: int = 360) -> float:
-    """∫ glossy · cos θo dωo over the hemisphere (midpoint rule in cos θo and φo, fine enough for α ≈ 0.06)."""
+def glossy_albedo(tables, wi, n_theta: int = 600, n_phi: int = 360, lam_nm=None, units=None):
+    """∫ glossy · cos θo dωo over the hemisphere (midpoint rule in cos θo and φo, fine enough for α ≈ 0.06).
+
+    With ``lam_nm``: the glossy less its scatter loss (brdf.specular_loss, default model), one value per λ.
+    """
     mu = (np.arange(n_theta) + 0.5) / n_theta  # cos θo, uniform: dω cos θo = μ dμ dφ
     ph = (np.arange(n_phi) + 0.5) / n_phi * 2 * np.pi
     m, p = np.meshgrid(mu, ph, indexing="ij")
     s = np.sqrt(1 - m * m)
     wo = np.stack([s * np.cos(p), s * np.sin(p), m], axis=-1).reshape(-1, 3)
     f = brdf.glossy_per_sr(tables, wi, wo)
-    return float(np.sum(f * wo[:, 2]) * (1.0 / n_theta) * (2 * np.pi / n_phi))
+    dw = (1.0 / n_theta) * (2 * np.pi / n_phi)
+    if lam_nm is None:
+        return float(np.sum(f * wo[:, 2]) * dw)
+    keep = brdf.specular_loss(brdf.scattered_variance_m2(tables, units), wo, lam_nm, tables.n1)
+    return np.sum((f * wo[:, 2])[:, None] * keep, axis=0) * dw
 
 
 FURNACE_THETAS = (0.0, 30.0, 60.0, 75.0, 85.0, 89.0, 89.9)
@@ -298,46 +305,73 @@ FURNACE_LAM = np.array([400.0, 450.0, 500.0, 600.0, 700.0])
 
 
 @pytest.mark.parametrize("n1", [1.0, 1.33])
-@pytest.mark.parametrize("units", [
-    pytest.param("relative", marks=pytest.mark.xfail(strict=True, reason=(
-        "issue 14's relative-units rule (diffraction peak = the flat surface's specular peak) scales the "
-        "diffraction past energy conservation: glossy + diffraction 2.9 F at 30° in air at 400 nm"))),
-    "physical",
-])
+@pytest.mark.parametrize("units", ["relative", "physical"])
 def test_directional_albedo_bounded_by_fresnel(n1, units):
-    """White furnace, default model: what the surface reflects at incidence θi (glossy + all diffraction)
-    stays near the interface's Fresnel reflectance F(θi) up to 89.9°, both media, both units.
+    """White furnace, default model: what the surface reflects at incidence θi (glossy less its scatter
+    loss + all diffraction) stays within the interface's Fresnel reflectance F(θi) + 2 % up to 89.9°,
+    both media, both units, at four azimuths of the grating.
 
-    The glossy alone is within 2.5 % of F (the Beckmann microfacets average the exact F); the
-    Rayleigh–Rice diffraction falls to nothing at grazing incidence (≤ 1e-3 F at 89.9°) instead of
-    growing as 1/cos θi like the Kirchhoff factor (the paper model here: 0.29 F at 89.9° in air,
-    physical units).  The sum exceeds F by the diffraction itself (physical units: 1.024 F at 30° in
-    water), because the glossy keeps the energy the diffraction scatters: see the xfail below.
-    Relative units (issue 14's brightness rule) exceed F by far: xfail.  Figures: bench/furnace.py.
+    The glossy loses the total integrated scatter (brdf.specular_loss); relative units are capped where
+    that loss reaches 1 (tables.relative_energy_cap_m4).  Before both, glossy + diffraction reached
+    1.024 F at 30° in water (physical) and 1.9–6.5 F (relative).  The Rayleigh–Rice diffraction falls to
+    nothing at grazing incidence (≤ 1e-3 F at 89.9°) instead of growing as 1/cos θi like the Kirchhoff
+    factor (the paper model, physical units: 0.29 F at 89.9° in air).  Figures: bench/furnace.py.
     """
     t = _furnace_tables(n1, units)
     assert brdf.diffraction_efficiency(t, brdf.direction(60.0, 0.0), FURNACE_LAM).max() > 0
     for theta in FURNACE_THETAS:
-        wi = brdf.direction(theta, 0.0)
         fres = float(brdf.fresnel_dielectric(np.cos(np.radians(theta)), n1, t.n2))
-        glossy = glossy_albedo(t, wi)
-        diff = brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
-        assert np.all(np.isfinite(diff)) and glossy > 0
-        assert glossy <= 1.025 * fres, (theta, glossy / fres)
-        assert np.all(glossy + diff <= 1.10 * fres), (theta, (glossy + diff) / fres)
-        if theta >= 89.9:
-            assert np.all(diff <= 1e-3 * fres), (theta, diff / fres)
+        for phi in (0.0, 30.0, 60.0, 90.0):
+            wi = brdf.direction(theta, phi)
+            glossy = glossy_albedo(t, wi, lam_nm=FURNACE_LAM, units=units)
+            diff = brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
+            assert np.all(np.isfinite(diff)) and np.all(glossy >= 0)
+            assert np.all(glossy + diff <= 1.02 * fres), (theta, phi, (glossy + diff) / fres)
+            if theta >= 89.9:
+                assert np.all(diff <= 1e-3 * fres), (theta, diff / fres)
     paper = t.with_model("paper")
     grazing = brdf.diffraction_efficiency(paper, brdf.direction(89.9, 0.0), FURNACE_LAM).max()
     assert grazing > 10 * brdf.diffraction_efficiency(t, brdf.direction(89.9, 0.0), FURNACE_LAM).max()
 
 
-@pytest.mark.xfail(strict=True, reason="the glossy keeps the energy the diffraction scatters (no Debye–Waller loss yet): "
-                   "glossy + diffraction reach 1.02 F(θi) at 30° in water (physical units), issue 12's target is F + 2 %")
-def test_directional_albedo_within_fresnel_reflectance_two_percent():
+def test_furnace_needs_the_scatter_loss():
+    """Without the glossy's scatter loss the bound fails (the test above can fail): 1.02 F exceeded
+    at 30° in water (physical units), where the diffraction takes 1.9 % of F."""
     t = _furnace_tables(1.33, "physical")
-    for theta in FURNACE_THETAS:
-        wi = brdf.direction(theta, 0.0)
-        fres = float(brdf.fresnel_dielectric(np.cos(np.radians(theta)), 1.33, t.n2))
-        albedo = glossy_albedo(t, wi) + brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
-        assert np.all(albedo <= 1.02 * fres), (theta, albedo / fres)
+    wi = brdf.direction(30.0, 0.0)
+    fres = float(brdf.fresnel_dielectric(np.cos(np.radians(30.0)), 1.33, t.n2))
+    lossless = glossy_albedo(t, wi) + brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
+    with_loss = glossy_albedo(t, wi, lam_nm=FURNACE_LAM, units="physical") + brdf.diffraction_efficiency(t, wi, FURNACE_LAM)
+    assert lossless.max() > 1.02 * fres
+    assert with_loss.max() <= 1.0 * fres
+
+
+def test_specular_loss_is_bennett_porteus_and_rgb_exact():
+    """specular_loss is 1 − (4π n1 σ cos θ/λ)² (Bennett–Porteus) and its RGB form is the channel
+    average of the spectral one against white D65 light (TIS is linear in λ⁻²)."""
+    from structcolor.precompute.colour_tables import integrate_rgb, wavelengths_nm
+
+    sigma2 = (8e-9) ** 2
+    wo = brdf.direction(40.0, 10.0)
+    lam = wavelengths_nm(1.0)
+    keep = brdf.specular_loss(sigma2, wo, lam, 1.33)
+    expect = 1.0 - (4 * np.pi * 1.33 * 8e-9 * np.cos(np.radians(40.0)) / (lam * 1e-9)) ** 2
+    np.testing.assert_allclose(keep, expect, rtol=1e-12)
+    np.testing.assert_allclose(brdf.specular_loss_rgb(sigma2, wo, 1.33), integrate_rgb(keep, lam), rtol=1e-9)
+    assert np.all(brdf.specular_loss(1e-12, wo, lam, 1.0) == 0.0)  # σ = 1 µm: clamped, never negative
+
+
+def test_relative_scale_is_capped_by_energy():
+    """Relative units: the peak rule (diffraction peak = planar peak) yields to the energy cap, and the
+    manifest says so and by how much (bench/relative_cap.py lists real scans)."""
+    from structcolor.precompute.tables import relative_energy_cap_m4
+
+    for n1 in (1.0, 1.33):
+        t = _furnace_tables(n1, "relative")
+        info = t.manifest["normalisation"]["relative_peak"]
+        assert info["rule"].startswith("energy cap") and info["peak_rule_scale_m4"] > t.psd_scale_m4["relative"]
+        assert 0 < info["peak_over_planar"] < 1
+        var_unit = t.spectrum.sum() * t.texel_per_m**2
+        assert t.psd_scale_m4["relative"] == pytest.approx(relative_energy_cap_m4(var_unit, n1), rel=1e-12)
+        # at the cap, the total integrated scatter at normal incidence and 380 nm is 1
+        assert float(brdf.specular_loss(brdf.scattered_variance_m2(t), brdf.direction(0.0, 0.0), [380.0], n1)[0]) == pytest.approx(0.0, abs=1e-9)

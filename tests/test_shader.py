@@ -110,6 +110,9 @@ def test_osl_constants_match_python():
     assert d["SC_WEIGHT_FLOOR"] > 1e-5
     # K lobes + the glossy closure (counts double) must stay within Cycles' 64 closures.
     assert d["SC_MAX_LOBES"] + 2 <= 64
+    # The glossy's scatter loss: <(1 um/lambda)^2> per channel, as brdf.inv_lambda2_rgb.
+    m = re.search(r"#define\s+SC_INV_LAM2_UM2\s+color\(([^)]*)\)", OSL.read_text())
+    np.testing.assert_allclose([float(x) for x in m[1].split(",")], brdf.inv_lambda2_rgb(), rtol=1e-8)
     # Sums use acc = w * lobe + acc (acc += keeps ~16 lobes only).
     src = OSL.read_text()
     assert "+=" not in "".join(line for line in src.splitlines() if "closure" in line or "acc" in line)
@@ -253,8 +256,8 @@ def test_direct_table_estimates_the_material(egg_tables):
     th = rng.uniform(5, 87, (400, 2))
     ph = rng.uniform(-180, 180, (400, 2))
     wi, wo = brdf.direction(th[:, 0], ph[:, 0]), brdf.direction(th[:, 1], ph[:, 1])
-    ref = brdf.material_rgb_per_sr(t, wi, wo) - brdf.glossy_per_sr(t, wi, wo)[:, None]
-    d = brdf.direct_rgb_per_sr(t, wi, wo) - brdf.glossy_per_sr(t, wi, wo)[:, None]
+    ref = brdf.material_rgb_per_sr(t, wi, wo) - brdf.glossy_rgb_per_sr(t, wi, wo)
+    d = brdf.direct_rgb_per_sr(t, wi, wo) - brdf.glossy_rgb_per_sr(t, wi, wo)
     keep = ref.max(axis=1) >= 0.02 * ref.max()
     assert keep.sum() >= 40
     err = np.abs(d - ref)[keep] / ref.max(axis=1)[keep, None]
@@ -304,7 +307,7 @@ def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo
     incidence, near grazing and on the glossy highlight's tail.
 
     5 nm steps at the step centres, nearest spectrum texel: brdf.integrate_rgb_diffraction +
-    glossy_per_sr, × E cos θi.  Deterministic: 1 %.
+    glossy_rgb_per_sr (the glossy less its scatter loss), × E cos θi.  Deterministic: 1 %.
     """
     from structcolor.addon import render_cli
 
@@ -317,7 +320,7 @@ def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo
     t = load_tables(egg_tables).with_model(model)
     wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
     lam = np.arange(380.0 + 2.5, 780.0, 5.0)
-    ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.glossy_per_sr(t, wi, wo)) * wi[2] * SUN
+    ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.glossy_rgb_per_sr(t, wi, wo)) * wi[2] * SUN
     assert ref.sum() > 0
     np.testing.assert_allclose(pix.mean(axis=0), ref, rtol=0.01)
 
@@ -368,3 +371,34 @@ def test_direct_and_lobes_render_the_same_material(bipm_tables, tmp_path, wi_deg
     dev = np.abs(lobes - direct) / scale
     print(f"paths {wi_deg} {wo_deg}: lobes/direct - 1 = {np.round((lobes - direct) / scale, 4)}, rel SE {np.round(rel_se, 4)}")
     assert np.all(dev <= PATHS_SYSTEMATIC + 3.0 * rel_se), (lobes, direct, dev, rel_se)
+
+
+# --- energy: a rendered white furnace ----------------------------------------------------------
+
+
+@pytest.mark.parametrize("theta", [30.0, 60.0])
+def test_rendered_white_furnace_within_fresnel(egg_tables, tmp_path, theta):
+    """A flat patch under a uniform white sky (radiance 1): each pixel is the directional albedo at
+    the view angle (reciprocity), glossy less its scatter loss + every diffraction lobe.  It stays
+    within the interface's Fresnel reflectance F(θ) + 2 % (+ 5 standard errors), as the NumPy furnace
+    in tests/test_physics.py; relative units, egg-sac-like scan in water (before issue 12's scatter
+    loss and energy cap: 1.9–6.5 F in relative units)."""
+    scene = ss.new_scene()
+    ss.configure_render(scene, 64, (32, 32))
+    ob = ss.add_mesh(scene, "plane")
+    ss.add_camera(scene, theta, 0.0)
+    world = bpy.data.worlds.new("white")
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    bg.inputs["Strength"].default_value = 1.0
+    scene.world = world
+    scm.apply_material(ob, str(egg_tables), mode="lobes", lobes=8)
+    stats, img = _render(scene, tmp_path)
+    assert stats["nan_count"] == 0 and stats["inf_count"] == 0
+    t = load_tables(egg_tables)
+    fres = float(brdf.fresnel_dielectric(math.cos(math.radians(theta)), t.n1, t.n2))
+    pix = img.reshape(-1, 3)
+    mean = pix.mean(axis=0)
+    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
+    assert np.all(mean <= 1.02 * fres + 5 * se), (mean / fres, se / fres)
+    assert np.all(mean >= 0.5 * fres), mean / fres  # the glossy is there: not a vacuous bound
