@@ -50,11 +50,12 @@ def main(argv: list[str]) -> int:
         print("render: skipped (the Cycles renderer is not available in this build)")
         return 0
     demo_png = out / "demo.png"
-    # Relative units put the diffraction peak at the highlight's level (the paper's
-    # normalisation), so an ordinary light shows the colour: 3 kW at 7 m is an
-    # irradiance of ~4.9 W/m², the highlight peaks near 0.6 (not clipped).
+    # Relative units put the diffraction peak at the highlight's level, capped by energy
+    # (issue 12: for the egg sac in water the colour's peak is 0.052 of the highlight's), so
+    # the lamp is exposed for the colour: 18 kW at 7 m (~29 W/m²) shows the blue flanks and
+    # the highlight just clips.
     rc = render_cli.main(
-        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "3000",
+        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "18000",
          "--samples", str(args.samples), "--resolution", args.resolution, "--json"]
     )
     if rc == 0:

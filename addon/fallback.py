@@ -199,8 +199,13 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     group.links.new(add.outputs[0], gout.inputs[FALLBACK_OUTPUT])
 
 
-def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: float = 2.0) -> None:
-    """Point the fallback's Image Texture at the direct table (over |s| ≤ ``s_max``); copy the optics constants."""
+def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: float = 2.0,
+               specular_keep: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> None:
+    """Point the fallback's Image Texture at the direct table (over |s| ≤ ``s_max``); copy the optics constants.
+
+    ``specular_keep``: the highlight's tint, what it keeps of the specular reflection at normal view
+    (the glossy's scatter loss, ``brdf.specular_loss_rgb``).
+    """
     img_node = group.nodes[DIRECT_IMAGE_NODE]
     img = bpy.data.images.load(str(direct_path), check_existing=True)
     if img.colorspace_settings.name != "Non-Color":
@@ -212,6 +217,7 @@ def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: fl
     bsdf = group.nodes["sc_principled"]
     bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
     bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])
+    bsdf.inputs["Specular Tint"].default_value = (*(min(max(float(c), 0.0), 1.0) for c in specular_keep), 1.0)
 
 
 def r0_of(n1: float, n2: float) -> float:

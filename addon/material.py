@@ -391,7 +391,14 @@ def apply_material(
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
     model_index = MODEL_INDEX[model or sh.get("model", "rayleigh-rice")]
 
-    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"])
+    # The Eevee fallback's highlight loses what the diffraction scatters, at normal view (brdf.specular_loss_rgb).
+    from ..precompute.brdf import specular_loss_rgb
+
+    sigma2 = scale * norm["spectrum_sum"] * (2.0 * grid["f_max_per_m"] / grid["resolution"]) ** 2
+    if model_index != MODEL_INDEX["rayleigh-rice"] or manifest.get("diffraction_visible", True) is False:
+        sigma2 = 0.0
+    keep_rgb = tuple(float(x) for x in specular_loss_rgb(sigma2, (0.0, 0.0, 1.0), float(sh["n1"])))
+    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"], specular_keep=keep_rgb)
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)

@@ -1,7 +1,7 @@
 """Issue 14: how close the no-OSL preview fallback (Eevee, Material Preview) is to the Cycles OSL render.
 
 The demo scene (the egg-sac-like scan on a tube in water, a point light at the
-camera, ``make demo``'s 3 kW) is rendered three ways:
+camera, ``make demo``'s 18 kW) is rendered three ways:
 
 * ``cycles``: Cycles with OSL, the full shader (the direct path for the lamp);
 * ``fallback_svm``: the same material's *Eevee* output (plain nodes, no OSL)
@@ -66,7 +66,7 @@ def run(resolution: tuple[int, int] = (240, 180), samples: int = 16, eevee: bool
         ss.configure_render(scene, samples, resolution, 0)
         obj = ss.add_mesh(scene, "tube")
         cam = ss.add_camera(scene, 30.0, 180.0, "tube")
-        ss.add_point(scene, cam.location.copy(), 3000.0)
+        ss.add_point(scene, cam.location.copy(), 18000.0)
         mat = apply_material(obj, str(table_dir))
         sync_lights(scene)
         if kind == "fallback_svm":
@@ -88,7 +88,7 @@ def run(resolution: tuple[int, int] = (240, 180), samples: int = 16, eevee: bool
         seconds[kind] = time.perf_counter() - t0
     ref = images["cycles"]
     result: dict[str, object] = {"resolution": list(resolution), "samples": samples, "seconds": seconds,
-                                 "scene": "egg-sac-like tube in water, 3 kW point light at the camera (make demo)"}
+                                 "scene": "egg-sac-like tube in water, 18 kW point light at the camera (make demo)"}
     for kind, img in images.items():
         if kind == "cycles":
             continue

@@ -59,11 +59,16 @@ def _grating(period_nm: float = 1000.0) -> None:
 
 @pytest.fixture(scope="module")
 def sun_example(tmp_path_factory, afm_dir):
-    """The README's sun example on a real scan (Park XEI grooves, 1.43 µm, in air), small."""
+    """The README's sun example on a real scan (Park XEI grooves in air), small: the grooves' second
+    harmonic (1.43 µm, ``build --period-mean 1.43um``), whose ring lies outside the highlight."""
     out = tmp_path_factory.mktemp("sun")
     src = afm_dir / "erma0x__topography_in_nanometers.txt"
+    tables = out / "tables"
+    from structcolor import cli
+
+    assert cli.main(["build", str(src), "--medium", "air", "--period-mean", "1.43um", "-o", str(tables)]) == 0
     exr = out / "sun.exr"
-    rc = render_cli.main([str(src), "-o", str(exr), "--mesh", "sphere", "--sun", "45,180,3", "--medium", "air",
+    rc = render_cli.main([str(tables), "-o", str(exr), "--mesh", "sphere", "--sun", "45,180,3", "--medium", "air",
                           "--samples", "4", "--resolution", "96x96", "--cache", str(out / "cache")])
     assert rc == 0
     return render_cli._read_exr_rgb(str(exr))
@@ -81,9 +86,9 @@ class TestVisibleByDefault:
         col = rgb[chroma > 0.4]
         assert (col[:, 0] >= col.max(axis=-1)).sum() >= 5  # red-dominant
         assert (col[:, 2] >= col.max(axis=-1)).sum() >= 5  # blue-dominant
-        # The colour sits at the highlight's level: in air (R0 0.048) under a sun of 3 the highlight
-        # peaks near 2.9 and the brightest ring of colour saturates with it; most of it does not.
-        assert np.mean(col.max(axis=-1) > 1.0) < 0.35
+        # Under a sun of 3 in air the highlight peaks near 3 (R0 0.048); the colour (energy-capped,
+        # issue 12) stays below it: almost none of it clips.
+        assert np.mean(col.max(axis=-1) > 1.0) < 0.1
 
     def test_strength_is_the_diffraction_gain(self, blender, tmp_path) -> None:
         scene = ss.new_scene()
@@ -103,7 +108,9 @@ class TestVisibleByDefault:
             sock.default_value = strength
             g.inputs["Glossy"].default_value = 0.0
             means.append(np.asarray(render_cli.render_scene(scene, str(tmp_path / "s.exr"))["mean_rgb"]))
-        assert means[0].max() > 0.05  # retro-reflection at 60°: the colour is there at sun 3
+        # retro-reflection at 60°: the colour is there at sun 3 (0.0106 in blue: issue 12's energy cap puts
+        # the egg sac's relative scale at 0.052 of the peak rule, which gave 0.2)
+        assert means[0].max() > 0.005
         np.testing.assert_allclose(means[1], 2 * means[0], rtol=1e-4)
         assert means[2].max() < 1e-6
 
@@ -439,10 +446,11 @@ class TestPresets:
     @pytest.mark.parametrize("preset, coloured", [("Egg Sac in Water", True), ("Egg Sac in Air", False),
                                                   ("Plain Grating", True)])
     def test_presets_show_colour_without_a_blown_highlight(self, blender, tmp_path, preset, coloured) -> None:
-        """Each built-in preset on the demo's tube, lamp at the camera exposed for the highlight (peak 0.6).
+        """Each built-in preset on the demo's tube, lamp at the camera exposed for the colour's peak (0.3).
 
-        In water (the demo, R0 0.006) that is make demo's 3 kW; in air (R0 0.048) ~8x less: the same
-        lamp would blow any glossy dielectric's highlight, structural colour or not.
+        Relative units are capped by energy (issue 12): the colour's peak is peak_over_planar (0.05–0.35)
+        of the flat surface's highlight, so exposing for the colour lets the thin highlight clip; the
+        test holds that to < 10 % of the object's pixels (measured ≤ 6.8 %).
         """
         scene = bpy.context.scene
         for ob in list(bpy.data.objects):
@@ -457,13 +465,16 @@ class TestPresets:
         _select_only(tube)
         assert bpy.ops.structcolor.apply() == {"FINISHED"}
         manifest = json.loads(Path(tube.active_material[operators.MATERIAL_MARKER], "manifest.json").read_text())
-        planar = manifest["normalisation"]["relative_peak"]["planar_peak_per_sr"]
-        lamp.data.energy = 0.6 / planar * 4.0 * math.pi * cam.location.length_squared
+        rel = manifest["normalisation"]["relative_peak"]
+        # Exposed for the colour: its peak (peak_over_planar × the flat surface's specular peak, issue 12's
+        # energy cap) at 0.3; before the cap the colour's peak was the highlight's.
+        lamp.data.energy = 0.3 / (rel["planar_peak_per_sr"] * rel.get("peak_over_planar", 1.0)) * 4.0 * math.pi * cam.location.length_squared
         img = render_cli._read_exr_rgb(render_cli.render_scene(scene, str(tmp_path / "p.exr"))["output"])
         peak = img.max(axis=-1)
         obj = peak > 1e-3
         assert obj.sum() > 50
-        assert np.mean(peak[obj] > 1.0) < 0.03, "blown"
+        # the highlight clips where the colour is exposed at 0.3 (it is 3-20x the colour's peak): < 10 %
+        assert np.mean(peak[obj] > 1.0) < 0.10, "blown"
         rgb = img[obj]
         chroma = (rgb.max(axis=-1) - rgb.min(axis=-1)) / rgb.max(axis=-1)
         vivid = np.sum((chroma > 0.5) & (rgb.max(axis=-1) > 0.05))
