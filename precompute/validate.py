@@ -12,7 +12,12 @@ from pathlib import Path
 
 from .errors import UserError
 
-__all__ = ["check_number", "check_output_file", "check_folder_target"]
+__all__ = ["check_number", "check_output_file", "check_folder_target", "is_finite_number"]
+
+
+def is_finite_number(v: object) -> bool:
+    """True for a finite int or float that is not a bool (a JSON value read from a manifest)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _fmt(x: float) -> str:

@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from structcolor.precompute import brdf, tables as tables_mod
+from structcolor.precompute import brdf
 from structcolor.precompute.errors import UserError
 from structcolor.precompute.heightfield import MAX_PIXELS, make_heightfield
 from structcolor.precompute.params import BuildParams
@@ -561,7 +561,9 @@ class TestBadInput:
         write_tables(old, out)
         before = {p.name: p.read_bytes() for p in out.iterdir()}
         new = build_tables(grating(), P.replace(period_std_m=50e-9))
-        real = tables_mod._write_exr
+        from structcolor.precompute import table_io  # write_tables' own module
+
+        real = table_io._write_exr
         calls = {"n": 0}
 
         def flaky(path, data):
@@ -570,7 +572,7 @@ class TestBadInput:
                 raise OSError("disk full (simulated)")
             real(path, data)
 
-        monkeypatch.setattr(tables_mod, "_write_exr", flaky)
+        monkeypatch.setattr(table_io, "_write_exr", flaky)
         with pytest.raises(OSError, match="simulated"):
             write_tables(new, out)
         assert calls["n"] == 3

@@ -53,7 +53,7 @@ def _write_marked(source: Path, target: Path, seconds: float) -> Path:
 def _child(source: Path, target: Path, seconds: float, kill_at: str | None = None) -> subprocess.Popen:
     code = (
         "import sys; sys.path.insert(0, sys.argv[1]); import _bootstrap; _bootstrap.load()\n"
-        "import structcolor.precompute.tables as T\n"
+        "import structcolor.precompute.table_io as T\n"
         "w = T.read_exr(sys.argv[2] + '/rgb_weights.exr')[0]\n"
         "T.rgb_weights = lambda: w  # the same weights, without importing colour-science in every child\n"
         "t = T.load_tables(sys.argv[2]); t.manifest['seconds'] = float(sys.argv[4]); T.write_tables(t, sys.argv[3])\n"

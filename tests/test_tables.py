@@ -134,14 +134,14 @@ class TestWriteAndCache:
         target = tmp_path / "tables"
         code = (
             "import sys, time; sys.path.insert(0, %r); import _bootstrap; _bootstrap.load()\n"
-            "import structcolor.precompute.tables as t\n"
+            "import structcolor.precompute.tables as t, structcolor.precompute.table_io as tio\n"
             "from structcolor.precompute.synthetic import egg_sac_like\n"
             "from structcolor.precompute.params import BuildParams\n"
             "tab = t.build_tables(egg_sac_like(size_px=256, extent_m=12e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=128))\n"
-            "orig = t._write_exr\n"
+            "orig = tio._write_exr\n"
             "def slow(path, data):\n"
             "    orig(path, data); print('wrote', path.name, flush=True); time.sleep(30)\n"
-            "t._write_exr = slow\n"
+            "tio._write_exr = slow\n"
             "t.write_tables(tab, %r)\n"
         ) % (str(ROOT), str(target))
         proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)

@@ -1,0 +1,184 @@
+"""The direct-light table L(s): the spectral integral behind the direct path's one lookup per light.
+
+Also the paper's relative units, whose scale is set from L(s) (:func:`relative_scale_m4`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .brdf import direct_table_lookup, direction
+from .colour_tables import rgb_weights, wavelengths_nm
+from .filters import gaussian_blur
+from .params import BuildParams
+
+__all__ = [
+    "build_direct_table",
+    "direct_table_resolution",
+    "relative_scale_m4",
+    "RELATIVE_RULE",
+    "RELATIVE_PEAK_MAX_THETA_DEG",
+    "DIRECT_LAM_STEP_NM",
+]
+
+#: Largest angle from the normal of the retro-reflection geometries the relative
+#: normalisation searches for the diffraction peak (grazing views would let the
+#: 1/cos growth of the geometry factor set the scale).
+RELATIVE_PEAK_MAX_THETA_DEG = 60.0
+#: The relative-units rule, as the manifest and the README state it.
+RELATIVE_RULE = (
+    "relative units (the paper's normalisation): the diffraction just saturates the planar reflectance — "
+    "the peak of the diffraction BRDF (retro-reflection, light at the camera, theta <= 60 deg, brightest "
+    "RGB channel) equals the specular peak of the flat surface (light and view along the normal); "
+    "Strength scales it from there"
+)
+#: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
+#: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)
+#: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
+#: build time at no visible cost.
+DIRECT_LAM_STEP_NM = 2.0
+
+
+def build_direct_table(
+    spectrum: NDArray[np.float64],
+    f_max_per_m: float,
+    psd_scale_m4: float,
+    n1: float,
+    resolution: int = 256,
+    blur_sigma_s: float = 0.0,
+    lam_step_nm: float = 1.0,
+    s_max: float = 2.0,
+) -> NDArray[np.float32]:
+    """L(s) = Σ_λ 4π²(n1/λ)⁴ PSD(−n1 s/λ) w(λ) Δλ over the disk |s| ≤ s_max (RGB, 1/sr per unit g).
+
+    The probed frequency is ``f = −n1 s/λ`` (:func:`.brdf.probed_frequency_per_m`),
+    as in the lobe path, whose lobe of frequency f sits at s = −λ f/n1.
+
+    With it the direct-light path needs one lookup per light:
+    ``RGB = g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``, g the model's λ-free
+    angular factor (:func:`.brdf.direct_geometry`); L(s) itself does not
+    depend on the model.
+    Grid: ``resolution²`` texels over ``s ∈ [−s_max, s_max]²``, centres at
+    ``−s_max + (j+½)·2 s_max/resolution``; outside the disk the value is 0.
+    ``s_max = 2`` covers the hemisphere (|s| ≤ 2); a period scale c reads
+    ``c² L(c s)`` (:mod:`.brdf`), so tables for scales up to c_max need
+    ``s_max = 2 c_max``.
+
+    Parameters
+    ----------
+    blur_sigma_s
+        Gaussian blur in s units (0 = none, the default: the spectrum already
+        carries the incoherent-scattering blur, in frequency space).
+    """
+    n = int(resolution)
+    s_max = float(s_max)
+    c = -s_max + (np.arange(n) + 0.5) * 2.0 * s_max / n
+    sy, sx = np.meshgrid(c, c, indexing="ij")
+    inside = sx * sx + sy * sy <= s_max * s_max
+    lam = wavelengths_nm(lam_step_nm)
+    w = rgb_weights(lam) * lam_step_nm
+    nt = spectrum.shape[0]
+    df = 2.0 * f_max_per_m / nt
+    # Only texels whose frequency n1 s/λ holds power contribute: sort the disk
+    # by |s| once, and per λ visit the slice whose radius maps into the
+    # spectrum's non-zero annulus (a fraction of the disk).
+    ct = -f_max_per_m + (np.arange(nt) + 0.5) * df
+    fr_nonzero = np.hypot(ct[:, None], ct[None, :])[spectrum > 0]
+    out = np.zeros((n * n, 3))
+    if fr_nonzero.size == 0:
+        return out.reshape(n, n, 3).astype(np.float32)
+    f_lo, f_hi = fr_nonzero.min() - df, fr_nonzero.max() + df
+    flat = np.flatnonzero(inside.ravel())
+    radius = np.hypot(sx.ravel()[flat], sy.ravel()[flat])
+    order = np.argsort(radius)
+    flat, radius = flat[order], radius[order]
+    px, py = sx.ravel()[flat], sy.ravel()[flat]
+    spec_flat = np.ascontiguousarray(spectrum, dtype=np.float64).ravel()
+    # Accumulate in radius order (contiguous slices), scatter to the grid once.
+    acc = np.zeros((flat.size, 3))
+    for li, lam_nm in enumerate(lam):
+        k = n1 / (lam_nm * 1e-9)
+        a, b = np.searchsorted(radius, [f_lo / k, f_hi / k])
+        if a >= b:
+            continue
+        j = np.floor((f_max_per_m - k * px[a:b]) / df).astype(np.int64)
+        i = np.floor((f_max_per_m - k * py[a:b]) / df).astype(np.int64)
+        ok = (i >= 0) & (i < nt) & (j >= 0) & (j < nt)
+        val = np.where(ok, spec_flat[np.where(ok, i * nt + j, 0)], 0.0) * (4.0 * np.pi**2 * k**4 * psd_scale_m4)
+        acc[a:b] += val[:, None] * w[li]
+    out[flat] = acc
+    out = out.reshape(n, n, 3)
+    if blur_sigma_s > 0:
+        sigma_px = blur_sigma_s / (2.0 * s_max / n)
+        for ch in range(3):
+            out[..., ch] = gaussian_blur(out[..., ch], sigma_px)
+        out[~inside] = 0.0
+    out = np.where(np.isfinite(out), np.maximum(out, 0.0), 0.0)
+    return out.astype(np.float32)
+
+
+def direct_table_resolution(params: BuildParams) -> int:
+    """Texels per side of the direct table: ``direct_resolution`` per 4 units of s, over ``2·2 c_max``."""
+    return int(math.ceil(params.direct_resolution * params.period_scale_max - 1e-9))
+
+
+def relative_scale_m4(
+    direct_unit: NDArray,
+    geometry: Callable[[NDArray, NDArray], NDArray],
+    planar_peak_per_sr: float,
+    fallback_m4: float,
+    s_max: float = 2.0,
+) -> tuple[float, dict[str, object]]:
+    """PSD scale (m⁴ per unit of T) of the paper's relative units: diffraction peak = planar peak.
+
+    Parameters
+    ----------
+    direct_unit
+        The direct-light table L(s) built with a PSD scale of 1 m⁴ per unit of T
+        (it is linear in the scale).
+    geometry
+        The λ-free angular factor g(ωi, ωo) of the direct path
+        (:func:`.brdf.direct_geometry` of the model the tables shade with).
+    planar_peak_per_sr
+        The brightest value the flat surface reflects: its specular BRDF with
+        light and view along the normal (:func:`.brdf.specular_per_sr`).
+    fallback_m4
+        Returned when no visible diffraction reaches a retro-reflection geometry
+        with θ ≤ :data:`RELATIVE_PEAK_MAX_THETA_DEG` (band-RMS units instead).
+    s_max
+        Half extent of ``direct_unit``'s s grid (2 c_max for tables serving period
+        scales up to c_max; the rule is set at scale 1).
+
+    Returns
+    -------
+    scale, info
+        The scale and what it was set from (the planar peak in 1/sr, the
+        diffraction peak's θ, φ).
+
+    Notes
+    -----
+    The diffraction BRDF of the direct path is ``g(ωi, ωo) · L(s)``
+    (:func:`.brdf.direct_diffraction_rgb_per_sr`); at retro-reflection
+    ``ωi = ωo = ω``, ``s = 2 ω_xy``.  Its largest channel, maximised over ω,
+    is set equal to ``planar_peak_per_sr``.
+    """
+    theta = np.linspace(0.0, RELATIVE_PEAK_MAX_THETA_DEG, 61)
+    phi = np.linspace(0.0, 360.0, 145)[:-1]
+    tt, pp = np.meshgrid(theta, phi, indexing="ij")
+    w = direction(tt, pp)
+    diff = np.asarray(geometry(w, w))[..., None] * direct_table_lookup(direct_unit, 2.0 * w[..., :2], s_max)
+    peak_map = diff.max(axis=-1)
+    k = int(np.argmax(peak_map))
+    peak_unit = float(peak_map.ravel()[k])
+    planar = float(planar_peak_per_sr)
+    info: dict[str, object] = {"planar_peak_per_sr": planar, "peak_theta_deg": float(tt.ravel()[k]),
+                               "peak_phi_deg": float(pp.ravel()[k])}
+    if not (peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
+        info["rule"] = "fallback: no diffraction at retro-reflection within 60 deg (band RMS units)"
+        return float(fallback_m4), info
+    info["rule"] = "diffraction peak = planar peak"
+    return planar / peak_unit, info
