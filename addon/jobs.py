@@ -178,10 +178,10 @@ def table_location(hf: HeightField, params: BuildParams, glossy_exponent: float)
     The key (:func:`~..precompute.tables.cache_key`) covers the scan and
     every :class:`BuildParams` field, glossy exponent and units included.
     """
-    from ..precompute.tables import cache_key
+    from ..precompute.tables import cache_folder, cache_key
 
     key = cache_key(hf.content_hash(), params.replace(glossy_exponent=float(glossy_exponent)))
-    return cache_root() / key[:24], key
+    return cache_folder(cache_root(), key), key
 
 
 def build_sync(

@@ -93,7 +93,7 @@ def _cache_root(arg: str | None) -> Path:
 def prepare_tables(source: str | None, medium: str | None, cache: str | None = None) -> Path:
     """A table folder for FILE (built into the cache), DIR (as is) or the default scan."""
     from ..precompute.params import parse_medium
-    from ..precompute.tables import build_tables, cache_key, tables_up_to_date, verify_tables, write_tables
+    from ..precompute.tables import build_tables, cache_folder, cache_key, tables_up_to_date, verify_tables, write_tables
 
     if source is not None and Path(source).is_dir():
         d = Path(source)
@@ -119,7 +119,7 @@ def prepare_tables(source: str | None, medium: str | None, cache: str | None = N
     if medium is not None:
         params = params.replace(medium_ior=parse_medium(medium))
     key = cache_key(hf.content_hash(), params)
-    folder = _cache_root(cache) / key[:16]
+    folder = cache_folder(_cache_root(cache), key)
     if not tables_up_to_date(folder, key):  # missing, stale or damaged: rebuilt from the known source
         write_tables(build_tables(hf, params), folder)
     return folder

@@ -24,6 +24,7 @@ from structcolor.precompute.tables import (
     _write_exr,
     build_tables,
     load_tables,
+    read_manifest,
     tables_up_to_date,
     verify_tables,
     write_tables,
@@ -299,6 +300,22 @@ def test_render_rebuilds_a_damaged_cache_entry(tmp_path, monkeypatch):
     (folder / "alias.exr").write_bytes(b"junk")
     again = render_cli.prepare_tables(None, None, str(cache))
     assert again == folder and verify_tables(folder)
+
+
+def test_cli_and_addon_name_a_cache_folder_alike(tmp_path, monkeypatch):
+    """One table cache naming: the render CLI and the add-on put the same tables in a folder of the same name."""
+    pytest.importorskip("bpy")
+    from structcolor.addon import jobs, render_cli
+    from structcolor.precompute import synthetic
+
+    scan = egg_sac_like(size_px=128, extent_m=6e-6)
+    monkeypatch.setattr(render_cli, "_default_params", lambda: TINY)
+    monkeypatch.setattr(synthetic, "egg_sac_like", lambda: scan)
+    monkeypatch.setattr(jobs, "cache_root", lambda: tmp_path / "addon")
+    cli_folder = render_cli.prepare_tables(None, None, str(tmp_path / "cli"))
+    addon_folder, key = jobs.table_location(scan, TINY, TINY.glossy_exponent)
+    assert read_manifest(cli_folder)["cache_key"] == key
+    assert cli_folder.name == addon_folder.name and cli_folder.parent == tmp_path / "cli"
 
 
 def test_addon_rebuilds_a_damaged_cache_folder(tmp_path, monkeypatch):
