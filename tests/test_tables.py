@@ -257,18 +257,28 @@ class TestRelativeUnitsRule:
                                                         direct_resolution=128))
 
     def test_peak_equals_planar_specular_peak(self, egg) -> None:
+        """The paper model keeps issue 14's rule (peak = planar peak); the default model's scale yields to
+        the energy cap (issue 12) by the factor the manifest records (peak_over_planar)."""
         from structcolor.precompute.brdf import direct_diffraction_rgb_per_sr, direction, specular_per_sr
 
+        paper = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+                                                          direct_resolution=128, model="paper"))
         # A finer retro-reflection grid than the rule's own, through the BRDF of the direct path.
         tt, pp = np.meshgrid(np.linspace(0.0, 60.0, 241), np.linspace(0.0, 360.0, 721), indexing="ij")
         w = direction(tt, pp)
-        peak = direct_diffraction_rgb_per_sr(egg, w, w).max()
         n = np.array([0.0, 0.0, 1.0])
-        planar = float(specular_per_sr(n, n, egg.glossy_alpha, egg.n1, egg.n2, egg.model))
-        assert peak == pytest.approx(planar, rel=0.02)
+        for t in (paper, egg):
+            peak = direct_diffraction_rgb_per_sr(t, w, w).max()
+            planar = float(specular_per_sr(n, n, t.glossy_alpha, t.n1, t.n2, t.model))
+            info = t.manifest["normalisation"]["relative_peak"]
+            assert peak == pytest.approx(planar * info["peak_over_planar"], rel=0.02)
         # Beyond the searched cone the diffraction may exceed it (grazing), never inside.
-        assert egg.manifest["normalisation"]["relative_peak"]["rule"] == "diffraction peak = planar peak"
+        assert paper.manifest["normalisation"]["relative_peak"]["rule"] == "diffraction peak = planar peak"
+        assert paper.manifest["normalisation"]["relative_peak"]["peak_over_planar"] == pytest.approx(1.0)
+        rel = egg.manifest["normalisation"]["relative_peak"]
+        assert rel["rule"].startswith("energy cap") and 0.01 < rel["peak_over_planar"] < 0.2  # 0.052 measured
         assert "saturates the planar reflectance" in egg.manifest["normalisation"]["description"]["relative"]
+        assert "Energy wins" in egg.manifest["normalisation"]["description"]["relative"]
 
     def test_physical_units_one_switch_away(self, egg) -> None:
         phys = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
@@ -277,8 +287,8 @@ class TestRelativeUnitsRule:
         assert phys.psd_scale_m4 == pytest.approx(s)
         ratio = s["physical"] / s["relative"]
         np.testing.assert_allclose(phys.direct, egg.direct * ratio, rtol=1e-5, atol=1e-12 * egg.direct.max())
-        # 10 nm RMS folds under water: the paper's rule is far brighter than band-RMS units (~60x).
-        assert 20 < s["relative"] / (1e-16 / (np.pi * np.diff(np.square(egg.manifest["band"]["band_per_m"]))[0])) < 300
+        # 10 nm RMS folds under water: relative units (energy-capped: σ 22.7 nm) are brighter than band-RMS ones.
+        assert 2 < s["relative"] / (1e-16 / (np.pi * np.diff(np.square(egg.manifest["band"]["band_per_m"]))[0])) < 300
 
 
 @pytest.mark.parametrize("size_px, resolution", [(256, 512), (1024, 128), (1000, 300)], ids=["texels-finer", "texels-coarser", "incommensurate"])
