@@ -76,12 +76,14 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     assert peak > 1e-4  # the pairs see the scaled band's colour
     # The 1 nm sum: both tables sample the same structure, on grids scaled by c where neither
     # band passes the visible reach, else on grids of their own (texel quantisation: 2 %).
-    np.testing.assert_allclose(got, ref, rtol=0, atol=0.02 * peak)
+    # rtol 1e-4: the glossy's scatter loss uses each table's own height variance, which the
+    # rescaled scan's grid holds to 0.11 % (a 3e-5 change of a near-specular glossy value).
+    np.testing.assert_allclose(got, ref, rtol=1e-4, atol=0.02 * peak)
     # The direct path (c² L(c s) from the unscaled table) against the rebuilt table's path.
     d_got = brdf.direct_rgb_per_sr(t, wi, wo, period_scale=c)
     d_ref = brdf.direct_rgb_per_sr(t_c, wi, wo)
-    np.testing.assert_allclose(d_got, d_ref, rtol=0, atol=2 * DIRECT_TABLE_TOL * peak)
-    np.testing.assert_allclose(d_got, ref, rtol=0, atol=DIRECT_TABLE_TOL * peak + 0.02 * peak)
+    np.testing.assert_allclose(d_got, d_ref, rtol=1e-4, atol=2 * DIRECT_TABLE_TOL * peak)
+    np.testing.assert_allclose(d_got, ref, rtol=1e-4, atol=DIRECT_TABLE_TOL * peak + 0.02 * peak)
     # Not an identity: the unscaled material differs by far more than the tolerance.
     assert np.abs(brdf.material_rgb_per_sr(t, wi, wo) - ref).max() > 0.2 * peak
 
