@@ -312,10 +312,10 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam, period_scale=c, orientation_deg=psi)
     spec = float(brdf.glossy_per_sr(tables, wi, wo))
     if tables.model == "rayleigh-rice":  # the glossy less what the diffraction scatters
-        spec_lam = spec * brdf.specular_loss(brdf.scattered_variance_m2(tables), wo, lam, tables.n1)
+        spec_lam = spec * brdf.specular_loss(brdf.scattered_variance_m2(tables, period_scale=c), wo, lam, tables.n1)
     else:
         spec_lam = np.full(lam.shape, spec)
-    rgb = integrate_rgb(diff, lam) + brdf.glossy_rgb_per_sr(tables, wi, wo)
+    rgb = integrate_rgb(diff, lam) + brdf.glossy_rgb_per_sr(tables, wi, wo, period_scale=c)
     rendered = brdf.rendered_rgb_per_sr(tables, wi, wo, period_scale=c, orientation_deg=psi)
     _emit(
         {

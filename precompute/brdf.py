@@ -406,14 +406,21 @@ def glossy_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike) -> NDArray[np.
     return specular_per_sr(wi, wo, tables.glossy_alpha, tables.n1, tables.n2, tables.model)
 
 
-def scattered_variance_m2(tables: "Tables", units: str | None = None) -> float:
+def scattered_variance_m2(tables: "Tables", units: str | None = None, period_scale: float = 1.0) -> float:
     """Height variance σ² (m²) of the tables' spectrum, ``∫ PSD d²f``: what the diffraction scatters.
 
-    0 where no visible wavelength can diffract into the hemisphere (the
-    manifest's ``diffraction_visible`` false: the add-on then sets Strength 0,
-    and the glossy loses nothing, as in the shader).
+    A lateral scale keeps the variance.  0 where no visible wavelength can
+    diffract into the hemisphere at ``period_scale`` (the manifest's reach:
+    the add-on then sets Strength 0, and the glossy loses nothing, as in the
+    shader).
     """
-    if tables.manifest.get("diffraction_visible", True) is False:
+    medium = tables.manifest.get("medium")
+    if period_scale != 1.0 and isinstance(medium, dict):
+        from .reach import reach_at_scale
+
+        if not reach_at_scale(medium, tables.n1, check_period_scale(period_scale))["diffraction_visible"]:
+            return 0.0
+    elif tables.manifest.get("diffraction_visible", True) is False:
         return 0.0
     _, psd, cell = tables.nonzero_texels(units)
     return float(np.sum(psd) * cell)
@@ -464,7 +471,9 @@ def specular_loss_rgb(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.
     return np.clip(1.0 - a * inv_lambda2_rgb(), 0.0, 1.0)
 
 
-def glossy_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None) -> NDArray[np.float64]:
+def glossy_rgb_per_sr(
+    tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None, period_scale: float = 1.0
+) -> NDArray[np.float64]:
     """The glossy highlight against a white D65 light (1/sr, RGB), less what the diffraction scatters.
 
     ``rayleigh-rice``: :func:`glossy_per_sr` × :func:`specular_loss_rgb` of
@@ -474,7 +483,7 @@ def glossy_rgb_per_sr(tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str
     spec = np.asarray(glossy_per_sr(tables, wi, wo), dtype=np.float64)[..., None]
     if tables.model != "rayleigh-rice":
         return np.repeat(spec, 3, axis=-1)
-    return spec * specular_loss_rgb(scattered_variance_m2(tables, units), wo, tables.n1)
+    return spec * specular_loss_rgb(scattered_variance_m2(tables, units, period_scale), wo, tables.n1)
 
 
 def integrate_rgb_diffraction(
@@ -501,7 +510,7 @@ def brdf_rgb_per_sr(
 ) -> NDArray[np.float64]:
     """Total BRDF (diffraction + glossy less its scatter loss) against a white D65 light, linear Rec.709 (1/sr)."""
     diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units, period_scale, orientation_deg)
-    return diff + glossy_rgb_per_sr(tables, wi, wo, units)
+    return diff + glossy_rgb_per_sr(tables, wi, wo, units, period_scale)
 
 
 def direct_table_lookup(table: NDArray, s_xy: ArrayLike, s_max: float = 2.0) -> NDArray[np.float64]:
@@ -565,7 +574,7 @@ def direct_rgb_per_sr(
 ) -> NDArray[np.float64]:
     """What the direct-light path renders per unit irradiance·cos θi: table diffraction + glossy (1/sr, RGB)."""
     diff = direct_diffraction_rgb_per_sr(tables, wi, wo, period_scale=period_scale, orientation_deg=orientation_deg)
-    return diff + glossy_rgb_per_sr(tables, wi, wo)
+    return diff + glossy_rgb_per_sr(tables, wi, wo, period_scale=period_scale)
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -647,7 +656,7 @@ def rendered_rgb_per_sr(
     orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
     """Expected value of the whole material for one direction pair (lobes + glossy)."""
-    spec = glossy_rgb_per_sr(tables, wi, wo, units)
+    spec = glossy_rgb_per_sr(tables, wi, wo, units, period_scale)
     diff = rendered_diffraction_rgb_per_sr(
         tables, wi, wo, lam_step_nm, units=units, texel_subsamples=texel_subsamples,
         period_scale=period_scale, orientation_deg=orientation_deg,

@@ -202,6 +202,9 @@ def test_scale_out_of_visible_is_glossy_only(gratings):
     peak = (brdf.material_rgb_per_sr(t0, wi, wo) - glossy).max()  # the colour at c = 1
     assert peak > 1e-4
     for c in (0.5, 1e-3):
+        # out of the visible the glossy keeps what it lost to the diffraction at c = 1 (nothing propagates)
+        glossy = brdf.glossy_rgb_per_sr(t0, wi, wo, period_scale=c)
+        assert np.all(glossy >= brdf.glossy_rgb_per_sr(t0, wi, wo))
         for fn in (brdf.material_rgb_per_sr, brdf.direct_rgb_per_sr):
             got = fn(t0, wi, wo, period_scale=c)
             assert np.all(np.isfinite(got))
