@@ -70,7 +70,7 @@ _PROP = "structcolor_mode"
 _GROUP_INPUTS = (
     ("Strength", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 20.0,
      "Brightness of the structural colour: 1 = the paper's normalisation (its peak just reaches the "
-     "highlight of the flat surface); 0 turns it off"),
+     "highlight of the flat surface, or as far as energy allows); above 1 it reflects more than it receives; 0 turns it off"),
     ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight (1 = physical)"),
     ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None,
      "Diffuse colour under the structure (pigment)"),

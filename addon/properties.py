@@ -53,7 +53,8 @@ SPECTRAL_MODES = (
 )
 UNIT_ITEMS = (
     ("relative", "Paper (Relative)", "The paper's normalisation: the colour's peak just reaches the highlight of the flat "
-     "surface, whatever the scan's depth (visible under ordinary light)"),
+     "surface, whatever the scan's depth (visible under ordinary light), unless that would reflect more light than "
+     "the surface receives: then as bright as energy allows"),
     ("physical", "As Measured", "The scan's own heights (first-order scattering): shallow structures are faint, "
      "as in reality"),
 )
