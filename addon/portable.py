@@ -14,7 +14,12 @@ absolute relative to the .blend before OSL sees them (measured on bpy 5.3,
   as image datablocks (raw file bytes, ``structcolor_table:<key16>/<file>``),
   the manifest as a text datablock; at load they are written to a per-user
   temporary folder keyed by the cache key.  Ship the .blend alone; the node
-  needs the add-on or scripts allowed (``blender -b -y``).
+  needs the add-on or scripts allowed (``blender -b -y``).  Without either,
+  OSL cannot read the packed bytes, so the saved file carries a guard
+  (:func:`apply_guard`): the scenes that use packed tables are saved without
+  a camera, and Blender's background render of them stops with
+  ``Cannot render, no camera`` and writes no frame instead of rendering
+  magenta.  Python undoes the guard as the file loads (:func:`lift_guard`).
 
 Resolution (packed tables, a folder that moved without its ``//`` paths, the
 add-on's cache) runs from the add-on's ``load_post`` handler and, for machines
@@ -52,12 +57,15 @@ __all__ = [
     "unpack",
     "ensure_resolver_text",
     "rebuild_hint",
+    "apply_guard",
+    "lift_guard",
     "on_apply",
     "register_handlers",
     "unregister_handlers",
     "classes",
     "FOLDER",
     "TEXT_NAME",
+    "GUARD_TEXT",
 ]
 
 #: Folder next to the .blend holding the shipped table folders.
@@ -72,6 +80,12 @@ PROP_REL = "structcolor_tables_rel"  # //structcolor_tables/<key16>, relative to
 PROP_KEY = "structcolor_key"  # manifest cache_key
 PROP_REBUILD = "structcolor_rebuild"  # how to rebuild the tables (from the manifest)
 PROP_PACK = "structcolor_pack"  # 1: keep the tables packed into the .blend
+PROP_GUARD = "structcolor_guard"  # on a scene: the cameras the packed-file guard took away (JSON)
+#: Registered text a packed file carries while guarded.  Blender prints its name when scripts are
+#: off ("scripts disabled for ..., skipping '<name>'"), so the name is the fix.  ID names: 255 bytes.
+GUARD_TEXT = ("STRUCTCOLOR: this file's diffraction tables are packed; render it with the structcolor add-on "
+              "installed or with scripts allowed (blender -b -y file.blend ...); without them it has no camera "
+              "and does not render.py")
 IMG_PREFIX = "structcolor_table:"
 MANIFEST_PREFIX = "structcolor_manifest:"
 SCRIPT_NODE = "structcolor_osl"
@@ -436,6 +450,121 @@ def check_render(*args) -> None:
         raise SystemExit(2)  # Blender prints the handler error and quits with this status
 
 
+# ----------------------------------------------------------------------------- packed-file guard
+#
+# A packed file on a node without the add-on and with auto-run off cannot work (OSL reads files,
+# never packed bytes) and nothing of ours runs there.  What Blender does by itself with a scene
+# that has no camera: the render pipeline reports "Cannot render, no camera" and sets G.is_break
+# (pipeline.cc, do_render_engine), so a background render writes no frame and exits with status
+# 1 (creator.cc, main: G.is_break ? EXIT_FAILURE : EXIT_SUCCESS); bpy.ops.render.render raises
+# RuntimeError.  So the saved file holds the scenes that use packed tables without their camera
+# (and without camera markers, which would set it again), plus a registered text whose name,
+# printed by Blender when it skips it, says what to do.  Every place Python runs on load (the
+# add-on's load_post, this file as the text module with -y) gives the cameras back; the add-on's
+# save_post gives them back in the live session, so the user never sees the guard.
+
+
+def _guard_payload(textname: str) -> str:
+    return (f'"""{textname}\n\nWritten by the structcolor add-on (issue 15): the scenes of this file that use '
+            "packed\ndiffraction tables were saved without their camera, because without Python the packed\n"
+            "tables cannot be read and the render would be flat magenta.  The add-on, or the\n"
+            f"{TEXT_NAME} text module when scripts are allowed, gives the cameras back on load.\n"
+            '"""\n')
+
+
+def _packed_scenes() -> list:
+    """Local scenes whose objects (or the collections they instance) use a packed structcolor material."""
+    packed = {m for m in _materials() if m.get(PROP_PACK)}
+    if not packed:
+        return []
+    out = []
+    for sc in bpy.data.scenes:
+        if sc.library is not None:
+            continue
+        obs = list(sc.objects)
+        for ob in list(obs):
+            coll = getattr(ob, "instance_collection", None)
+            if coll is not None and ob.instance_type == "COLLECTION":
+                obs += list(coll.all_objects)
+        if any(s.material in packed for ob in obs for s in getattr(ob, "material_slots", ())):
+            out.append(sc)
+    return out
+
+
+def _ref(ob) -> list | None:
+    return None if ob is None else [ob.name, ob.library.filepath if ob.library is not None else None]
+
+
+def _deref(ref) -> object | None:
+    if not ref:
+        return None
+    name, lib = ref[0], ref[1] if len(ref) > 1 else None
+    for ob in bpy.data.objects:
+        if ob.name == name and (ob.library.filepath if ob.library is not None else None) == lib:
+            return ob
+    return None
+
+
+def apply_guard(report=None) -> list[str]:
+    """Take the camera (and camera markers) of each scene that uses packed tables; record them on the scene.
+
+    Idempotent: a scene that already holds a record is left alone.  Returns the scenes guarded.
+    """
+    done = []
+    for sc in _packed_scenes():
+        if PROP_GUARD in sc.keys():
+            done.append(sc.name)
+            continue
+        rec = {"camera": _ref(sc.camera),
+               "markers": [[i, _ref(m.camera)] for i, m in enumerate(sc.timeline_markers) if m.camera is not None]}
+        sc[PROP_GUARD] = json.dumps(rec)
+        sc.camera = None
+        for m in sc.timeline_markers:
+            m.camera = None
+        done.append(sc.name)
+    if done:
+        t = bpy.data.texts.get(GUARD_TEXT) or bpy.data.texts.new(GUARD_TEXT)
+        if t.as_string() != _guard_payload(GUARD_TEXT):
+            t.from_string(_guard_payload(GUARD_TEXT))
+        t.use_module = True  # only registered texts are named in Blender's "skipping" line
+        t.use_fake_user = True
+    return done
+
+
+def lift_guard(remove_text: bool = True, report=None) -> list[str]:
+    """Give each guarded scene its camera and camera markers back; drop the guard text (``remove_text``).
+
+    A camera the user set meanwhile is kept.  Returns the scenes given back.
+    """
+    done = []
+    for sc in bpy.data.scenes:
+        raw = sc.get(PROP_GUARD)
+        if raw is None:
+            continue
+        try:
+            rec = json.loads(str(raw))
+        except ValueError:
+            rec = {}
+        cam = _deref(rec.get("camera"))
+        if rec.get("camera") and cam is None:
+            (report or _log)(f"structcolor: WARNING: scene '{sc.name}': its camera {rec['camera'][0]!r} is gone; "
+                             "set the scene camera before rendering")
+        unset = sc.camera is None
+        markers = sc.timeline_markers
+        for i, ref in rec.get("markers", []):
+            if 0 <= int(i) < len(markers) and markers[int(i)].camera is None:
+                markers[int(i)].camera = _deref(ref)  # (Blender may switch the scene camera here)
+        if unset and cam is not None:
+            sc.camera = cam
+        if sc.library is None:
+            del sc[PROP_GUARD]
+        done.append(sc.name)
+    t = bpy.data.texts.get(GUARD_TEXT)
+    if remove_text and t is not None:
+        bpy.data.texts.remove(t)
+    return done
+
+
 # ----------------------------------------------------------------------------- writing (add-on side)
 
 
@@ -617,6 +746,7 @@ def _addon_cache_dirs() -> list[Path]:
 
 @bpy.app.handlers.persistent
 def _load_post(*_args) -> None:
+    lift_guard()
     resolve_all(extra_dirs=_addon_cache_dirs())
 
 
@@ -626,6 +756,21 @@ def _save_pre(filepath: str = "", *_args) -> None:
         prepare_for_save(filepath if isinstance(filepath, str) else bpy.data.filepath)
     except Exception as exc:  # never block a save
         _log(f"structcolor: WARNING: could not prepare the tables for saving ({exc})")
+    _guard_pre()
+
+
+def _guard_pre(*_args) -> None:
+    """``save_pre``: the saved file carries the guard of its packed scenes."""
+    try:
+        apply_guard()
+    except Exception as exc:  # never block a save
+        _log(f"structcolor: WARNING: could not guard the packed tables for saving ({exc})")
+
+
+@bpy.app.handlers.persistent
+def _save_post(*_args) -> None:
+    """``save_post`` / ``save_post_fail``: the live session gets its cameras back at once."""
+    lift_guard()
 
 
 @bpy.app.handlers.persistent
@@ -633,22 +778,22 @@ def _render_init(*args) -> None:
     check_render(*args)
 
 
+_HANDLERS = (("load_post", _load_post), ("save_pre", _save_pre), ("save_post", _save_post),
+             ("save_post_fail", _save_post), ("render_init", _render_init))
+
+
 def register_handlers() -> None:
-    if _load_post not in bpy.app.handlers.load_post:
-        bpy.app.handlers.load_post.append(_load_post)
-    if _save_pre not in bpy.app.handlers.save_pre:
-        bpy.app.handlers.save_pre.append(_save_pre)
-    if _render_init not in bpy.app.handlers.render_init:
-        bpy.app.handlers.render_init.append(_render_init)
+    for name, fn in _HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        if fn not in lst:
+            lst.append(fn)
 
 
 def unregister_handlers() -> None:
-    while _load_post in bpy.app.handlers.load_post:
-        bpy.app.handlers.load_post.remove(_load_post)
-    while _save_pre in bpy.app.handlers.save_pre:
-        bpy.app.handlers.save_pre.remove(_save_pre)
-    while _render_init in bpy.app.handlers.render_init:
-        bpy.app.handlers.render_init.remove(_render_init)
+    for name, fn in _HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        while fn in lst:
+            lst.remove(fn)
 
 
 # ----------------------------------------------------------------------------- operators
@@ -725,6 +870,15 @@ classes = (STRUCTCOLOR_OT_pack_tables, STRUCTCOLOR_OT_unpack_tables, STRUCTCOLOR
 
 
 # Run as the text module of a .blend (no package): resolve the tables of the file being loaded.
+# The handlers are not persistent: this text runs again on the next load.
 if not __package__ and bpy.data.filepath:
+    lift_guard(remove_text=False)  # texts cannot be removed while Blender is loading them
     resolve_all()
-    bpy.app.handlers.render_init.append(check_render)  # not persistent: this text runs again on the next load
+    def _lift(*_args) -> None:
+        lift_guard()
+
+    bpy.app.handlers.load_post.append(_lift)  # after loading: now the guard text can go too
+    bpy.app.handlers.render_init.append(check_render)
+    bpy.app.handlers.save_pre.append(_guard_pre)
+    bpy.app.handlers.save_post.append(_lift)
+    bpy.app.handlers.save_post_fail.append(_lift)

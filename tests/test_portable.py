@@ -67,7 +67,9 @@ if args.get("frames"):
     scene.render.filepath = args["anim_dir"] + "/frame_####"
     bpy.ops.render.render(animation=True)
 print("RESULT " + json.dumps({"paths": paths, "modules": sorted(m for m in sys.modules if "structcolor" in m),
-                             "autoexec_fail": bool(bpy.app.autoexec_fail)}))
+                             "autoexec_fail": bool(bpy.app.autoexec_fail),
+                             "camera": scene.camera.name if scene.camera else None,
+                             "guard": "structcolor_guard" in scene.keys(), "texts": [t.name for t in bpy.data.texts]}))
 '''
 
 
@@ -352,35 +354,87 @@ def test_moved_folder_and_animated_lights_render_without_addon_or_autorun(cache,
     assert rel <= 0.02
 
 
-def test_packed_tables_need_python_and_say_so(cache, tmp_path, handlers):
-    """Packed tables: OSL reads files only, so a node without the add-on and with auto-run off cannot
-    use them.  The shader prints one error naming the fix (no diffraction from magenta texels); with
-    the add-on installed (auto-run still off) the file renders the same as the original."""
+def test_packed_tables_fail_loudly_without_python_and_render_with_it(cache, tmp_path, handlers):
+    """Packed tables: OSL reads files only, so a node with neither the add-on nor auto-run cannot use them.
+
+    The saved file carries the guard (its scene saved without a camera), so that node's render stops
+    with an error and writes nothing, and Blender's "skipping" line names the fix; the user's live
+    session keeps its camera.  With the add-on (auto-run still off) or with auto-run on, the same file
+    renders like the original (issue 15)."""
     scene, mat = _scene(cache)
     scene.render.resolution_x = scene.render.resolution_y = 16
+    cam = scene.camera
     assert bpy.ops.structcolor.pack_tables() == {"FINISHED"}
     a = tmp_path / "A" / "scene.blend"
     _save(a)
+    # The live session never sees the guard: save_post gave the camera back.
+    assert scene.camera == cam and portable.PROP_GUARD not in scene.keys()
+    assert portable.GUARD_TEXT not in bpy.data.texts and len(portable.GUARD_TEXT.encode()) <= 255
     ref = _img(render_cli.render_scene(scene, str(tmp_path / "ref.exr"))["output"])
+    _coloured(ref)
     b = tmp_path / "B"
     b.mkdir()
     shutil.copy2(a, b / "scene.blend")
     shutil.rmtree(cache.parent)
     shutil.rmtree(a.parent)
     shutil.rmtree(Path(portable.unpack_root()), ignore_errors=True)
-    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, still=str(tmp_path / "bare.exr"))
-    assert res["modules"] == [] and res["autoexec_fail"]
-    said = [ln for ln in log.splitlines() if "structcolor: cannot read the table" in ln]
-    print("bare node says:", said)
-    assert said and "packed tables need the structcolor add-on or scripts allowed (blender -b -y)" in said[0], log[-2000:]
-    bare = _img(tmp_path / "bare.exr").reshape(-1, 3)
-    lit = bare[bare.sum(axis=1) > 0]
-    assert lit.size and np.allclose(lit[:, 1], 0.0) and np.allclose(lit[:, 0], lit[:, 2])  # flat magenta
+    # Bare node, auto-run off: the render fails (non-zero exit), nothing is written, the log names the fix.
+    for kw in ({"still": str(tmp_path / "bare.exr")}, {"frames": [1, 2], "anim_dir": str(tmp_path / "bare_anim")}):
+        _res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, rc=1, **kw)
+        said = [ln for ln in log.splitlines() if f"skipping '{portable.GUARD_TEXT}'" in ln]
+        print("bare node says:", said, [ln for ln in log.splitlines() if "camera" in ln])
+        assert len(said) == 1 and "structcolor add-on" in said[0] and "blender -b -y" in said[0], log[-2000:]
+        assert "Cannot render, no camera" in log, log[-2000:]
+        assert "structcolor: cannot read" not in log  # no magenta render was even started
+    assert not (tmp_path / "bare.exr").exists() and not list((tmp_path).glob("bare_anim/*"))
+    # The add-on installed, auto-run still off: its load_post lifts the guard; the render matches.
     res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, addon=True, still=str(tmp_path / "addon.exr"))
-    got = _img(tmp_path / "addon.exr")
-    rel = _rel_diff(_means([ref])[0], _means([got])[0])
-    print("packed, add-on, auto-run off: relative difference of the mean", rel)
-    assert rel <= 0.02 and "WARNING" not in log and res["autoexec_fail"]
+    assert res["autoexec_fail"] and res["camera"] == cam.name and not res["guard"]
+    assert portable.GUARD_TEXT not in res["texts"] and "WARNING" not in log
+    rel_addon = _rel_diff(_means([ref])[0], _means([_img(tmp_path / "addon.exr")])[0])
+    # No add-on, auto-run on (blender -y): the text module lifts the guard as the file loads.
+    res, log = _farm(tmp_path, b / "scene.blend", autoexec=True, still=str(tmp_path / "autorun.exr"))
+    assert res["modules"] == [] and not res["autoexec_fail"]
+    assert res["camera"] == cam.name and not res["guard"] and portable.GUARD_TEXT not in res["texts"]
+    assert "WARNING" not in log
+    rel_autorun = _rel_diff(_means([ref])[0], _means([_img(tmp_path / "autorun.exr")])[0])
+    print("packed, relative difference of the mean: add-on", rel_addon, "auto-run", rel_autorun)
+    assert rel_addon <= 0.02 and rel_autorun <= 0.02
+
+
+def test_guard_takes_and_gives_back_cameras_and_markers(cache, handlers):
+    """The guard records the scene camera and camera-bound markers and restores them exactly; only
+    scenes that use packed tables are guarded; a camera the user set meanwhile is kept."""
+    scene, mat = _scene(cache)
+    cam = scene.camera
+    cam2 = bpy.data.objects.new("cam2", bpy.data.cameras.new("cam2"))
+    scene.collection.objects.link(cam2)
+    other = bpy.data.scenes.new("other")
+    other.camera = cam
+    try:
+        assert portable.apply_guard() == []  # folder layout: nothing to guard
+        mat[portable.PROP_PACK] = 1
+        assert portable.apply_guard() == [scene.name]
+        assert scene.camera is None and other.camera == cam  # the other scene does not use the material
+        assert bpy.data.texts[portable.GUARD_TEXT].use_module
+        assert portable.apply_guard() == [scene.name]  # idempotent: the record is not overwritten
+        assert portable.lift_guard() == [scene.name]
+        assert scene.camera == cam and portable.PROP_GUARD not in scene.keys()
+        assert portable.GUARD_TEXT not in bpy.data.texts
+        portable.apply_guard()
+        scene.camera = cam2  # the user chose another camera meanwhile
+        portable.lift_guard()
+        assert scene.camera == cam2
+        # Camera markers would set the camera again at render time: they are taken too, and given back.
+        m1, m2 = scene.timeline_markers.new("a", frame=5), scene.timeline_markers.new("b", frame=3)
+        m1.camera, m2.camera = cam, None
+        assert scene.camera == cam  # (Blender switched it)
+        portable.apply_guard()
+        assert scene.camera is None and m1.camera is None and m2.camera is None
+        portable.lift_guard()
+        assert scene.camera == cam and m1.camera == cam and m2.camera is None
+    finally:
+        bpy.data.scenes.remove(other)
 
 
 def test_turntable_split_over_two_nodes_equals_one_node(cache, tmp_path, handlers):
