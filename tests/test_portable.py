@@ -387,19 +387,19 @@ def test_packed_tables_fail_loudly_without_python_and_render_with_it(cache, tmp_
         assert "Cannot render, no camera" in log, log[-2000:]
         assert "structcolor: cannot read" not in log  # no magenta render was even started
     assert not (tmp_path / "bare.exr").exists() and not list((tmp_path).glob("bare_anim/*"))
-    # The add-on installed, auto-run still off: its load_post lifts the guard; the render matches.
-    res, log = _farm(tmp_path, b / "scene.blend", autoexec=False, addon=True, still=str(tmp_path / "addon.exr"))
-    assert res["autoexec_fail"] and res["camera"] == cam.name and not res["guard"]
-    assert portable.GUARD_TEXT not in res["texts"] and "WARNING" not in log
-    rel_addon = _rel_diff(_means([ref])[0], _means([_img(tmp_path / "addon.exr")])[0])
-    # No add-on, auto-run on (blender -y): the text module lifts the guard as the file loads.
-    res, log = _farm(tmp_path, b / "scene.blend", autoexec=True, still=str(tmp_path / "autorun.exr"))
-    assert res["modules"] == [] and not res["autoexec_fail"]
-    assert res["camera"] == cam.name and not res["guard"] and portable.GUARD_TEXT not in res["texts"]
-    assert "WARNING" not in log
-    rel_autorun = _rel_diff(_means([ref])[0], _means([_img(tmp_path / "autorun.exr")])[0])
-    print("packed, relative difference of the mean: add-on", rel_addon, "auto-run", rel_autorun)
-    assert rel_addon <= 0.02 and rel_autorun <= 0.02
+    # With the add-on (auto-run still off: its load_post lifts the guard), with auto-run on and no add-on
+    # (the text module lifts it as the file loads), and with both: the camera is back, the render matches.
+    rel = {}
+    for name, kw in (("add-on", {"autoexec": False, "addon": True}), ("auto-run", {"autoexec": True}),
+                     ("both", {"autoexec": True, "addon": True})):
+        out = tmp_path / f"{name}.exr"
+        res, log = _farm(tmp_path, b / "scene.blend", still=str(out), **kw)
+        assert res["autoexec_fail"] == (not kw["autoexec"]) and (res["modules"] == []) == (not kw.get("addon"))
+        assert res["camera"] == cam.name and not res["guard"] and portable.GUARD_TEXT not in res["texts"], res
+        assert "WARNING" not in log and "Traceback" not in log, log[-2000:]
+        rel[name] = _rel_diff(_means([ref])[0], _means([_img(out)])[0])
+    print("packed, relative difference of the mean colour against the original render:", rel)
+    assert max(rel.values()) <= 0.02
 
 
 def test_guard_takes_and_gives_back_cameras_and_markers(cache, handlers):
