@@ -29,6 +29,7 @@ bpy = pytest.importorskip("bpy")
 
 from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import portable  # noqa: E402
+from structcolor.addon import resolver  # noqa: E402
 from structcolor.addon import render_cli  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
 from structcolor.precompute.params import BuildParams  # noqa: E402
@@ -193,7 +194,8 @@ def test_folder_next_to_blend_renders_the_same_on_a_farm_node(cache, tmp_path, h
     assert (shipped / "manifest.json").is_file() and (shipped / "direct.exr").is_file()
     assert scm.script_node(mat).inputs["DirectTable"].default_value == f"//{portable.FOLDER}/{key16}/direct.exr"
     assert mat[portable.PROP_REL] == f"//{portable.FOLDER}/{key16}"
-    assert bpy.data.texts[portable.TEXT_NAME].use_module
+    text = bpy.data.texts[portable.TEXT_NAME]
+    assert text.use_module and text.as_string() == Path(resolver.__file__).read_text()
     img1 = _img(render_cli.render_scene(scene, str(tmp_path / "img1.exr"))["output"])
     _coloured(img1)
     # Another machine: the .blend and its folder elsewhere; the cache and the original place gone.
@@ -268,6 +270,26 @@ def test_missing_tables_warn_with_the_rebuild_command(built_tables, cache, tmp_p
     shutil.copytree(built_tables, rebuilt / key16)
     assert bpy.ops.structcolor.relocate_tables(directory=str(rebuilt)) == {"FINISHED"}
     assert scm.script_node(mat).inputs["DirectTable"].default_value == str(rebuilt / key16 / "direct.exr")
+
+
+def test_embedded_module_is_only_the_load_time_code():
+    """The text every .blend carries is :mod:`resolver`: ``bpy`` and the standard library only, no
+    operators, no packing or copying (those stay in the add-on, :mod:`portable`)."""
+    import ast
+
+    tree = ast.parse(Path(resolver.__file__).read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"relative import in the embedded module: line {node.lineno}"
+            imported.add(str(node.module).split(".")[0])
+    assert imported - {"__future__"} <= set(sys.stdlib_module_names) | {"bpy"}, imported
+    defined = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    assert not {"pack", "unpack", "collect", "ensure_resolver_text", "prepare_for_save"} & defined
+    assert not [n for n in tree.body if isinstance(n, ast.ClassDef)]  # no operators
+    assert {"resolve_all", "check_render", "lift_guard", "apply_guard", "extract_packed"} <= defined
 
 
 def _means(imgs) -> np.ndarray:
