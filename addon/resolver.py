@@ -493,7 +493,7 @@ def _deref(ref) -> object | None:
     return None
 
 
-def apply_guard(report=None) -> list[str]:
+def apply_guard() -> list[str]:
     """Take the camera (and camera markers) of each scene that uses packed tables; record them on the scene.
 
     Idempotent: a scene that already holds a record is left alone.  Returns the scenes guarded.
@@ -519,6 +519,25 @@ def apply_guard(report=None) -> list[str]:
     return done
 
 
+def _lift_scene(sc, raw: str, report=None) -> None:
+    try:
+        rec = json.loads(raw)
+    except ValueError:
+        rec = {}
+    cam = _deref(rec.get("camera"))
+    if rec.get("camera") and cam is None:
+        (report or _log)(f"structcolor: WARNING: scene '{sc.name}': its camera {rec['camera'][0]!r} is gone; "
+                         "set the scene camera before rendering")
+    unset = sc.camera is None
+    markers = sc.timeline_markers
+    for i, ref in rec.get("markers", []):
+        if 0 <= int(i) < len(markers) and markers[int(i)].camera is None:
+            markers[int(i)].camera = _deref(ref)  # (Blender may switch the scene camera here)
+    if unset and cam is not None:
+        sc.camera = cam
+    del sc[PROP_GUARD]
+
+
 def lift_guard(remove_text: bool = True, report=None) -> list[str]:
     """Give each guarded scene its camera and camera markers back; drop the guard text (``remove_text``).
 
@@ -527,25 +546,14 @@ def lift_guard(remove_text: bool = True, report=None) -> list[str]:
     done = []
     for sc in bpy.data.scenes:
         raw = sc.get(PROP_GUARD)
-        if raw is None:
+        if raw is None or sc.library is not None:  # linked scenes are read-only (and never guarded here)
             continue
         try:
-            rec = json.loads(str(raw))
-        except ValueError:
-            rec = {}
-        cam = _deref(rec.get("camera"))
-        if rec.get("camera") and cam is None:
-            (report or _log)(f"structcolor: WARNING: scene '{sc.name}': its camera {rec['camera'][0]!r} is gone; "
+            _lift_scene(sc, str(raw), report)
+        except Exception as exc:  # never break loading a file
+            (report or _log)(f"structcolor: WARNING: scene '{sc.name}': could not give its camera back ({exc}); "
                              "set the scene camera before rendering")
-        unset = sc.camera is None
-        markers = sc.timeline_markers
-        for i, ref in rec.get("markers", []):
-            if 0 <= int(i) < len(markers) and markers[int(i)].camera is None:
-                markers[int(i)].camera = _deref(ref)  # (Blender may switch the scene camera here)
-        if unset and cam is not None:
-            sc.camera = cam
-        if sc.library is None:
-            del sc[PROP_GUARD]
+            continue
         done.append(sc.name)
     t = bpy.data.texts.get(GUARD_TEXT)
     if remove_text and t is not None:
@@ -566,6 +574,7 @@ def _guard_pre(*_args) -> None:
 if not __package__ and bpy.data.filepath:
     lift_guard(remove_text=False)  # texts cannot be removed while Blender is loading them
     resolve_all()
+
     def _lift(*_args) -> None:
         lift_guard()
 
