@@ -424,6 +424,18 @@ def test_packed_tables_fail_loudly_without_python_and_render_with_it(cache, tmp_
     assert max(rel.values()) <= 0.02
 
 
+def test_failed_save_gives_the_camera_back(cache, tmp_path, handlers):
+    """A save that fails after save_pre (here: the target folder is a file) still leaves the session unguarded."""
+    scene, mat = _scene(cache)
+    cam = scene.camera
+    assert bpy.ops.structcolor.pack_tables() == {"FINISHED"}
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(RuntimeError):
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "a_file" / "scene.blend"))
+    assert scene.camera == cam and portable.PROP_GUARD not in scene.keys()
+    assert portable.GUARD_TEXT not in bpy.data.texts
+
+
 def test_guard_takes_and_gives_back_cameras_and_markers(cache, handlers):
     """The guard records the scene camera and camera-bound markers and restores them exactly; only
     scenes that use packed tables are guarded; a camera the user set meanwhile is kept."""
