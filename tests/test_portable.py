@@ -171,11 +171,13 @@ def _coloured(img: np.ndarray) -> None:
     """The diffraction rendered (the tables were found): many strongly coloured pixels.
 
     (Counted, not a median over all lit pixels: with the Rayleigh–Rice default the tube's
-    flanks are dimmer than the grey glossy band, issue 12.)"""
+    flanks are dimmer than the grey glossy band, issue 12; lit from 1e-6: relative units are
+    capped by energy, the egg sac's colour 0.052 of issue 14's peak rule.)"""
     lit = img.reshape(-1, 3)
-    lit = lit[lit.sum(axis=1) > 1e-4]
+    lit = lit[lit.sum(axis=1) > 1e-6]
     chroma = (lit.max(axis=1) - lit.min(axis=1)) / lit.max(axis=1)
-    assert np.sum(chroma > 0.3) > 50, (lit.shape[0], np.sum(chroma > 0.3))
+    # most lit pixels coloured (a 16² render lights ~53 tube pixels, 45 of them coloured; glossy-only: none)
+    assert np.sum(chroma > 0.3) > max(20, 0.5 * lit.shape[0]), (lit.shape[0], np.sum(chroma > 0.3))
 
 
 def _save(path: Path) -> None:
