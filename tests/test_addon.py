@@ -19,17 +19,6 @@ from structcolor.precompute.synthetic import sinusoidal_grating  # noqa: E402
 CHIP = "SciFiDatasets__GwiddionReader_chip.gsf"
 
 
-def _has_apply_material() -> bool:
-    try:
-        from structcolor.addon.material import apply_material  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-needs_material = pytest.mark.skipif(not _has_apply_material(), reason="addon/material.py (apply_material) not there yet")
-
-
 pytestmark = pytest.mark.usefixtures("user_dir")
 
 
@@ -179,7 +168,6 @@ class TestImportScan:
 
 
 class TestApply:
-    @needs_material
     def test_apply_to_uv_mesh_and_reapply_from_cache(self, blender) -> None:
         _empty_scene()
         ob = _plane()
@@ -212,7 +200,6 @@ class TestApply:
         assert bpy.ops.structcolor.apply() == {"FINISHED"}
         assert script_node(ob.active_material).inputs["DirectSpectralStep"].default_value == 0.0
 
-    @needs_material
     def test_existing_foreign_material_is_not_overwritten(self, blender) -> None:
         _empty_scene()
         mine = bpy.data.materials.new("structcolor")

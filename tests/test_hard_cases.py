@@ -460,8 +460,8 @@ class TestFuzzedSweep:
         assert np.all(np.isfinite(fac)) and np.all(fac >= 0)
         f = brdf.fresnel_dielectric(np.sum((wi + wo) ** 2) ** 0.5 / 2, n1, n2)
         assert np.isfinite(f) and 0 <= f <= 1
-        if n1 == n2:
-            assert np.all(fac == 0)
+        # n1 = n2 (which the drawn pair almost never is): no interface, nothing diffracted
+        assert np.all(brdf.diffraction_factor(wi, wo, [lam], n1, n1) == 0)
         t = grating_tables
         assert np.all(np.isfinite(brdf.diffraction_per_sr(t, wi, wo, [lam])))
         assert np.isfinite(brdf.specular_per_sr(wi, wo, t.glossy_alpha, n1, n2))

@@ -80,6 +80,33 @@ def wide(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def wide_ramped(wide, tmp_path_factory):
+    """The wide tables with L(s) times a ramp 1 … 4 from the (−2, −2) corner to (+2, +2).
+
+    The real L(s) is point-symmetric (the PSD of a real height-field is), so a lookup that
+    wrapped to the opposite edge would read almost the same value as one that clamps; the ramp
+    makes the two edges differ by up to 4× and a wrap visible."""
+    t = load_tables(wide)
+    n = t.direct.shape[0]
+    i = np.arange(n)
+    ramp = 1.0 + 3.0 * (i[:, None] + i[None, :]) / (2.0 * (n - 1))
+    d = tmp_path_factory.mktemp("wide_ramped") / "tables"
+    write_tables(dataclasses.replace(t, direct=(t.direct * ramp[..., None]).astype(t.direct.dtype)), d)
+    return d
+
+
+def _wrapped_lookup(table, s_xy, s_max):
+    """Bilinear L(s) as a texture with periodic wrap would read it (the failure the shader must not show)."""
+    n = table.shape[0]
+    x = (s_xy[0] + s_max) * n / (2.0 * s_max) - 0.5
+    y = (s_xy[1] + s_max) * n / (2.0 * s_max) - 0.5
+    j0, i0 = int(math.floor(x)), int(math.floor(y))
+    fx, fy = x - j0, y - i0
+    at = lambda i, j: table[i % n, j % n].astype(np.float64)  # noqa: E731
+    return (1 - fy) * ((1 - fx) * at(i0, j0) + fx * at(i0, j0 + 1)) + fy * ((1 - fx) * at(i0 + 1, j0) + fx * at(i0 + 1, j0 + 1))
+
+
+@pytest.fixture(scope="module")
 def same_ior(tmp_path_factory):
     """n1 = n2 = 1.56: no interface, so no diffraction; R0 = 0 Schlick glossy only."""
     return _write(tmp_path_factory, "sameior", _small_egg(), medium_ior=1.56, material_ior=1.56)
@@ -295,7 +322,7 @@ def test_band_to_table_edge_renders_finite_without_wrap(wide, tmp_path):
 
 
 @pytest.mark.parametrize("wi_deg,wo_deg", [((88, 0), (88, 0)), ((88, 90), (88, 90)), ((85, 180), (86, 180))])
-def test_direct_table_edge_is_clamped_not_wrapped(wide, tmp_path, wi_deg, wo_deg):
+def test_direct_table_edge_is_clamped_not_wrapped(wide, wide_ramped, tmp_path, wi_deg, wo_deg):
     """Retro-grazing puts s = (ωi + ωo)_xy next to ±2, the edge of the direct table: the lookup
     clamps (the mirror) instead of wrapping to the opposite edge (s = ∓2, a different colour)."""
     t = load_tables(wide)
@@ -306,11 +333,19 @@ def test_direct_table_edge_is_clamped_not_wrapped(wide, tmp_path, wi_deg, wo_deg
     ref = direct_mirror(t, wi, wo, SUN)
     mean = img.reshape(-1, 3).mean(axis=0)
     assert np.all(np.abs(mean - ref) <= DIRECT_TABLE_TOL * ref + 1e-9), (mean, ref)
-    # a wrapped lookup would read the opposite edge of the table
-    wrapped = t.direct[::-1, ::-1]
-    alt = brdf.direct_rgb_per_sr(dataclasses.replace(t, direct=wrapped), wi, wo) * max(wi[2], 0.0) * SUN
-    if np.any(np.abs(alt - ref) > 0.05 * ref + 1e-9):
-        assert not np.all(np.abs(mean - alt) <= DIRECT_TABLE_TOL * alt + 1e-9)
+    # The same pair on a lopsided L(s): the render follows the clamped lookup, not a wrapped one.
+    tr = load_tables(wide_ramped)
+    s = (wi + wo)[:2]
+    geo = brdf.direct_geometry(wi, wo, tr.n1, tr.n2, tr.model) * max(wi[2], 0.0) * SUN
+    glossy = brdf.glossy_per_sr(tr, wi, wo) * max(wi[2], 0.0) * SUN
+    clamped = brdf.direct_rgb_per_sr(tr, wi, wo) * max(wi[2], 0.0) * SUN
+    wrapped = geo * _wrapped_lookup(tr.direct, s, tr.direct_s_max) + glossy
+    assert np.all(np.abs(wrapped - clamped) > 3 * DIRECT_TABLE_TOL * clamped), (wrapped, clamped)  # the pair tells them apart
+    scene, _, _ = _patch(wide_ramped, wi_deg, wo_deg, mode="direct", samples=4, res=16)
+    stats, img = _render(scene, tmp_path, "ramped.exr")
+    _finite(stats, img)
+    mean = img.reshape(-1, 3).mean(axis=0)
+    assert np.all(np.abs(mean - clamped) <= DIRECT_TABLE_TOL * clamped), (mean, clamped, wrapped)
 
 
 # --- meshes without UVs, degenerate tangents -----------------------------------------------------

@@ -142,18 +142,24 @@ class TestWriteAndCache:
             "def slow(path, data):\n"
             "    orig(path, data); print('wrote', path.name, flush=True); time.sleep(30)\n"
             "t._write_exr = slow\n"
+            "print('key', tab.manifest['cache_key'], flush=True)\n"
             "t.write_tables(tab, %r)\n"
         ) % (str(ROOT), str(target))
         proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-        line = proc.stdout.readline()
-        assert line.startswith("wrote")
-        proc.kill()
-        proc.wait()
+        try:
+            tag, key = proc.stdout.readline().split()
+            assert tag == "key" and len(key) == 64
+            line = proc.stdout.readline()
+            assert line.startswith("wrote")
+        finally:
+            proc.kill()
+            proc.wait()
         assert not target.exists()
         leftovers = list(tmp_path.iterdir())
-        # Only the hidden temporary folder may remain; it is never mistaken for tables.
-        assert all(p.name.startswith(".tables.tmp-") for p in leftovers)
-        assert not tables_up_to_date(leftovers[0], "x") if leftovers else True
+        # Killed after the first texture: only the hidden temporary folder remains, and it is never
+        # mistaken for tables, not even under the key it was being built with.
+        assert len(leftovers) == 1 and leftovers[0].name.startswith(".tables.tmp-"), leftovers
+        assert not tables_up_to_date(leftovers[0], key)
 
 
 class TestReferenceValues:
