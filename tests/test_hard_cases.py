@@ -11,6 +11,7 @@ at the command line.  tests/README.md lists what each used to do.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -57,13 +58,24 @@ def assert_tables_finite(t) -> None:
     json.dumps(t.manifest, allow_nan=False)  # the manifest is valid JSON: no NaN/Inf either
 
 
+#: brdf.smith_G is Walter's rational fit of Beckmann's Λ (as Cycles); the exact erf form differs by ≤ 0.4 % per
+#: direction (tests/test_brdf_references.py), so glossy values held to the written-out form agree to this.
+GLOSSY_RTOL = 8e-3
+
+
 def beckmann_schlick_analytic(wi, wo, alpha, r0):
-    """Glossy term written out independently (D and F by hand, G from the module)."""
+    """Glossy term written out from its definitions: D from Beckmann's slope density, Schlick's F,
+    the height-correlated G2 = 1/(1 + Λi + Λo) with Beckmann's exact Λ (Heitz 2014 eq. 80), not brdf.py's."""
     h = (wi + wo) / np.linalg.norm(wi + wo)
     c = h[2]
     d = np.exp(-(1 - c * c) / (c * c) / alpha**2) / (np.pi * alpha**2 * c**4)
     f = r0 + (1 - r0) * (1 - np.dot(wo, h)) ** 5
-    g = brdf.smith_G(wi[2], wo[2], alpha, "beckmann")
+
+    def lam(cos_t):
+        a = cos_t / (alpha * np.sqrt(1.0 - cos_t * cos_t))
+        return 0.0 if a > 30 else 0.5 * (math.erf(a) - 1.0) + math.exp(-a * a) / (2.0 * a * math.sqrt(math.pi))
+
+    g = 1.0 / (1.0 + lam(wi[2]) + lam(wo[2]))
     return d * g * f / (4 * wi[2] * wo[2])
 
 
@@ -135,7 +147,7 @@ class TestAngles:
         np.testing.assert_allclose(rho, expected, rtol=1e-12)
         assert np.any(rho > 0)
         if model == "paper":
-            np.testing.assert_allclose(brdf.glossy_per_sr(t, w, w), beckmann_schlick_analytic(w, w, t.glossy_alpha, t.r0), rtol=1e-9)
+            np.testing.assert_allclose(brdf.glossy_per_sr(t, w, w), beckmann_schlick_analytic(w, w, t.glossy_alpha, t.r0), rtol=GLOSSY_RTOL)
 
     @pytest.mark.parametrize("theta", [0.0, 30.0, 60.0, 89.0])
     def test_mirror_configuration(self, grating_tables, theta):
@@ -146,12 +158,12 @@ class TestAngles:
         np.testing.assert_allclose(
             brdf.glossy_per_sr(t.with_model("paper"), wi, wo),
             beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0),
-            rtol=1e-9,
+            rtol=GLOSSY_RTOL,
         )
         # Default: the exact dielectric reflectance at wo·h (= cos θ at the mirror direction).
         exact = beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0) / brdf.fresnel_schlick(np.cos(np.radians(theta)), t.r0)
         np.testing.assert_allclose(
-            brdf.glossy_per_sr(t, wi, wo), exact * brdf.fresnel_dielectric(np.cos(np.radians(theta)), t.n1, t.n2), rtol=1e-9
+            brdf.glossy_per_sr(t, wi, wo), exact * brdf.fresnel_dielectric(np.cos(np.radians(theta)), t.n1, t.n2), rtol=GLOSSY_RTOL
         )
 
     def test_normal_incidence_factor_is_analytic(self):
@@ -210,7 +222,7 @@ class TestMedia:
             spec = brdf.glossy_per_sr(paper, wi, wo)
             assert np.isfinite(spec)
             if wi[2] > 1e-3 and wo[2] > 1e-3:
-                np.testing.assert_allclose(spec, beckmann_schlick_analytic(wi, wo, t.glossy_alpha, 0.0), rtol=1e-9, atol=1e-300)
+                np.testing.assert_allclose(spec, beckmann_schlick_analytic(wi, wo, t.glossy_alpha, 0.0), rtol=GLOSSY_RTOL, atol=1e-300)
         # Grazing mirror with n1 = n2 too (the formula is 0/0 there).
         g1, g2 = brdf.direction(90, 0), brdf.direction(90, 180)
         assert np.all(brdf.diffraction_factor(g1, g2, LAM, 1.56, 1.56) == 0.0)
@@ -251,7 +263,7 @@ class TestSpectraAndBands:
         assert np.all(brdf.rendered_diffraction_rgb_per_sr(t, wi, wo) == 0.0)
         # Glossy intact: exactly the analytic highlight.
         spec = beckmann_dielectric_analytic(wi, wo, t.glossy_alpha, t.n1, t.n2)
-        np.testing.assert_allclose(brdf.brdf_rgb_per_sr(t, wi, wo, LAM), [spec] * 3, rtol=1e-9)
+        np.testing.assert_allclose(brdf.brdf_rgb_per_sr(t, wi, wo, LAM), [spec] * 3, rtol=GLOSSY_RTOL)
 
     @pytest.mark.parametrize(
         "mu, sigma", [(20e-9, 5e-9), (49e-9, 0.0), (50e-6, 5e-6), (10e-6, 0.0)], ids=["above-nyquist", "nyquist-s0", "below-fundamental", "fund-s0"]
