@@ -36,3 +36,54 @@ def user_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Monke
     root = tmp_path_factory.getbasetemp() / "structcolor-user"
     monkeypatch.setenv(jobs.ENV_USER_DIR, str(root))
     return root
+
+
+@pytest.fixture()
+def cli(capfd: pytest.CaptureFixture[str]):
+    """The command line in-process: ``cli("info", path, "--json")`` runs ``structcolor.cli.main`` and
+    returns a ``subprocess.CompletedProcess`` (returncode, stdout, stderr) as the ``structcolor`` script would.
+
+    ``capfd`` reads file descriptors 1 and 2 as well as Python's streams, so what a C library
+    prints counts as it would in a subprocess.  A few tests keep the real script
+    (tests/test_cli.py: the entry point and its exit codes).
+    """
+    import subprocess
+
+    from structcolor.cli import main
+
+    def run(*args: object) -> subprocess.CompletedProcess:
+        argv = [str(a) for a in args]
+        capfd.readouterr()
+        rc = main(argv)
+        out, err = capfd.readouterr()
+        return subprocess.CompletedProcess(["structcolor", *argv], rc, out, err)
+
+    return run
+
+
+#: The egg-sac build every shader and render test shares (the paper's preset band).
+EGG_BAND = dict(period_mean_m=230e-9, period_std_m=72e-9)
+
+
+@pytest.fixture(scope="session")
+def egg_1536():
+    """The default synthetic egg-sac scan (1536², 72 µm), generated once per session; read-only."""
+    from structcolor.precompute.synthetic import egg_sac_like
+
+    hf = egg_sac_like()
+    hf.heights_m.setflags(write=False)
+    return hf
+
+
+@pytest.fixture(scope="session")
+def egg_1536_tables(egg_1536, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Tables of :func:`egg_1536` with the default parameters, built and written once per session.
+
+    test_shader and test_render read this folder; no test may write into it.
+    """
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.tables import build_tables, write_tables
+
+    d = tmp_path_factory.mktemp("egg1536") / "tables"
+    write_tables(build_tables(egg_1536, BuildParams(**EGG_BAND)), d)
+    return d

@@ -14,16 +14,12 @@ from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import render_cli  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
 from structcolor.precompute.errors import UserError  # noqa: E402
-from structcolor.precompute.params import BuildParams  # noqa: E402
-from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
-from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
 
 
 @pytest.fixture(scope="session")
-def tables(tmp_path_factory):
-    d = tmp_path_factory.mktemp("egg_r") / "tables"
-    write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), d)
-    return d
+def tables(egg_1536_tables):
+    """The default egg-sac tables (conftest: built once per session, shared with test_shader)."""
+    return egg_1536_tables
 
 
 def _cli(capsys, *args):

@@ -28,7 +28,7 @@ from structcolor.addon.render_cli import render_scene  # noqa: E402
 from structcolor.precompute import brdf  # noqa: E402
 from structcolor.precompute.colour_tables import rgb_weights  # noqa: E402
 from structcolor.precompute.params import VISIBLE_NM, BuildParams  # noqa: E402
-from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
+from structcolor.precompute.synthetic import sinusoidal_grating  # noqa: E402
 from structcolor.precompute.tables import build_tables, load_tables, write_tables  # noqa: E402
 
 OSL = Path(scm.SHADER_PATH)
@@ -40,10 +40,9 @@ SUN = 3.0
 
 
 @pytest.fixture(scope="session")
-def egg_tables(tmp_path_factory):
-    d = tmp_path_factory.mktemp("egg") / "tables"
-    write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), d)
-    return d
+def egg_tables(egg_1536_tables):
+    """The default egg-sac tables (conftest: built once per session, shared with test_render)."""
+    return egg_1536_tables
 
 
 @pytest.fixture(scope="session")

@@ -258,8 +258,8 @@ class TestRelativeUnitsRule:
 
     @pytest.fixture(scope="class")
     @staticmethod
-    def egg():
-        return build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+    def egg(egg_1536):
+        return build_tables(egg_1536, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                         direct_resolution=128))
 
     def test_peak_equals_planar_specular_peak(self, egg) -> None:
@@ -276,8 +276,8 @@ class TestRelativeUnitsRule:
         assert egg.manifest["normalisation"]["relative_peak"]["rule"] == "diffraction peak = planar peak"
         assert "saturates the planar reflectance" in egg.manifest["normalisation"]["description"]["relative"]
 
-    def test_physical_units_one_switch_away(self, egg) -> None:
-        phys = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+    def test_physical_units_one_switch_away(self, egg, egg_1536) -> None:
+        phys = build_tables(egg_1536, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                         direct_resolution=128, units="physical"))
         s = egg.psd_scale_m4
         assert phys.psd_scale_m4 == pytest.approx(s)
