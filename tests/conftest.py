@@ -47,15 +47,22 @@ def cli(capfd: pytest.CaptureFixture[str]):
     prints counts as it would in a subprocess.  A few tests keep the real script
     (tests/test_cli.py: the entry point and its exit codes).
     """
+    import logging
     import subprocess
 
     from structcolor.cli import main
 
     def run(*args: object) -> subprocess.CompletedProcess:
         argv = [str(a) for a in args]
-        capfd.readouterr()
-        rc = main(argv)
-        out, err = capfd.readouterr()
+        root = logging.getLogger()
+        handlers = root.handlers[:]
+        root.handlers.clear()  # pytest's log capture off: a library's log line reaches stderr, as in the script
+        try:
+            capfd.readouterr()
+            rc = main(argv)
+            out, err = capfd.readouterr()
+        finally:
+            root.handlers[:] = handlers
         return subprocess.CompletedProcess(["structcolor", *argv], rc, out, err)
 
     return run

@@ -192,27 +192,20 @@ def test_real_scan_period(name, afm_dir):
 class TestInfo:
     """`structcolor info` reports a null period with its reason, and a real one with its confidence."""
 
-    def run(self, *args: str):
-        import subprocess
-        from pathlib import Path
-
-        cli = str(Path(__file__).resolve().parents[1] / "structcolor")
-        return subprocess.run([cli, *args], capture_output=True, text=True, timeout=300)
-
-    def test_noise_reports_null_with_reason(self, tmp_path):
+    def test_noise_reports_null_with_reason(self, tmp_path, cli):
         import json
 
         np.save(tmp_path / "noise.npy", pink(128, 2.0, 5 * NM, 11))
-        r = self.run("info", str(tmp_path / "noise.npy"), "--pixel-size", "10nm", "--json")
+        r = cli("info", str(tmp_path / "noise.npy"), "--pixel-size", "10nm", "--json")
         assert r.returncode == 0, r.stderr
         d = json.loads(r.stdout)
         assert d["dominant_period_m"] is None and d["dominant_orientation_deg"] is None
         assert d["period_kind"] == "none" and "no clear period" in d["period_reason"]
 
-    def test_grating_reports_period(self, afm_dir):
+    def test_grating_reports_period(self, afm_dir, cli):
         import json
 
-        r = self.run("info", str(afm_dir / "SciFiDatasets__GwiddionReader_bipm.gwy"), "--json")
+        r = cli("info", str(afm_dir / "SciFiDatasets__GwiddionReader_bipm.gwy"), "--json")
         assert r.returncode == 0, r.stderr
         d = json.loads(r.stdout)
         assert d["dominant_period_m"] == pytest.approx(290e-9, rel=0.03)

@@ -41,10 +41,6 @@ def grating(size_px: int = 128) -> object:
     return sinusoidal_grating(400e-9, 20e-9, size_px=size_px)
 
 
-def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=300)
-
-
 def assert_one_line_error(r: subprocess.CompletedProcess, needle: str) -> None:
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert needle in r.stderr, r.stderr
@@ -542,16 +538,16 @@ class TestBadInput:
             ("three_d.npy", "2-D"),
         ],
     )
-    def test_damaged_files_exit_2_one_line(self, files, name, needle):
+    def test_damaged_files_exit_2_one_line(self, files, name, needle, cli):
         for cmd in (("info",), ("build", "-o", str(files / "out"))):
-            assert_one_line_error(run(*cmd, str(files / name), "--pixel-size", "25nm"), needle)
+            assert_one_line_error(cli(*cmd, str(files / name), "--pixel-size", "25nm"), needle)
         assert not (files / "out").exists()
 
-    def test_wrong_channel_name(self, afm_dir):
+    def test_wrong_channel_name(self, afm_dir, cli):
         for name in ("SciFiDatasets__GwiddionReader_chip.gwy", "SciFiDatasets__GwiddionReader_chip.gsf"):
             if not (afm_dir / name).is_file():
                 pytest.skip(f"{name} missing")
-            assert_one_line_error(run("info", str(afm_dir / name), "--channel", "NoSuchChannel"), "NoSuchChannel")
+            assert_one_line_error(cli("info", str(afm_dir / name), "--channel", "NoSuchChannel"), "NoSuchChannel")
 
     @pytest.mark.parametrize(
         "extra, needle",
@@ -564,8 +560,8 @@ class TestBadInput:
             (("--period-mean", "400nm", "--resolution", "8"), "resolution"),
         ],
     )
-    def test_bad_parameters_exit_2_naming_them(self, files, extra, needle):
-        assert_one_line_error(run("build", str(files / "ok.npy"), "--pixel-size", "25nm", "-o", str(files / "o2"), *extra), needle)
+    def test_bad_parameters_exit_2_naming_them(self, files, extra, needle, cli):
+        assert_one_line_error(cli("build", str(files / "ok.npy"), "--pixel-size", "25nm", "-o", str(files / "o2"), *extra), needle)
 
     def test_failed_rebuild_keeps_old_folder(self, tmp_path, monkeypatch):
         out = tmp_path / "tables"
@@ -592,11 +588,11 @@ class TestBadInput:
         np.testing.assert_array_equal(back.spectrum, old.spectrum.astype(np.float32))
         assert back.manifest["band"]["period_std_m"] == pytest.approx(100e-9)
 
-    def test_flat_scan_builds_and_writes_via_cli(self, tmp_path):
+    def test_flat_scan_builds_and_writes_via_cli(self, tmp_path, cli):
         """A flat scan has no detected period (NaN): the manifest must still be strict JSON."""
         np.save(tmp_path / "flat.npy", np.zeros((64, 64)))
         out = tmp_path / "tables"
-        r = run("build", str(tmp_path / "flat.npy"), "--pixel-size", "25nm", "--period-mean", "400nm", "-o", str(out), "--json")
+        r = cli("build", str(tmp_path / "flat.npy"), "--pixel-size", "25nm", "--period-mean", "400nm", "-o", str(out), "--json")
         assert r.returncode == 0, r.stderr
         assert json.loads(r.stdout)["diffraction_visible"] is False
         back = load_tables(out)

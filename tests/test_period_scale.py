@@ -261,23 +261,19 @@ def test_tables_cover_the_scale_range():
 # --- the command line ---------------------------------------------------------------------------
 
 
-def test_cli_build_and_brdf_take_the_scale(tmp_path):
+def test_cli_build_and_brdf_take_the_scale(tmp_path, cli):
     """``build --period-scale-max`` sizes the direct table; ``brdf --period-scale/--orientation`` use the reference."""
     import json
-    import subprocess
-    from pathlib import Path
 
     from structcolor.precompute.tables import load_tables
 
-    cli = str(Path(__file__).resolve().parents[1] / "structcolor")
     out = tmp_path / "t"
-    r = subprocess.run([cli, "build", "-o", str(out), "--period-mean", "230nm", "--period-std", "72nm", "--resolution", "128",
-                        "--period-scale-max", "1.5", "--json"], capture_output=True, text=True, timeout=300)
+    r = cli("build", "-o", str(out), "--period-mean", "230nm", "--period-std", "72nm", "--resolution", "128",
+            "--period-scale-max", "1.5", "--json")
     assert r.returncode == 0, r.stderr
     t = load_tables(out)
     assert t.direct_s_max == 3.0 and t.direct.shape[0] == 384
-    r = subprocess.run([cli, "brdf", str(out), "--wi", "60,0", "--wo", "60,0", "--period-scale", "1.25", "--orientation", "10",
-                        "--json"], capture_output=True, text=True, timeout=300)
+    r = cli("brdf", str(out), "--wi", "60,0", "--wo", "60,0", "--period-scale", "1.25", "--orientation", "10", "--json")
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)["rgb_material_per_sr"]
     wi = brdf.direction(60, 0)
@@ -285,5 +281,5 @@ def test_cli_build_and_brdf_take_the_scale(tmp_path):
     assert not np.allclose(got, brdf.material_rgb_per_sr(t, wi, wi), rtol=0.05)
     for bad_args in (["brdf", str(out), "--wi", "60,0", "--wo", "60,0", "--period-scale", "0"],
                      ["build", "-o", str(tmp_path / "u"), "--period-mean", "230nm", "--period-scale-max", "0.5"]):
-        r = subprocess.run([cli, *bad_args], capture_output=True, text=True, timeout=300)
+        r = cli(*bad_args)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "period" in r.stderr, r.stderr
