@@ -16,6 +16,60 @@ _bootstrap.load()
 
 AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "afm"))
 
+# --- tiers: `make test` runs everything, `make test-fast` (-m "not slow") what is left here ----------
+#: Whole modules in the slow tier: renders through Cycles, the bench scripts, packaging the extension.
+SLOW_MODULES = frozenset({
+    "test_artist.py", "test_bench.py", "test_extension.py", "test_portable.py", "test_render.py",
+    "test_shader.py", "test_shader_hard_cases.py", "test_shader_period_scale.py",
+})
+#: Single tests (node ids with or without parameters, or a class) that take a second or more on the
+#: 2-core machine: full-size builds, subprocess matrices (kills, address-space limits), real-file sweeps.
+SLOW_TESTS = frozenset({
+    "test_addon.py::TestApply::test_apply_to_uv_mesh_and_reapply_from_cache",
+    "test_addon.py::TestPresets::test_builtin_presets_load",
+    "test_addon.py::TestPresets::test_air_preset_says_what_the_medium_limits",
+    "test_fuzz.py::TestFuzzFastTier",
+    "test_fuzz.py::TestLimits::test_build_memory_estimate_bounds_the_measured_peak",
+    "test_fuzz.py::test_two_builds_of_one_folder_at_once",
+    "test_fuzz.py::test_subprocess_hostile_inputs_bounded",
+    "test_fuzz.py::test_subprocess_build_refused_under_a_small_address_space",
+    "test_fuzz.py::test_subprocess_nid_huge_group_count_reads_quickly",
+    "test_period_scale.py::test_period_scale_lobes_equal_rescaled_scan",
+    "test_cli.py::test_user_errors_exit_2_with_one_line[args2-period-mean]",  # generates the default 1536² scan first
+    "test_physics.py::TestPaperClaims::test_minimum_incidence_in_water",
+    "test_physics.py::test_directional_albedo_bounded_by_fresnel",
+    "test_table_io.py::test_kill_at_every_step_keeps_old_or_new_tables",
+    "test_table_io.py::test_every_manifest_entry_damaged_gives_one_line_or_works",
+    "test_table_io.py::test_concurrent_builds_of_one_folder_all_succeed",
+    "test_tables.py::TestRelativeUnitsRule",
+    "test_tables.py::TestReferenceValues::test_rendered_expectation_matches_material",
+    "test_tables.py::TestWriteAndCache::test_killed_build_leaves_no_partial_folder",
+    "test_tables.py::test_every_real_file_builds_finite_tables",
+})
+
+
+#: What the tier hook saw before deselection: "stale" entries of SLOW_TESTS that named no test, "whole" (all of
+#: tests/ collected), "slow" (the node ids marked slow).
+TIER_STASH = pytest.StashKey[dict]()
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark the slow tier (tests/test_tiers.py fails if an entry of SLOW_TESTS names no test)."""
+    used, slow = set(), set()
+    for item in items:
+        full = item.nodeid.rsplit("/", 1)[-1]
+        rel = full.split("[", 1)[0]
+        module = rel.split("::", 1)[0]
+        hits = {p for p in SLOW_TESTS if full == p or rel == p or rel.startswith(p + "::")}
+        used |= hits
+        if module in SLOW_MODULES or hits:
+            item.add_marker(pytest.mark.slow)
+        if item.get_closest_marker("slow"):
+            slow.add(item.nodeid)
+    whole = all("::" not in a and Path(a).resolve() == Path(__file__).parent for a in config.args)
+    config.stash[TIER_STASH] = {"stale": sorted(SLOW_TESTS - used), "whole": whole, "slow": slow}
+
 
 @pytest.fixture(scope="session")
 def afm_dir() -> Path:

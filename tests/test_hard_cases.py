@@ -68,6 +68,8 @@ def beckmann_schlick_analytic(wi, wo, alpha, r0):
     f = r0 + (1 - r0) * (1 - np.dot(wo, h)) ** 5
 
     def lam(cos_t):
+        if cos_t >= 1.0:
+            return 0.0
         a = cos_t / (alpha * np.sqrt(1.0 - cos_t * cos_t))
         return 0.0 if a > 30 else 0.5 * (math.erf(a) - 1.0) + math.exp(-a * a) / (2.0 * a * math.sqrt(math.pi))
 

@@ -39,20 +39,18 @@ def test_efficiency_matches_rcwa(kind, period_nm, depth_nm, theta_deg, lam_nm):
     assert paper / ref > 1.10, paper / ref  # the Kirchhoff factor is what the default replaced
 
 
-def test_efficiency_cli_json(tmp_path):
-    """``structcolor efficiency DIR --wi θ,φ --wavelengths SPEC --units physical --json``."""
+def test_efficiency_cli_json(tmp_path, cli):
+    """``structcolor efficiency DIR --wi θ,φ --wavelengths SPEC --units physical --json`` (in-process)."""
     import json
-    import subprocess
 
     from structcolor.precompute.tables import write_tables
 
-    root = Path(__file__).resolve().parents[1]
     d = write_tables(rcwa.grating_tables("lamellar", 230e-9, 20e-9), tmp_path / "t")
-    out = subprocess.run([str(root / "structcolor"), "efficiency", str(d), "--wi", "60,0", "--wavelengths", "420,450,480",
-                          "--units", "physical", "--json"], capture_output=True, text=True, check=True).stdout
-    res = json.loads(out)
+    r = cli("efficiency", str(d), "--wi", "60,0", "--wavelengths", "420,450,480", "--units", "physical", "--json")
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
     assert res["wavelength_nm"] == [420.0, 450.0, 480.0] and res["units"] == "physical" and res["model"] == "rayleigh-rice"
     direct = rcwa.structcolor_fraction("lamellar", 230e-9, 20e-9, 60.0, 450.0, "rayleigh-rice")
     assert res["diffracted_fraction"][1] == pytest.approx(direct, rel=1e-6) and direct > 0
-    bad = subprocess.run([str(root / "structcolor"), "efficiency", str(d), "--wi", "95,0"], capture_output=True, text=True)
+    bad = cli("efficiency", str(d), "--wi", "95,0")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--wi" in bad.stderr
