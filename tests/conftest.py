@@ -25,7 +25,7 @@ SLOW_MODULES = frozenset({
 #: Single tests (node ids with or without parameters, or a class) that take a second or more on the
 #: 2-core machine: full-size builds, subprocess matrices (kills, address-space limits), real-file sweeps.
 SLOW_TESTS = frozenset({
-    "test_addon.py::TestApply::test_apply_to_uv_mesh_and_reapply_from_cache",
+    "test_addon.py::TestApply",  # each Apply builds tables through the operator (test_lights and TestRegister stay fast)
     "test_addon.py::TestPresets::test_builtin_presets_load",
     "test_addon.py::TestPresets::test_air_preset_says_what_the_medium_limits",
     "test_fuzz.py::TestFuzzFastTier",
@@ -35,9 +35,14 @@ SLOW_TESTS = frozenset({
     "test_fuzz.py::test_subprocess_build_refused_under_a_small_address_space",
     "test_fuzz.py::test_subprocess_nid_huge_group_count_reads_quickly",
     "test_period_scale.py::test_period_scale_lobes_equal_rescaled_scan",
+    "test_period_scale.py::test_cli_build_and_brdf_take_the_scale",
     "test_cli.py::test_user_errors_exit_2_with_one_line[args2-period-mean]",  # generates the default 1536² scan first
+    "test_cli.py::test_build_is_cached",  # these three share a 256-texel build of the default scan
+    "test_cli.py::test_brdf_json",
+    "test_cli.py::test_slice_png",
     "test_physics.py::TestPaperClaims::test_minimum_incidence_in_water",
     "test_physics.py::test_directional_albedo_bounded_by_fresnel",
+    "test_physics.py::test_reciprocity_on_egg_sac_tables",
     "test_table_io.py::test_kill_at_every_step_keeps_old_or_new_tables",
     "test_table_io.py::test_every_manifest_entry_damaged_gives_one_line_or_works",
     "test_table_io.py::test_concurrent_builds_of_one_folder_all_succeed",
