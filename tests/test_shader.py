@@ -22,9 +22,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import shader_helpers  # noqa: E402
 from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
-from structcolor.addon.render_cli import render_scene  # noqa: E402
 from structcolor.precompute import brdf  # noqa: E402
 from structcolor.precompute.colour_tables import rgb_weights  # noqa: E402
 from structcolor.precompute.params import VISIBLE_NM, BuildParams  # noqa: E402
@@ -64,31 +64,20 @@ def _patch(tables_dir, wi_deg, wo_deg, *, mode="lobes", samples=128, res=48, lob
 
 
 def _group(mat):
-    return next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+    return shader_helpers.group(mat)
 
 
 def _render(scene, tmp_path, name="r.exr"):
-    from structcolor.addon.render_cli import _read_exr_rgb
-
-    out = tmp_path / name
-    stats = render_scene(scene, str(out))
-    return stats, _read_exr_rgb(str(out))
+    return shader_helpers.render(scene, tmp_path, name)
 
 
 def _reference(tables_dir, wi_deg, wo_deg, sun=SUN, model=None):
     """What both paths must render: the material's BRDF × E_sun cos θi."""
-    t = load_tables(tables_dir).with_model(model)
-    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
-    return brdf.material_rgb_per_sr(t, wi, wo) * sun * max(wi[2], 0.0)
+    return shader_helpers.reference(tables_dir, wi_deg, wo_deg, sun, model)
 
 
 def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-7):
-    pix = img.reshape(-1, 3)
-    mean = pix.mean(axis=0)
-    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
-    tol = 5.0 * se + systematic * np.abs(ref) + floor
-    assert np.all(np.abs(mean - ref) <= tol), f"mean {mean} ref {ref} tol {tol} (se {se})"
-    return mean, se
+    return shader_helpers.check_mean(img, ref, systematic, floor)
 
 
 # --- the OSL source mirrors the Python constants ---------------------------------------------

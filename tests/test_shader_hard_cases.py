@@ -22,10 +22,10 @@ from hypothesis import strategies as st
 
 bpy = pytest.importorskip("bpy")
 
+import shader_helpers  # noqa: E402
 from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import render_cli  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
-from structcolor.addon.render_cli import _read_exr_rgb, render_scene  # noqa: E402
 from structcolor.precompute import brdf  # noqa: E402
 from structcolor.precompute.colour_tables import rgb_weights  # noqa: E402
 from structcolor.precompute.errors import UserError  # noqa: E402
@@ -135,36 +135,25 @@ def _set_direct_resolution(mat, tables_dir):
 
 
 def _group(mat):
-    return next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+    return shader_helpers.group(mat)
 
 
 def _render(scene, tmp_path, name="r.exr"):
-    out = tmp_path / name
-    stats = render_scene(scene, str(out))
-    return stats, _read_exr_rgb(str(out))
+    return shader_helpers.render(scene, tmp_path, name)
 
 
 def _finite(stats, img):
-    assert stats["nan_count"] == 0 and stats["inf_count"] == 0, stats
-    assert np.all(np.isfinite(img))
-    assert img.min() >= 0.0, img.min()
+    shader_helpers.finite(stats, img)
 
 
 def _reference(tables_dir, wi_deg, wo_deg, sun=SUN):
     """The material's BRDF × E cos θi: what both paths must render (brdf.material_rgb_per_sr)."""
-    t = load_tables(tables_dir)
-    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
-    return brdf.material_rgb_per_sr(t, wi, wo) * sun * max(wi[2], 0.0)
+    return shader_helpers.reference(tables_dir, wi_deg, wo_deg, sun)
 
 
 def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-9):
     """Mean within 5 standard errors (from the pixel spread: the sample count) + a systematic term."""
-    pix = img.reshape(-1, 3)
-    mean = pix.mean(axis=0)
-    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
-    tol = 5.0 * se + systematic * np.abs(ref) + floor
-    assert np.all(np.abs(mean - ref) <= tol), f"mean {mean} ref {ref} tol {tol} (se {se})"
-    return mean, se
+    return shader_helpers.check_mean(img, ref, systematic, floor)
 
 
 from test_shader import DIRECT_TABLE_TOL, direct_mirror  # noqa: E402  (the material's BRDF × E cos θi)

@@ -15,9 +15,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import shader_helpers  # noqa: E402
 from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
-from structcolor.addon.render_cli import _read_exr_rgb, render_scene  # noqa: E402
 from structcolor.precompute import brdf  # noqa: E402
 from structcolor.precompute.params import BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
@@ -57,29 +57,21 @@ def _patch(tables_dir, wi_deg, wo_deg, *, mode, samples, res, period_scale=1.0, 
 
 
 def _group(mat):
-    return next(n for n in mat.node_tree.nodes if n.type == "GROUP")
+    return shader_helpers.group(mat)
 
 
 def _render(scene, tmp_path, name="r.exr"):
-    out = tmp_path / name
-    stats = render_scene(scene, str(out))
+    stats, img = shader_helpers.render(scene, tmp_path, name)
     assert stats["nan_count"] == 0 and stats["inf_count"] == 0
-    return _read_exr_rgb(str(out))
+    return img
 
 
 def _reference(tables_dir, wi_deg, wo_deg, c=1.0, psi=0.0):
-    t = load_tables(tables_dir)
-    wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
-    return brdf.material_rgb_per_sr(t, wi, wo, period_scale=c, orientation_deg=psi) * SUN * wi[2]
+    return shader_helpers.reference(tables_dir, wi_deg, wo_deg, SUN, period_scale=c, orientation_deg=psi)
 
 
 def _check_mean(pix, ref, systematic=SYSTEMATIC, floor=1e-7):
-    pix = pix.reshape(-1, 3)
-    mean = pix.mean(axis=0)
-    se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
-    tol = 5.0 * se + systematic * np.abs(ref) + floor
-    assert np.all(np.abs(mean - ref) <= tol), f"mean {mean} ref {ref} tol {tol} (se {se})"
-    return mean
+    return shader_helpers.check_mean(pix, ref, systematic, floor)[0]
 
 
 def test_group_exposes_period_scale_and_orientation(egg):
