@@ -11,7 +11,7 @@ direct table L(s) read by an Image Texture node::
 (g of the node's Model: Rayleigh–Rice 4 cos θi cos θo Q, or the paper's
 F_Schlick(θh) q⁴ / (4 cos θi cos θo)) plus a Principled BSDF for the highlight and the base colour.
 :func:`sync_key` writes the scene's key light (the brightest sun/point/spot
-light, or a headlight at the viewer when there is none) into the nodes named
+light, :func:`.lights.key_light`, or a headlight at the viewer when there is none) into the nodes named
 ``sc_key_*``; :func:`sync_image` keeps the texture on the table the shader
 reads.  No shadows on the colour, one light, no environment diffraction:
 ``bench/eevee_fallback.py`` measures how close it comes (README).
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import bpy
 
-__all__ = ["build", "set_tables", "sync_key", "sync_image", "key_light", "FALLBACK_OUTPUT", "DIRECT_IMAGE_NODE",
+__all__ = ["build", "set_tables", "sync_key", "sync_image", "FALLBACK_OUTPUT", "DIRECT_IMAGE_NODE",
            "KEY_DIR_NODE", "KEY_POS_NODE", "KEY_RGB_NODE", "KEY_SUN_NODE", "KEY_POINT_NODE", "KEY_HEAD_NODE"]
 
 #: Nodes the light sync writes the key light into.
@@ -219,22 +219,6 @@ def r0_of(n1: float, n2: float) -> float:
     return ((n1 - n2) / (n1 + n2)) ** 2
 
 
-def key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
-    """The brightest sun/point/spot light (at the world origin): the preview fallback's key light."""
-    best, best_e = None, 0.0
-    for ob in direct:
-        light = ob.data
-        if light.type == "SUN":
-            e = light.energy
-        else:
-            d2 = max(ob.matrix_world.translation.length_squared, 1e-6)
-            e = light.energy / (4.0 * math.pi) / d2  # radiant intensity per d²
-        e *= max(light.color)
-        if e > best_e:
-            best, best_e = ob, e
-    return best
-
-
 def _set_value(sock: bpy.types.NodeSocket, value: object) -> None:
     try:
         same = tuple(sock.default_value) == tuple(value)
@@ -261,21 +245,22 @@ def sync_image(sn: bpy.types.Node) -> None:
     node.image = new
 
 
-def sync_key(group: bpy.types.NodeTree, key: bpy.types.Object | None) -> None:
-    """Write the key light into the fallback nodes (a headlight when there is none)."""
+def sync_key(group: bpy.types.NodeTree, key: tuple | None) -> None:
+    """Write the key light into the fallback nodes (a headlight when there is none).
+
+    ``key`` is :func:`.lights.light_params` of the key light (:func:`.lights.key_light`), or None.
+    """
     nodes = group.nodes
     if KEY_SUN_NODE not in nodes:
         return
-    kind = "HEAD" if key is None else ("SUN" if key.data.type == "SUN" else "POINT")
+    kind = "HEAD" if key is None else ("SUN" if key[0] == 1 else "POINT")
     _set_value(nodes[KEY_SUN_NODE].outputs[0], float(kind == "SUN"))
     _set_value(nodes[KEY_POINT_NODE].outputs[0], float(kind == "POINT"))
     _set_value(nodes[KEY_HEAD_NODE].outputs[0], float(kind == "HEAD"))
     if key is None:
         rgb, pos, to_light = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
     else:
-        from .material import _light_params
-
-        t, pos, axis, rgb, _spot = _light_params(key)
+        _t, pos, axis, rgb, _spot = key
         to_light = tuple(-a for a in axis)
     for name, vec in ((KEY_DIR_NODE, to_light), (KEY_POS_NODE, pos), (KEY_RGB_NODE, rgb)):
         node = nodes[name]

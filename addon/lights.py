@@ -1,11 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The direct path's light parameters, driven by the lights themselves.
+"""The scene's sun, point and spot lights on the shader's direct-light slots.
 
-Lights cannot be read from inside an OSL shader, so each direct-light slot
-of the script node (``Light<i>Position``, ``Direction``, ``Color``, ``Spot``)
-gets a driver on the light object and its light data.  The drivers are plain
-transform/property variables with *simple expressions* (arithmetic and
-``sin``/``cos``/``max``), which Blender evaluates without Python, so:
+:func:`sync_lights` decides which light goes into which slot of every
+structcolor material (``Light<i>Type``, ``Position``, ``Direction``, ``Color``,
+``Spot``), resolves the ``auto`` light-path mode, keeps the no-OSL preview's
+key light and sets up light linking for the hybrid mode (:mod:`.linking`).
+:func:`light_params` is the radiometry: what a Cycles light of each type
+gives the direct path.
+
+Lights cannot be read from inside an OSL shader, so each slot also gets a
+driver on the light object and its light data (:func:`drive_slot`).  The
+drivers are plain transform/property variables with *simple expressions*
+(arithmetic and ``sin``/``cos``/``max``), which Blender evaluates without
+Python, so:
 
 * every frame of an animation sees that frame's lights: the depsgraph
   evaluates the light's animation before the driver (no frame-change handler,
@@ -13,17 +20,56 @@ transform/property variables with *simple expressions* (arithmetic and
 * a farm node without the add-on and with Python auto-run off
   (Blender's default) renders animated lights right.
 
-``material.sync_lights`` decides which light goes into which slot and the
-light type (``Light<i>Type``); it calls :func:`drive_slot` /
-:func:`clear_slot` here.
+The handlers (:func:`register_handlers`) sync on edits, frame changes and
+before a render started from the UI; :func:`rendering` syncs once for a
+render started from a script and keeps the render-time handler from doing it
+again.
 """
 
 from __future__ import annotations
 
-__all__ = ["drive_slot", "clear_slot", "slot_driver_light", "all_simple", "POINT_INTENSITY_PER_WATT_EXPR"]
+import contextlib
+import math
+from collections.abc import Callable, Iterator
 
-#: 1/(4 pi): radiant intensity (W/sr) per watt of a point/spot light (material.POINT_INTENSITY_PER_WATT).
+import bpy
+
+from . import fallback
+from .nodes import MODE_PROP, script_node, set_input
+
+__all__ = [
+    "sync_lights",
+    "light_params",
+    "key_light",
+    "resolve_mode",
+    "rendering",
+    "register_handlers",
+    "unregister_handlers",
+    "drive_slot",
+    "clear_slot",
+    "slot_driver_light",
+    "all_simple",
+    "MAX_DIRECT_LIGHTS",
+    "MODE_INDEX",
+    "POINT_INTENSITY_PER_WATT",
+    "POINT_INTENSITY_PER_WATT_EXPR",
+]
+
+Report = Callable[[str, str], None]
+
+#: Direct-light slots of the shader (``Light0`` … ``Light7``).
+MAX_DIRECT_LIGHTS = 8
+#: Shader's Mode input per resolved light-path mode.
+MODE_INDEX = {"lobes": 0, "direct": 1, "hybrid": 2}
+#: Shader's Light<i>Type per Blender light type (0: the slot is unused).
+LIGHT_TYPE_INDEX = {"SUN": 1, "POINT": 2, "SPOT": 3}
+#: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
+#: glossy patch lit by a point light renders the same through the closure and the direct path).
+POINT_INTENSITY_PER_WATT = 1.0 / (4.0 * math.pi)
+#: The same factor as driver-expression text (tests/test_lights.py holds the two equal).
 POINT_INTENSITY_PER_WATT_EXPR = "0.07957747154594767"
+#: What an unused slot holds: type 0, no colour, no cone.
+_EMPTY_SLOT = (0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-1.0, 1.0, 0.0))
 
 # -Z axis of the world rotation R = Rz(c) Ry(b) Rx(a) (Euler XYZ of the world matrix, whatever the
 # object's own rotation mode or parenting): the direction a sun or spot shines in.
@@ -126,7 +172,7 @@ def drive_slot(sn, i: int, ob) -> bool:
 
 
 def clear_slot(sn, i: int) -> None:
-    """Remove slot ``i``'s drivers (an unused slot keeps the zeros sync_lights writes)."""
+    """Remove slot ``i``'s drivers (an unused slot keeps the zeros :func:`sync_lights` writes)."""
     tree = sn.id_data
     tag = f"structcolor_light{i}"
     if tag not in tree.keys() and tree.animation_data is None:
@@ -144,3 +190,209 @@ def all_simple(tree) -> bool:
     """Every driver of ``tree`` is a simple expression (evaluates with Python auto-run off)."""
     ad = tree.animation_data
     return ad is None or all(fc.driver.is_simple_expression for fc in ad.drivers)
+
+
+# ----------------------------------------------------------------------------------- radiometry
+def light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple]:
+    """What light ``ob`` gives a direct-light slot: ``(type, position, axis, colour, spot)``.
+
+    ``type`` is :data:`LIGHT_TYPE_INDEX`; ``axis`` the world −Z the light shines
+    along; ``colour`` the sun's irradiance (W/m²) or the point/spot's radiant
+    intensity (W/sr, :data:`POINT_INTENSITY_PER_WATT` per watt) per channel;
+    ``spot`` ``(cos(size/2), smoothstep width, 0)`` of a spot's cone (no cone
+    otherwise).  The drivers of :func:`drive_slot` rebuild the same values.
+    """
+    from mathutils import Vector
+
+    light = ob.data
+    mw = ob.matrix_world
+    pos = tuple(mw.translation)
+    axis = tuple((mw.to_3x3() @ Vector((0.0, 0.0, -1.0))).normalized())
+    scale = light.energy if light.type == "SUN" else light.energy * POINT_INTENSITY_PER_WATT
+    col = tuple(c * scale for c in light.color)
+    spot = (-1.0, 1.0, 0.0)
+    if light.type == "SPOT":
+        cos_half = math.cos(0.5 * light.spot_size)
+        spot = (cos_half, max((1.0 - cos_half) * light.spot_blend, 1e-6), 0.0)
+    return LIGHT_TYPE_INDEX[light.type], pos, axis, col, spot
+
+
+def key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
+    """The brightest sun/point/spot light at the world origin: the no-OSL preview's one light."""
+    best, best_e = None, 0.0
+    for ob in direct:
+        light = ob.data
+        if light.type == "SUN":
+            e = light.energy
+        else:
+            d2 = max(ob.matrix_world.translation.length_squared, 1e-6)
+            e = light.energy * POINT_INTENSITY_PER_WATT / d2  # irradiance: intensity per d²
+        e *= max(light.color)
+        if e > best_e:
+            best, best_e = ob, e
+    return best
+
+
+# ----------------------------------------------------------------------------------- which lights
+def _world_has_light(scene: bpy.types.Scene) -> bool:
+    world = scene.world
+    if world is None:
+        return False
+    if world.node_tree is None:
+        return any(c > 0 for c in world.color)
+    for node in world.node_tree.nodes:
+        if node.type == "BACKGROUND":
+            strength = node.inputs["Strength"]
+            col = node.inputs["Color"]
+            if strength.is_linked or col.is_linked:
+                return True
+            if strength.default_value > 0 and any(c > 0 for c in col.default_value[:3]):
+                return True
+    return False
+
+
+def scene_lights(scene: bpy.types.Scene) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
+    """The scene's rendered lights: (sun/point/spot, the others)."""
+    direct, other = [], []
+    for ob in scene.objects:
+        if ob.type != "LIGHT" or ob.hide_render:
+            continue
+        (direct if ob.data.type in LIGHT_TYPE_INDEX else other).append(ob)
+    return direct, other
+
+
+def resolve_mode(scene: bpy.types.Scene, mode: str) -> str:
+    """'auto' → 'direct' (only sun/point/spot), 'lobes' (none of them) or 'hybrid' (both kinds)."""
+    if mode != "auto":
+        return mode
+    direct, other = scene_lights(scene)
+    env = _world_has_light(scene) or bool(other)
+    if not direct:
+        return "lobes"
+    return "hybrid" if env else "direct"
+
+
+def _report(report: Report | None, level: str, msg: str) -> None:
+    if report is not None:
+        report(level, msg)
+
+
+# ----------------------------------------------------------------------------------- the sync
+def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = None) -> dict[str, object]:
+    """Pass the scene's direct lights to every structcolor material; set light linking.
+
+    Returns ``{"mode": resolved mode, "direct_lights": [names]}`` (of the last
+    material synced).  Only values that changed are written, so calling it
+    from a depsgraph handler does not loop.
+    """
+    global _in_handler
+    scene = scene or bpy.context.scene
+    if not _in_handler:
+        _in_handler = True  # the update fires depsgraph_update_post: its handler must not sync again
+        try:
+            for vl in scene.view_layers:
+                vl.update()  # matrix_world of lights moved since the last depsgraph evaluation
+        finally:
+            _in_handler = False
+    direct, _other = scene_lights(scene)
+    info: dict[str, object] = {"mode": None, "direct_lights": []}
+    mats = [m for m in bpy.data.materials if MODE_PROP in m.keys()]
+    excluded: dict[str, list[bpy.types.Object]] = {}  # light name -> objects it must not light twice
+    key = key_light(direct)
+    key_params = light_params(key) if key is not None else None
+    for mat in mats:
+        sn = script_node(mat)
+        if sn is None:
+            continue
+        mode = resolve_mode(scene, str(mat[MODE_PROP]))
+        set_input(sn, "Mode", MODE_INDEX[mode])
+        used = direct[:MAX_DIRECT_LIGHTS] if mode in ("direct", "hybrid") else []
+        if mode in ("direct", "hybrid") and len(direct) > MAX_DIRECT_LIGHTS:
+            _report(report, "WARNING", f"{len(direct)} sun/point/spot lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
+        for i in range(MAX_DIRECT_LIGHTS):
+            if i < len(used):
+                t, pos, axis, col, spot = light_params(used[i])
+                drive_slot(sn, i, used[i])  # drivers: every frame, no Python needed at render
+            else:
+                t, pos, axis, col, spot = _EMPTY_SLOT
+                clear_slot(sn, i)
+            set_input(sn, f"Light{i}Type", t)
+            set_input(sn, f"Light{i}Position", pos)
+            set_input(sn, f"Light{i}Direction", axis)
+            set_input(sn, f"Light{i}Color", col)
+            set_input(sn, f"Light{i}Spot", spot)
+        fallback.sync_key(sn.id_data, key_params)
+        fallback.sync_image(sn)
+        if mode == "hybrid" and used:
+            # Only the hybrid path needs it: its closures must not see the lamps the direct
+            # path already adds (the direct path has no closures; Eevee keeps the lamps).
+            users = [ob for ob in scene.objects
+                     if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots)]
+            for light in used if users else ():
+                excluded.setdefault(light.name, [])
+                excluded[light.name] += [o for o in users if o not in excluded[light.name]]
+        info = {"mode": mode, "direct_lights": [o.name for o in used]}
+    # Light linking: direct-handled lights do not light structcolor objects through closures.
+    # Added to the user's own receiver collections and given back exactly (addon/linking.py).
+    from . import linking
+
+    for ob in scene.objects:
+        if ob.type != "LIGHT":
+            continue
+        if ob.name in excluded:
+            linking.exclude(ob, excluded[ob.name])
+        else:
+            linking.restore(ob)
+    return info
+
+
+# True while a handler syncs (its own writes fire depsgraph_update_post again) or while
+# :func:`rendering` has synced already for the render under way.
+_in_handler = False
+
+
+@bpy.app.handlers.persistent  # keep syncing lights after the user opens another file
+def _handler(scene: bpy.types.Scene, *_args: object) -> None:
+    global _in_handler
+    if _in_handler:
+        return
+    _in_handler = True
+    try:
+        sync_lights(scene)
+    finally:
+        _in_handler = False
+
+
+@contextlib.contextmanager
+def rendering(scene: bpy.types.Scene, report: Report | None = None) -> Iterator[dict[str, object]]:
+    """Sync the lights once for a render started inside the block; the render-time handler skips it.
+
+    Yields :func:`sync_lights`' summary.  Without it a scripted render syncs
+    twice (the script, then ``render_pre``).
+    """
+    global _in_handler
+    info = sync_lights(scene, report=report)
+    outer, _in_handler = _in_handler, True
+    try:
+        yield info
+    finally:
+        _in_handler = outer
+
+
+_SYNC_HANDLERS = ("render_pre", "frame_change_post", "depsgraph_update_post")
+
+
+def register_handlers() -> None:
+    """Keep the shader's light parameters in sync (render, frame change, edits)."""
+    for name in _SYNC_HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        if _handler not in lst:
+            lst.append(_handler)
+
+
+def unregister_handlers() -> None:
+    """Undo :func:`register_handlers`."""
+    for name in _SYNC_HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        while _handler in lst:
+            lst.remove(_handler)

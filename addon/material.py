@@ -6,17 +6,14 @@ datablock (Internal script mode: the .blend carries the shader, nothing is
 compiled into the extension folder), wraps the script node in a node group
 with labelled sockets, links a UV Tangent node into its tangent input, sets
 the table paths and the constants of ``manifest.json`` and assigns the
-material.  ``sync_lights(scene)`` assigns the scene's sun/point/spot lights to
-the shader's direct-light slots, driven by the lights (``lights.py``: no
-Python needed at render time, every frame right), and sets up light linking
-for the hybrid mode (``linking.py``: added to the user's own sets, given back
-exactly).  The group's second output is the no-OSL preview (``fallback.py``);
-:func:`osl_support` says what a device or engine that cannot run OSL gives.
+material, then hands the scene's lights to :func:`.lights.sync_lights` (the
+direct-light slots, driven by the lights, and light linking).  The group's
+second output is the no-OSL preview (``fallback.py``); :func:`osl_support`
+says what a device or engine that cannot run OSL gives.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +22,11 @@ import bpy
 
 from ..precompute.errors import UserError
 from . import fallback, lights
+from .lights import (  # noqa: F401  (re-exported: the light sync's public names, as before it moved)
+    MAX_DIRECT_LIGHTS, POINT_INTENSITY_PER_WATT, resolve_mode, sync_lights,
+)
+from .lights import _handler, light_params as _light_params  # noqa: F401  (re-exported for the tests)
+from .nodes import MODE_PROP as _PROP, SCRIPT_NODE, group_node, script_node, set_input as _set_input  # noqa: F401
 from .fallback import (  # noqa: F401  (re-exported: the group's fallback output and its nodes)
     DIRECT_IMAGE_NODE, FALLBACK_OUTPUT, KEY_DIR_NODE, KEY_HEAD_NODE, KEY_POINT_NODE, KEY_POS_NODE, KEY_RGB_NODE, KEY_SUN_NODE,
 )
@@ -47,7 +49,6 @@ Report = Callable[[str, str], None]
 
 SHADER_PATH = Path(__file__).resolve().parent.parent / "osl" / "structcolor.osl"
 TEXT_NAME = "structcolor.osl"
-SCRIPT_NODE = "structcolor_osl"
 MODES = ("auto", "lobes", "direct", "hybrid")
 #: Fixed Δλ of the direct path's spectral-sum reference mode (nm); 0 means the table L(s).
 DIRECT_STEP_RANGE_NM = (0.5, 100.0)
@@ -59,12 +60,6 @@ def check_direct_spectral_step(step_nm: float, name: str = "direct_spectral_step
     if not (step_nm == 0.0 or lo <= step_nm <= hi):
         raise UserError(f"{name}: {step_nm:g} nm is neither 0 (the table) nor in {lo:g}..{hi:g}")
     return float(step_nm)
-_MODE_INDEX = {"lobes": 0, "direct": 1, "hybrid": 2}
-MAX_DIRECT_LIGHTS = 8
-#: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
-#: glossy patch lit by a point light renders the same through the closure and the direct path).
-POINT_INTENSITY_PER_WATT = 1.0 / (4.0 * math.pi)
-_PROP = "structcolor_mode"
 
 # Group sockets: (name, socket type, default, script input, min, max, description)
 _GROUP_INPUTS = (
@@ -186,47 +181,6 @@ def _band_extent(d: Path, manifest: dict) -> tuple[float, float]:
     return max(float(fr.min()) - pad, 0.0), float(fr.max()) + pad
 
 
-def script_node(mat: bpy.types.Material) -> bpy.types.Node | None:
-    """The OSL script node of a structcolor material (inside its node group)."""
-    if mat is None or mat.node_tree is None:
-        return None
-    for node in mat.node_tree.nodes:
-        if node.type == "GROUP" and node.node_tree is not None:
-            sn = node.node_tree.nodes.get(SCRIPT_NODE)
-            if sn is not None:
-                return sn
-    return None
-
-
-def _set_input(node: bpy.types.Node, name: str, value: object) -> None:
-    sock = node.inputs.get(name)
-    if sock is None:
-        raise RuntimeError(f"structcolor shader has no input '{name}' (OSL compile failed?)")
-    if sock.type == "INT":
-        value = int(value)
-    elif sock.type == "VALUE":
-        value = float(value)
-    elif sock.type == "RGBA" and len(value) == 3:
-        value = (*value, 1.0)
-    cur = sock.default_value
-    try:
-        same = tuple(cur) == tuple(value)  # vectors, colours
-    except TypeError:
-        same = cur == value
-    if not same:
-        sock.default_value = value
-
-
-def group_node(mat: bpy.types.Material) -> bpy.types.Node | None:
-    """The structcolor group node of a material (its per-material parameters), or None."""
-    if mat is None or mat.node_tree is None:
-        return None
-    for node in mat.node_tree.nodes:
-        if node.type == "GROUP" and node.node_tree is not None and SCRIPT_NODE in node.node_tree.nodes:
-            return node
-    return None
-
-
 def _ensure_interface(group: bpy.types.NodeTree) -> None:
     """The group's sockets as :data:`_GROUP_INPUTS` says; rebuilt only when they differ (keeps user links)."""
     want = [(n, t, "INPUT") for n, t, *_ in _GROUP_INPUTS] + [
@@ -310,6 +264,7 @@ def apply_material(
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
     period_scale_range: tuple[float, float] | None = None,
+    sync: bool = True,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
@@ -328,7 +283,9 @@ def apply_material(
     ``period_scale_range`` is the range a linked Period Scale will take: the
     glossy-only judgement (no visible λ can diffract) holds over all of it
     (default: ``period_scale`` alone).  The shader also skips unreachable
-    lobes per shading point at its own scale.
+    lobes per shading point at its own scale.  ``sync`` hands the scene's
+    lights to the material now (:func:`.lights.sync_lights`); a caller that
+    renders next and syncs there passes False.
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -472,138 +429,9 @@ def apply_material(
     warn = osl_support(scene)
     if warn:
         _report(report, "WARNING", warn)
-    sync_lights(scene, report=report)
+    if sync:
+        lights.sync_lights(scene, report=report)
     return mat
-
-
-def _world_has_light(scene: bpy.types.Scene) -> bool:
-    world = scene.world
-    if world is None:
-        return False
-    if world.node_tree is None:
-        return any(c > 0 for c in world.color)
-    for node in world.node_tree.nodes:
-        if node.type == "BACKGROUND":
-            strength = node.inputs["Strength"]
-            col = node.inputs["Color"]
-            if strength.is_linked or col.is_linked:
-                return True
-            if strength.default_value > 0 and any(c > 0 for c in col.default_value[:3]):
-                return True
-    return False
-
-
-def _scene_lights(scene: bpy.types.Scene) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
-    direct, other = [], []
-    for ob in scene.objects:
-        if ob.type != "LIGHT" or ob.hide_render:
-            continue
-        (direct if ob.data.type in {"SUN", "POINT", "SPOT"} else other).append(ob)
-    return direct, other
-
-
-def resolve_mode(scene: bpy.types.Scene, mode: str) -> str:
-    """'auto' → 'direct' (only sun/point/spot), 'lobes' (none of them) or 'hybrid' (both kinds)."""
-    if mode != "auto":
-        return mode
-    direct, other = _scene_lights(scene)
-    env = _world_has_light(scene) or bool(other)
-    if not direct:
-        return "lobes"
-    return "hybrid" if env else "direct"
-
-
-def _light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple]:
-    light = ob.data
-    mw = ob.matrix_world
-    pos = tuple(mw.translation)
-    axis = (mw.to_3x3() @ __import__("mathutils").Vector((0.0, 0.0, -1.0))).normalized()
-    col = tuple(light.color)
-    if light.type == "SUN":
-        s = light.energy
-        return 1, pos, tuple(axis), tuple(c * s for c in col), (-1.0, 1.0, 0.0)
-    s = light.energy * POINT_INTENSITY_PER_WATT
-    if light.type == "POINT":
-        return 2, pos, tuple(axis), tuple(c * s for c in col), (-1.0, 1.0, 0.0)
-    cos_half = math.cos(0.5 * light.spot_size)
-    width = max((1.0 - cos_half) * light.spot_blend, 1e-6)
-    return 3, pos, tuple(axis), tuple(c * s for c in col), (cos_half, width, 0.0)
-
-
-def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = None) -> dict[str, object]:
-    """Pass the scene's direct lights to every structcolor material; set light linking.
-
-    Returns ``{"mode": resolved mode, "direct_lights": [names]}`` (of the last
-    material synced).  Only values that changed are written, so calling it
-    from a depsgraph handler does not loop.
-    """
-    scene = scene or bpy.context.scene
-    if not _syncing:
-        for vl in scene.view_layers:
-            vl.update()  # matrix_world of lights moved since the last depsgraph evaluation
-    direct, _other = _scene_lights(scene)
-    info: dict[str, object] = {"mode": None, "direct_lights": []}
-    mats = [m for m in bpy.data.materials if _PROP in m.keys()]
-    excluded: dict[str, list[bpy.types.Object]] = {}  # light name -> objects it must not light twice
-    for mat in mats:
-        sn = script_node(mat)
-        if sn is None:
-            continue
-        mode = resolve_mode(scene, str(mat[_PROP]))
-        _set_input(sn, "Mode", _MODE_INDEX[mode])
-        used = direct[:MAX_DIRECT_LIGHTS] if mode in ("direct", "hybrid") else []
-        if mode in ("direct", "hybrid") and len(direct) > MAX_DIRECT_LIGHTS:
-            _report(report, "WARNING", f"{len(direct)} sun/point/spot lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
-        for i in range(MAX_DIRECT_LIGHTS):
-            if i < len(used):
-                t, pos, axis, col, spot = _light_params(used[i])
-                lights.drive_slot(sn, i, used[i])  # drivers: every frame, no Python needed at render
-            else:
-                t, pos, axis, col, spot = 0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-1.0, 1.0, 0.0)
-                lights.clear_slot(sn, i)
-            _set_input(sn, f"Light{i}Type", t)
-            _set_input(sn, f"Light{i}Position", pos)
-            _set_input(sn, f"Light{i}Direction", axis)
-            _set_input(sn, f"Light{i}Color", col)
-            _set_input(sn, f"Light{i}Spot", spot)
-        fallback.sync_key(sn.id_data, fallback.key_light(direct))
-        fallback.sync_image(sn)
-        if mode == "hybrid" and used:
-            # Only the hybrid path needs it: its closures must not see the lamps the direct
-            # path already adds (the direct path has no closures; Eevee keeps the lamps).
-            users = [ob for ob in scene.objects
-                     if ob.type == "MESH" and any(s.material == mat for s in ob.material_slots)]
-            for light in used if users else ():
-                excluded.setdefault(light.name, [])
-                excluded[light.name] += [o for o in users if o not in excluded[light.name]]
-        info = {"mode": mode, "direct_lights": [o.name for o in used]}
-    # Light linking: direct-handled lights do not light structcolor objects through closures.
-    # Added to the user's own receiver collections and given back exactly (addon/linking.py).
-    from . import linking
-
-    for ob in scene.objects:
-        if ob.type != "LIGHT":
-            continue
-        if ob.name in excluded:
-            linking.exclude(ob, excluded[ob.name])
-        else:
-            linking.restore(ob)
-    return info
-
-
-_syncing = False
-
-
-@bpy.app.handlers.persistent  # keep syncing lights after the user opens another file
-def _handler(scene: bpy.types.Scene, *_args: object) -> None:
-    global _syncing
-    if _syncing:
-        return
-    _syncing = True
-    try:
-        sync_lights(scene)
-    finally:
-        _syncing = False
 
 
 def render_warning(scene: bpy.types.Scene) -> str | None:
@@ -624,17 +452,14 @@ def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
 
 
 def register_handlers() -> None:
-    """Keep the shader's light parameters in sync (render, frame change, edits); warn at render time."""
-    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
-        if _handler not in lst:
-            lst.append(_handler)
+    """Keep the shader's light parameters in sync (:func:`.lights.register_handlers`); warn at render time."""
+    lights.register_handlers()
     if _render_init not in bpy.app.handlers.render_init:
         bpy.app.handlers.render_init.append(_render_init)
 
 
 def unregister_handlers() -> None:
-    for lst in (bpy.app.handlers.render_pre, bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
-        while _handler in lst:
-            lst.remove(_handler)
+    """Undo :func:`register_handlers`."""
+    lights.unregister_handlers()
     while _render_init in bpy.app.handlers.render_init:
         bpy.app.handlers.render_init.remove(_render_init)

@@ -162,18 +162,21 @@ def image_stats(rgb: np.ndarray) -> dict[str, object]:
     }
 
 
-def render_scene(scene, output: str) -> dict[str, object]:
-    """Render the scene; write ``output`` (.exr linear float / .png Standard view). Returns stats."""
+def render_scene(scene, output: str, report=None) -> dict[str, object]:
+    """Render the scene; write ``output`` (.exr linear float / .png Standard view). Returns stats.
+
+    The lights are synced once, here (:func:`.lights.rendering`): ``mode`` in
+    the result is the light-path mode the render used.
+    """
     import bpy
 
-    from .material import sync_lights
+    from . import lights
 
     out = Path(output).resolve()
     if out.suffix.lower() not in (".png", ".exr"):
         raise UserError(f"output: '{output}' must end in .png or .exr")
     out.parent.mkdir(parents=True, exist_ok=True)
-    sync_lights(scene)
-    with tempfile.TemporaryDirectory(prefix="structcolor-render-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="structcolor-render-") as tmp, lights.rendering(scene, report) as info:
         exr = str(Path(tmp) / "render.exr")
         scene.render.image_settings.file_format = "OPEN_EXR"
         scene.render.image_settings.color_depth = "32"
@@ -200,7 +203,7 @@ def render_scene(scene, output: str) -> dict[str, object]:
                 img.save_render(str(part), scene=scene)
                 bpy.data.images.remove(img)
     stats = image_stats(rgb)
-    return {"seconds": seconds, **stats, "output": str(out)}
+    return {"seconds": seconds, **stats, "output": str(out), "mode": info.get("mode")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -310,7 +313,8 @@ def _run(args: argparse.Namespace) -> int:
 
         step = check_direct_spectral_step(args.direct_spectral_step or 0.0, "--direct-spectral-step")
         mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
-                             direct_spectral_step=step, report=report, model=args.model, units=args.units)
+                             direct_spectral_step=step, report=report, model=args.model, units=args.units,
+                             sync=False)  # render_scene syncs, once
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)
@@ -321,11 +325,8 @@ def _run(args: argparse.Namespace) -> int:
     else:
         sh = manifest["shading"]
         ss.principled_glossy(obj, sh["glossy_alpha"], sh["n1"], sh["n2"])
-    from .material import sync_lights
-
-    info = sync_lights(scene)
-    result = render_scene(scene, args.output)
-    result.update({"tables": str(table_dir), "material": args.material, "mode": info.get("mode"), "messages": messages,
+    result = render_scene(scene, args.output, report)
+    result.update({"tables": str(table_dir), "material": args.material, "messages": messages,
                    "model": args.model or manifest["shading"].get("model", "rayleigh-rice"),
                    "units": args.units or manifest["normalisation"].get("units_used", "relative")})
     if args.json:

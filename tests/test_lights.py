@@ -1,9 +1,9 @@
-"""Direct-light slots driven by the lights (issue 15): the drivers give what material._light_params computes.
+"""Direct-light slots driven by the lights (issue 15): the drivers give what lights.light_params computes.
 
-``_light_params`` reads the light's world matrix with mathutils; the drivers
+``light_params`` reads the light's world matrix with mathutils; the drivers
 rebuild the same values from world-space transform channels with simple
 expressions.  The check compares the *evaluated* node tree (what Cycles
-renders) with ``_light_params`` after frame changes, for a spot with a
+renders) with ``light_params`` after frame changes, for a spot with a
 quaternion rotation under a rotated, animated parent, and a point light.
 """
 
@@ -69,7 +69,7 @@ def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
         scene.frame_set(f)
         ev = _evaluated(sn)
         for light, i in slots.items():
-            t, pos, axis, col, cone = scm._light_params(light)
+            t, pos, axis, col, cone = lights.light_params(light)
             assert ev.inputs[f"Light{i}Type"].default_value == t
             for name, want in (("Position", pos), ("Direction", axis), ("Color", col), ("Spot", cone)):
                 got = tuple(ev.inputs[f"Light{i}{name}"].default_value)[:3]
@@ -90,5 +90,22 @@ def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
     drivers = sn.id_data.animation_data.drivers
     assert len(drivers) == n - 9 and all(fc.driver.is_valid for fc in drivers)
     scene.frame_set(2)
-    want = scm._light_params(spot)[1]
+    want = lights.light_params(spot)[1]
     assert np.allclose(tuple(_evaluated(sn).inputs["Light0Position"].default_value), want, atol=1e-5)
+
+
+def test_sync_lights_runs_once_per_render(tables, tmp_path, monkeypatch):
+    """A scripted render syncs the lights once: not in apply_material, the script and render_pre again."""
+    from structcolor.addon import render_cli
+
+    calls = []
+    real = lights.sync_lights
+    monkeypatch.setattr(lights, "sync_lights", lambda *a, **k: calls.append(1) or real(*a, **k))
+    scm.register_handlers()  # the UI's handlers too: render_pre must not sync a second time
+    try:
+        rc = render_cli.main([str(tables), "-o", str(tmp_path / "r.exr"), "--sun", "45,0,3", "--mode", "direct",
+                              "--samples", "1", "--resolution", "4x4"])
+    finally:
+        scm.unregister_handlers()
+    assert rc == 0
+    assert len(calls) == 1
