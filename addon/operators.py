@@ -20,10 +20,11 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
 from ..precompute.errors import UserError
-from . import jobs, portable, previews
-from .properties import MATERIAL_MARKER, active_material, build_params, copy_settings, is_structcolor, scan_spec, settings_for
+from . import jobs, portable, state
+from .properties import MATERIAL_MARKER, active_material, copy_settings, is_structcolor, settings_for
+from .state import build_params, in_blender_terms as _in_blender_terms, load_scan_into, scan_spec
 
-__all__ = ["classes", "load_scan_into", "MATERIAL_MARKER"]  # MATERIAL_MARKER: from .properties
+__all__ = ["classes", "load_scan_into", "MATERIAL_MARKER"]  # load_scan_into: from .state, MATERIAL_MARKER: from .properties
 
 
 _active_job: jobs.TableJob | None = None
@@ -33,71 +34,6 @@ def _suffix_glob() -> str:
     from ..precompute.readers import supported_suffixes
 
     return ";".join(f"*{s}" for s in supported_suffixes())
-
-
-def _in_blender_terms(message: str) -> str:
-    """A precompute message that names a command-line option, with the panel's field instead."""
-    if "--pixel-size" in message:
-        message = message.replace("give it with --pixel-size", "set Pixel Size (nm) in Import AFM Scan or the panel")
-    if "give --period-mean" in message:
-        message = message.replace("give --period-mean", "untick Use Detected Period and set Period Mean μ")
-    return message
-
-
-def _report(report, level: str, message: str) -> None:
-    if report is not None:
-        report({level}, message)
-    else:
-        print(f"structcolor: {level.lower()}: {message}")
-
-
-def load_scan_into(settings, report=None) -> bool:
-    """Read the scan the settings point at and fill in what was read.
-
-    Sets size, pixel size, the detected period and orientation, the height
-    preview, and (when the detected period is used) μ and σ from it.
-    Returns False after reporting the failure.
-    """
-    from ..precompute.detect import detect_period
-
-    previews.suspend_updates(True)
-    try:
-        hf = jobs.load_scan(scan_spec(settings))
-        period = detect_period(hf)
-        settings.scan_rows, settings.scan_cols = hf.shape
-        settings.scan_pixel_y_nm = hf.pixel_size_m[0] * 1e9
-        settings.scan_pixel_x_nm = hf.pixel_size_m[1] * 1e9
-        settings.scan_format = hf.format
-        settings.scan_hash = hf.content_hash()
-        settings.detected_prominence = float(period.prominence)
-        settings.detected_confidence = float(period.confidence)
-        settings.detected_reason = period.reason
-        if period.period_m == period.period_m:  # not NaN
-            settings.detected_period_nm = period.period_m * 1e9
-            settings.detected_orientation_deg = float(period.orientation_deg)
-            if settings.use_detected_period:
-                settings.period_mean_nm = period.period_m * 1e9
-                settings.period_std_nm = 0.3 * period.period_m * 1e9
-        else:
-            settings.detected_period_nm = 0.0
-            settings.detected_orientation_deg = 0.0
-            if settings.use_detected_period:
-                settings.use_detected_period = False
-                _report(report, "WARNING", f"{Path(hf.source).name or hf.format}: {period.reason}; "
-                        "keeping the preset's Period Mean μ and Spread σ")
-        settings.scan_loaded = True
-        settings.tables_ready = False
-        settings.status = f"read {hf.format} scan {hf.shape[1]}×{hf.shape[0]} px"
-        previews.update_from_scan(hf)
-        return True
-    except UserError as exc:
-        settings.scan_loaded = False
-        settings.status = _in_blender_terms(str(exc))
-        _report(report, "ERROR", settings.status)
-        return False
-    finally:
-        previews.suspend_updates(False)
-        previews.refresh_from_cache(settings)
 
 
 class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
@@ -145,8 +81,7 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
                 self.report({"ERROR"}, f"{Path(path).name} has no channel '{self.channel}' (channels: {', '.join(channels)})")
                 return {"CANCELLED"}
             chosen = match[0]
-        previews.suspend_updates(True)
-        try:
+        with state.suspended():
             settings.source = "FILE"
             settings.filepath = self.filepath
             settings.channels_csv = "\t".join(channels)
@@ -166,8 +101,6 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
                 chosen = match[0] if match else channels[0]
                 jobs.remember(spec.replace(channel=chosen), hf)
             settings.channel = chosen
-        finally:
-            previews.suspend_updates(False)
         if not load_scan_into(settings, report=self.report):
             return {"CANCELLED"}
         self.report({"INFO"}, f"structcolor: {settings.status}, period {settings.detected_period_nm:.0f} nm")
@@ -265,7 +198,8 @@ class _TableBuild:
         settings.table_dir = str(folder)
         settings.tables_ready = True
         try:
-            previews.update_from_tables(settings, folder)
+            with state.suspended():
+                state.show_tables(settings, folder)
         except Exception as exc:  # previews are a nicety; never block the result
             traceback.print_exception(exc)
         if not settings.diffraction_visible:
@@ -491,11 +425,8 @@ class STRUCTCOLOR_OT_preset_load(bpy.types.Operator):
 
         settings = settings_for(context)
         try:
-            previews.suspend_updates(True)
-            try:
+            with state.suspended():
                 ignored = load_preset(settings, self.name)
-            finally:
-                previews.suspend_updates(False)
         except UserError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -504,7 +435,7 @@ class STRUCTCOLOR_OT_preset_load(bpy.types.Operator):
         if settings.source != "FILE":
             load_scan_into(settings, report=self.report)
         else:
-            previews.refresh_from_cache(settings)
+            state.refresh_from_cache(settings)
         self.report({"INFO"}, f"structcolor: loaded preset '{self.name}'")
         return {"FINISHED"}
 
@@ -552,12 +483,9 @@ class STRUCTCOLOR_OT_use_sample(bpy.types.Operator):
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         settings = settings_for(context)
-        previews.suspend_updates(True)
-        try:
+        with state.suspended():
             settings.source = self.source
             settings.channels_csv = ""
-        finally:
-            previews.suspend_updates(False)
         return {"FINISHED"} if load_scan_into(settings, report=self.report) else {"CANCELLED"}
 
 

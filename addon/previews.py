@@ -1,9 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Panel previews: the height map, the filtered spectrum and a BRDF slice.
 
-The images live in a ``bpy.utils.previews`` collection (no datablocks in the
-user's file).  The array → RGB conversions (:func:`height_rgb`,
-:func:`spectrum_rgb`, :func:`tonemap_rgb`) are display only and pure NumPy.
+Draw only: :func:`draw_scan` and :func:`draw_tables` turn what they are given
+into images; what to show and when is :mod:`.state`'s business.  The images
+live in a ``bpy.utils.previews`` collection (no datablocks in the user's
+file).  The array → RGB conversions (:func:`height_rgb`, :func:`spectrum_rgb`)
+are display only and pure NumPy; the BRDF slice is
+:func:`~..precompute.slices.slice_image`, tone map included.
 """
 
 from __future__ import annotations
@@ -15,14 +18,10 @@ __all__ = [
     "PREVIEW_PX",
     "height_rgb",
     "spectrum_rgb",
-    "tonemap_rgb",
     "icon_id",
     "set_image",
-    "update_from_scan",
-    "update_from_tables",
-    "refresh_from_cache",
-    "suspend_updates",
-    "updates_suspended",
+    "draw_scan",
+    "draw_tables",
     "clear",
     "register",
     "unregister",
@@ -76,16 +75,6 @@ def spectrum_rgb(spectrum: NDArray, size: int = PREVIEW_PX, decades: float = 4.0
     return rgb[::-1].astype(np.float32)  # flipped back by set_image: f_y up on screen
 
 
-def tonemap_rgb(rgb: NDArray, percentile: float = 99.0) -> NDArray[np.float32]:
-    """Linear RGB → display: scale the ``percentile`` of the max channel to 1, clip, sRGB gamma."""
-    a = np.nan_to_num(np.maximum(np.asarray(rgb, dtype=np.float64), 0.0))
-    m = a.max(axis=2)
-    ref = float(np.percentile(m[m > 0], percentile)) if np.any(m > 0) else 1.0
-    a = np.clip(a / (ref if ref > 0 else 1.0), 0.0, 1.0)
-    srgb = np.where(a <= 0.0031308, 12.92 * a, 1.055 * a ** (1 / 2.4) - 0.055)
-    return srgb.astype(np.float32)
-
-
 def set_image(name: str, rgb: NDArray) -> int:
     """Store an ``(H, W, 3)`` image (row 0 at the top) as preview ``name``; return its icon id."""
     rgb = np.asarray(rgb, dtype=np.float32)
@@ -115,76 +104,18 @@ def clear(*names: str) -> None:
             del _collection[name]
 
 
-def update_from_scan(hf) -> None:
+def draw_scan(hf) -> None:
     """Height preview of a :class:`~..precompute.heightfield.HeightField`."""
     set_image("height", height_rgb(hf.heights_m))
 
 
-def update_from_tables(settings, folder) -> None:
-    """Spectrum and BRDF-slice previews (and the panel's band facts) from a table folder."""
-    from ..precompute.tables import load_tables, reach_summary
+def draw_tables(tables, slice_theta_deg: float) -> None:
+    """Spectrum and BRDF-slice previews of loaded :class:`~..precompute.tables.Tables` (light at θᵢ, φ 0)."""
+    from ..precompute.slices import slice_image
 
-    tables = load_tables(folder)
     set_image("spectrum", spectrum_rgb(tables.spectrum))
-    m = tables.manifest
-    settings.diffraction_visible = bool(m.get("diffraction_visible", True))
-    medium = m.get("medium")
-    settings.reach_text = (reach_summary(medium, float(m["shading"]["n1"])) or "") if medium else ""
-    band = m.get("band", {})
-    if band:
-        settings.band_text = (
-            f"μ {band['period_mean_m'] * 1e9:.0f} nm, σ {band['period_std_m'] * 1e9:.0f} nm, "
-            f"band {band['band_m'][0] * 1e9:.0f}–{band['band_m'][1] * 1e9:.0f} nm"
-        )
-    try:
-        from ..precompute.slices import slice_image
-    except ImportError:
-        clear("slice")
-        return
-    img = slice_image(tables, float(settings.slice_theta_deg), 0.0, size=PREVIEW_PX)
-    set_image("slice", tonemap_rgb(img))
-
-
-_suspended = 0
-
-
-def suspend_updates(on: bool) -> None:
-    """Nestable: while suspended, property update callbacks do nothing (batch edits)."""
-    global _suspended
-    _suspended = max(0, _suspended + (1 if on else -1))
-
-
-def updates_suspended() -> bool:
-    """True inside :func:`suspend_updates` (True) … (False)."""
-    return _suspended > 0
-
-
-def refresh_from_cache(settings) -> None:
-    """After a parameter change: show cached tables that match, else mark the previews stale.
-
-    Called from property update callbacks, so it never raises.
-    """
-    if _suspended:
-        return
-    try:
-        from ..precompute.tables import tables_up_to_date
-        from . import jobs
-        from .properties import build_params, scan_spec
-
-        if settings.source == "FILE" and not settings.scan_loaded:
-            return
-        hf = jobs.load_scan(scan_spec(settings))
-        folder, key = jobs.table_location(hf, build_params(settings), float(settings.glossy_exponent))
-        if tables_up_to_date(folder, key):
-            update_from_tables(settings, folder)
-            settings.tables_ready = True
-            settings.table_dir = str(folder)
-            settings.table_key = key
-        else:
-            settings.tables_ready = False
-    except Exception as exc:  # an update callback must not raise into Blender
-        settings.tables_ready = False
-        settings.status = str(exc)
+    img = slice_image(tables, float(slice_theta_deg), 0.0, size=PREVIEW_PX)  # 8-bit sRGB, tone-mapped there
+    set_image("slice", img.astype(np.float32) / 255.0)
 
 
 def register() -> None:

@@ -6,19 +6,19 @@ Each structcolor material carries its own :class:`StructcolorSettings`
 material when it is a structcolor material (:func:`settings_for`), and the
 scene's copy (``scene.structcolor``, the defaults of the next new material)
 otherwise.  Lengths carry their unit in the property
-name (``period_mean_nm``); :func:`build_params` converts them to the SI
-:class:`~..precompute.params.BuildParams` that shapes the tables.
+name (``period_mean_nm``); :func:`.state.build_params` converts them to the SI
+:class:`~..precompute.params.BuildParams` that shapes the tables.  The update
+callbacks hand over to :mod:`.state` (re-read the scan, look up cached tables).
 """
 
 from __future__ import annotations
 
-import math
-
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from ..precompute.limits import check_band
-from ..precompute.params import MEDIA, BuildParams
+from ..precompute.params import MEDIA
+from . import state
+from .state import build_params, medium_ior, scan_spec  # noqa: F401  (the settings' conversions live in state)
 
 __all__ = ["StructcolorSettings", "build_params", "scan_spec", "medium_ior", "settings_for", "active_material",
            "is_structcolor", "copy_settings", "classes", "register", "unregister"]
@@ -78,19 +78,15 @@ def _channels(self: "StructcolorSettings", context: bpy.types.Context | None) ->
 
 def _params_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
     """Any table-shaping change: refresh the previews if cached tables already match."""
-    from . import previews
-
-    previews.refresh_from_cache(self)
+    state.refresh_from_cache(self)
 
 
 def _channel_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
     """A new channel is a new scan: re-read it (quietly; errors go to the status line)."""
-    from . import operators, previews
-
-    if previews.updates_suspended():
+    if state.updates_suspended():
         return
     if self.source == "FILE" and self.filepath:
-        operators.load_scan_into(self, report=None)
+        state.load_scan_into(self, report=None)
 
 
 class StructcolorSettings(bpy.types.PropertyGroup):
@@ -225,79 +221,14 @@ def copy_settings(src: StructcolorSettings, dst: StructcolorSettings) -> None:
     """Every property of ``src`` into ``dst`` (the channel list before the channel)."""
     if src == dst:
         return
-    from . import previews
-
     names = [p.identifier for p in src.bl_rna.properties if p.identifier != "rna_type" and not p.is_readonly]
     names.sort(key=lambda n: n == "channel")
-    previews.suspend_updates(True)
-    try:
+    with state.suspended():
         for name in names:
             try:
                 setattr(dst, name, getattr(src, name))
             except (TypeError, ValueError):
                 pass
-    finally:
-        previews.suspend_updates(False)
-
-
-def scan_spec(settings: StructcolorSettings) -> "ScanSpec":
-    """Where the settings say the scan comes from (the key of the in-memory scan cache)."""
-    import os
-
-    from .jobs import ScanSpec
-
-    path = bpy.path.abspath(settings.filepath) if settings.source == "FILE" else ""
-    try:
-        mtime = os.stat(path).st_mtime_ns if path else 0
-    except OSError:
-        mtime = 0
-    channel = settings.channel if settings.channels_csv else None
-    return ScanSpec(
-        source=settings.source,
-        filepath=path,
-        channel=channel or None,
-        pixel_size_m=settings.pixel_size_nm * 1e-9 if settings.pixel_size_nm > 0 else None,
-        grating_period_m=settings.grating_period_nm * 1e-9,
-        mtime_ns=mtime,
-    )
-
-
-def medium_ior(settings: StructcolorSettings) -> float:
-    """n₁ of the chosen medium."""
-    if settings.medium == "AIR":
-        return MEDIA["air"]
-    if settings.medium == "WATER":
-        return MEDIA["water"]
-    return float(settings.medium_ior_custom)
-
-
-def build_params(settings: StructcolorSettings) -> BuildParams:
-    """The validated :class:`BuildParams` of the settings (SI units).
-
-    Raises
-    ------
-    UserError
-        A value out of range (e.g. σ ≥ μ), named as in the panel.
-    """
-    if settings.use_detected_period:
-        mean_m = std_m = None
-    else:
-        mean_m = settings.period_mean_nm * 1e-9
-        std_m = settings.period_std_nm * 1e-9
-        check_band(mean_m, std_m, ("Period Mean μ", "Period Spread σ"))  # the CLI's rule, named as in the panel
-    coherence_m = settings.coherence_um * 1e-6 if settings.coherence_um > 0 else math.inf
-    return BuildParams(
-        period_mean_m=mean_m,
-        period_std_m=std_m,
-        filter=settings.filter,
-        layers_sigma_per_um=float(settings.layers_sigma_per_um),
-        coherence_fwhm_m=coherence_m,
-        medium_ior=medium_ior(settings),
-        material_ior=float(settings.material_ior),
-        resolution=int(settings.resolution),
-        units=str(settings.units),
-        model=str(settings.model),
-    )
 
 
 classes = (StructcolorSettings,)

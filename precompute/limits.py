@@ -144,12 +144,13 @@ def check_band(period_mean_m: float, period_std_m: float, names: tuple[str, str]
     every frequency above ``1/(μ+σ)``.
     """
     if period_std_m >= period_mean_m:
+        from .params import PERIOD_STD_FRACTION, default_period_std_m  # params imports this module
         from .units import format_length
 
         raise UserError(
             f"{names[1]}: σ = {format_length(period_std_m)} must be below the period mean "
-            f"μ = {format_length(period_mean_m)} ({names[0]}); lower σ (e.g. 30 % of μ = "
-            f"{format_length(0.3 * period_mean_m)})"
+            f"μ = {format_length(period_mean_m)} ({names[0]}); lower σ (e.g. {PERIOD_STD_FRACTION * 100:g} % of μ = "
+            f"{format_length(default_period_std_m(period_mean_m))})"
         )
 
 

@@ -10,7 +10,8 @@ from .errors import UserError
 from .filters import FILTER_TYPES
 from .limits import LIMITS, check, check_band
 
-__all__ = ["BuildParams", "MEDIA", "MODELS", "parse_medium", "VISIBLE_NM", "SCATTER_BLUR_REF_NM"]
+__all__ = ["BuildParams", "MEDIA", "MODELS", "parse_medium", "VISIBLE_NM", "SCATTER_BLUR_REF_NM", "PERIOD_STD_FRACTION",
+           "default_period_std_m"]
 
 #: Refractive indices of the named surrounding media.
 MEDIA: dict[str, float] = {"air": 1.0, "water": 1.33}
@@ -20,6 +21,14 @@ VISIBLE_NM: tuple[float, float] = (380.0, 780.0)
 MODELS: tuple[str, ...] = ("rayleigh-rice", "paper")
 #: Wavelength at which the scattering blur's angular width is converted to frequency (mid-visible).
 SCATTER_BLUR_REF_NM = 550.0
+#: The band's spread σ when only the period mean μ is known (detected, or given alone): σ = 0.3 μ
+#: (the paper's egg sac has 72 nm over 230 nm, 0.31).
+PERIOD_STD_FRACTION = 0.3
+
+
+def default_period_std_m(period_mean_m: float) -> float:
+    """σ of the band when only μ is known: :data:`PERIOD_STD_FRACTION` of ``period_mean_m``."""
+    return PERIOD_STD_FRACTION * float(period_mean_m)
 
 
 def parse_medium(text: str | float) -> float:

@@ -46,7 +46,7 @@ from .errors import UserError, native_output_captured
 from .limits import check, check_band, check_build_memory
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
-from .params import MODELS, SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
+from .params import MODELS, SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
 from .spectrum import SpectrumResult, compute_spectrum, table_axis
 
 __all__ = [
@@ -568,7 +568,7 @@ def build_tables(
     what the manifest and its cache key record).
 
     The period defaults to the detected one when ``params.period_mean_m`` is
-    ``None`` (and σ to 30 % of it when ``period_std_m`` is ``None``).
+    ``None`` (and σ to :func:`~.params.default_period_std_m` of it when ``period_std_m`` is ``None``).
     """
     report = progress or (lambda fraction, message: None)
     t0 = time.perf_counter()
@@ -593,7 +593,7 @@ def build_tables(
     mu = params.period_mean_m if params.period_mean_m is not None else period.period_m
     if mu is None or not math.isfinite(mu):
         raise UserError(f"{hf.source or hf.format}: {period.reason or 'no periodic structure found'}; give --period-mean")
-    sigma = params.period_std_m if params.period_std_m is not None else 0.3 * mu
+    sigma = params.period_std_m if params.period_std_m is not None else default_period_std_m(mu)
     check_band(mu, sigma, ("period-mean (detected)" if params.period_mean_m is None else "period-mean", "period-std"))
     spec = compute_spectrum(hf, params, mu, sigma, progress=lambda f, m: report(0.05 + 0.7 * f, m))
     f_lo, f_hi = spec.band_per_m

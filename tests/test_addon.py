@@ -534,6 +534,47 @@ class TestPreviewImages:
         assert img.shape == (64, 64, 3)
         assert tuple(img[0, 0]) == pytest.approx((0.4, 0.0, 0.0))
 
-    def test_tonemap_is_display_range(self) -> None:
-        img = previews.tonemap_rgb(np.random.default_rng(2).exponential(size=(8, 8, 3)) * 1e3)
-        assert 0.0 <= img.min() and img.max() <= 1.0
+    def test_slice_preview_is_the_precompute_slice_tone_mapped_once(self, tmp_path: Path) -> None:
+        """The preview shows precompute's 8-bit slice as is (it used to run a second tone map and sRGB curve over it)."""
+        from structcolor.precompute.slices import slice_image
+        from structcolor.precompute.tables import build_tables, load_tables, write_tables
+
+        hf = sinusoidal_grating(1e-6, 100e-9, size_px=64)
+        write_tables(build_tables(hf, BuildParams(resolution=32, direct_resolution=32, medium_ior=1.0)), tmp_path / "t")
+        tables = load_tables(tmp_path / "t")
+        previews.draw_tables(tables, 30.0)
+        shown = previews.IMAGES["slice"]
+        want = slice_image(tables, 30.0, 0.0, size=previews.PREVIEW_PX)
+        assert shown.shape == want.shape and want.max() > 0
+        assert np.array_equal(np.round(shown * 255.0).astype(np.uint8), want)
+
+
+class TestState:
+    def test_suspended_nests_and_ends_on_an_error(self) -> None:
+        from structcolor.addon import state
+
+        assert not state.updates_suspended()
+        with state.suspended():
+            with state.suspended():
+                assert state.updates_suspended()
+            assert state.updates_suspended()
+            with pytest.raises(RuntimeError), state.suspended():
+                raise RuntimeError("a failed batch edit")
+            assert state.updates_suspended()
+        assert not state.updates_suspended()
+
+    def test_no_cycle_between_properties_operators_previews(self) -> None:
+        """previews draws (imports no add-on module); properties and state never import operators or panels."""
+        import ast
+
+        def addon_imports(name: str) -> set[str]:
+            tree = ast.parse((Path(structcolor.__file__).parent / "addon" / f"{name}.py").read_text())
+            out = set()
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.level == 1:
+                    out |= {node.module} if node.module else {a.name for a in node.names}
+            return out
+
+        assert addon_imports("previews") == set()
+        assert not addon_imports("state") & {"properties", "operators", "panels"}
+        assert not addon_imports("properties") & {"operators", "previews", "panels"}
