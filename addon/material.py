@@ -14,7 +14,6 @@ says what a device or engine that cannot run OSL gives.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -163,22 +162,21 @@ def _read_manifest(table_dir: str) -> tuple[Path, dict]:
 
 
 def _band_extent(d: Path, manifest: dict) -> tuple[float, float]:
-    """Lowest and highest |f| (cycles/m) of texels with power, widened by half a texel diagonal."""
-    import numpy as np
+    """BandLow/BandHigh: the manifest's ``grid.power_band_per_m`` (tables written before it: from the spectrum)."""
+    band = manifest["grid"].get("power_band_per_m")
+    if band is None:
+        from ..precompute.spectrum import power_band_per_m
+        from ..precompute.tables import read_exr
 
-    from ..precompute.tables import read_exr
-
-    grid = manifest["grid"]
-    n = int(grid["resolution"])
-    f_max = float(grid["f_max_per_m"])
-    df = 2.0 * f_max / n
-    spec = read_exr(d / manifest["files"]["spectrum"])
-    c = -f_max + (np.arange(n) + 0.5) * df
-    fr = np.hypot(c[:, None], c[None, :])[spec > 0]
-    if fr.size == 0:
-        return 0.0, 0.0
-    pad = df / math.sqrt(2.0)
-    return max(float(fr.min()) - pad, 0.0), float(fr.max()) + pad
+        band = power_band_per_m(read_exr(d / manifest["files"]["spectrum"]), float(manifest["grid"]["f_max_per_m"]))
+    try:
+        lo, hi = (float(x) for x in band)
+        ok = 0.0 <= lo <= hi < float("inf")
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise UserError(f"{d / 'manifest.json'}: damaged manifest ('grid.power_band_per_m' = {band!r:.40} is invalid)")
+    return lo, hi
 
 
 def _ensure_interface(group: bpy.types.NodeTree) -> None:

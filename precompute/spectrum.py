@@ -32,7 +32,7 @@ try:  # scipy's pocketfft transforms both axes in one pass: faster than numpy.ff
 except ImportError:  # Blender ships no scipy: numpy's pocketfft gives the same numbers
     _fft = np.fft  # type: ignore[assignment]
 
-__all__ = ["SpectrumResult", "compute_spectrum", "reach_max_per_m", "table_axis"]
+__all__ = ["SpectrumResult", "compute_spectrum", "power_band_per_m", "reach_max_per_m", "table_axis"]
 
 Progress = Callable[[float, str], None]
 
@@ -94,6 +94,32 @@ def table_axis(resolution: int, f_max_per_m: float) -> NDArray[np.float64]:
     """Texel-centre frequencies of the table grid along one axis (cycles/m)."""
     df = 2.0 * f_max_per_m / resolution
     return -f_max_per_m + (np.arange(resolution) + 0.5) * df
+
+
+def power_band_per_m(spectrum: NDArray, f_max_per_m: float) -> tuple[float, float]:
+    """Radial extent ``(f_low, f_high)`` (cycles/m) of the table texels that hold power.
+
+    The lowest and highest ``|f|`` of the texel centres with ``spectrum > 0``,
+    widened by half a texel diagonal so that the whole of every such texel
+    lies inside (the shader's BandLow/BandHigh: where its lobes may land).
+    ``(0, 0)`` when no texel has power.  ``spectrum`` is judged as the table
+    file stores it (float32), so the extent is that of the texels the shader
+    reads.
+
+    Examples
+    --------
+    >>> s = np.zeros((4, 4)); s[2, 3] = 1.0          # texel centre (f_x, f_y) = (0.75, 0.25)
+    >>> lo, hi = power_band_per_m(s, 1.0)
+    >>> round(lo, 3), round(hi, 3)                   # |f| = 0.791 ∓ half the texel diagonal 0.354
+    (0.437, 1.144)
+    """
+    n = int(np.shape(spectrum)[0])
+    c = table_axis(n, f_max_per_m)
+    fr = np.hypot(c[None, :], c[:, None])[np.asarray(spectrum, dtype=np.float32) > 0]
+    if fr.size == 0:
+        return 0.0, 0.0
+    pad = (2.0 * f_max_per_m / n) / math.sqrt(2.0)
+    return max(float(fr.min()) - pad, 0.0), float(fr.max()) + pad
 
 
 def _overlap_matrix(centres: NDArray[np.float64], width: float, resolution: int, f_max: float) -> NDArray[np.float64]:

@@ -47,7 +47,7 @@ from .limits import check, check_band, check_build_memory
 from .filters import gaussian_blur
 from .heightfield import HeightField, check_plausible_heights
 from .params import MODELS, SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
-from .spectrum import SpectrumResult, compute_spectrum, table_axis
+from .spectrum import SpectrumResult, compute_spectrum, power_band_per_m, table_axis
 
 __all__ = [
     "Tables",
@@ -665,6 +665,7 @@ def build_tables(
             "resolution": spec.resolution,
             "f_max_per_m": spec.f_max_per_m,
             "texel_per_m": spec.texel_per_m,
+            "power_band_per_m": list(power_band_per_m(spectrum, spec.f_max_per_m)),  # the shader's BandLow/High
             "layout": "row i along f_y, column j along f_x, centre -f_max + (index + 0.5) * texel",
         },
         "normalisation": {
