@@ -9,6 +9,9 @@ Commands (angles in degrees, θ from the normal, φ from the tangent X)::
     render [FILE|DIR] -o OUT.png|exr [...]   (needs the bpy module; see README)
     demo [-o out] [FILE]                     (tables + slice, then the render)
 
+Every verb, render and demo included, is an argparse sub-command (``-h``
+on each); the table-shaping options' help is :data:`precompute.params.PARAMS`.
+
 Bad input exits with status 2 and one line on stderr naming the file or
 option; no traceback and no Python warning reach the user unless ``--debug``
 (anywhere on the line) or ``STRUCTCOLOR_DEBUG=1`` asks for them.  Valid
@@ -219,28 +222,37 @@ def build_params_from_args(args: argparse.Namespace):
 
 
 def _add_build_options(p: argparse.ArgumentParser) -> None:
+    """The table-shaping options; their help is :data:`precompute.params.PARAMS`' description of each."""
+    from .precompute.params import PARAMS
+
+    def add(field: str, **kw: object) -> None:
+        d = PARAMS[field]
+        p.add_argument(d.flag, help=d.help(), **({"choices": d.choices} if d.choices else {}), **kw)
+
     p.add_argument("--channel", help="channel name (default: the height channel)")
     p.add_argument("--pixel-size", help="pixel size for plain arrays: 5nm or dy,dx")
-    p.add_argument("--period-mean", help="band centre μ (default: detected), e.g. 230nm")
-    p.add_argument("--period-std", help="band spread σ (default 30%% of μ), e.g. 72nm")
-    p.add_argument("--filter", choices=("ideal", "gaussian", "butterworth"), help="band-pass kernel (ideal)")
-    p.add_argument("--layers-sigma", type=float, help="layer blur σ_m in cycles/µm (0.41; 0 = off; 0..100)")
-    p.add_argument("--coherence-fwhm", help="coherence window FWHM (65um; 'off' = none)")
-    p.add_argument("--medium", help="air | water | refractive index (water = 1.33)")
-    p.add_argument("--material-ior", type=float, help="material refractive index n2 (1.56)")
-    p.add_argument("--resolution", type=int, help="spectrum table texels per side (512)")
+    add("period_mean_m")
+    add("period_std_m")
+    add("filter")
+    add("layers_sigma_per_um", type=float)
+    add("coherence_fwhm_m")
+    add("medium_ior")
+    add("material_ior", type=float)
+    add("resolution", type=int)
     p.add_argument("--remove-lines", action="store_true", help="subtract each scan line's median")
     p.add_argument("--no-level", action="store_true", help="skip the plane levelling")
-    p.add_argument("--period-scale-max", type=float,
-                   help="largest Period Scale c the tables serve in full (2; 1..4: the direct table covers |s| <= 2c)")
+    add("period_scale_max", type=float)
     _add_model_units(p)
 
 
-def _add_model_units(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", choices=("rayleigh-rice", "paper"),
-                   help="diffraction model: rayleigh-rice (default, small-perturbation) or paper (Kirchhoff/Stam, Schlick)")
-    p.add_argument("--units", choices=("physical", "relative"),
-                   help="PSD scale: physical (the measured heights) or relative (the paper's band RMS; default)")
+def _add_model_units(p: argparse.ArgumentParser, default: str = "") -> None:
+    """``--model`` and ``--units`` (:data:`precompute.params.PARAMS`); ``default`` replaces their default's text."""
+    from .precompute.params import PARAMS
+
+    for field in ("model", "units"):
+        d = PARAMS[field]
+        text = d.help() if not default else f"{d.description} (default: {default})"
+        p.add_argument(d.flag, choices=d.choices, help=text)
 
 
 def load_scan_or_default(file: str | None, channel: str | None = None, pixel_size: str | None = None):
@@ -381,13 +393,70 @@ def cmd_slice(args: argparse.Namespace) -> int:
 
 
 # --- render / demo ----------------------------------------------------------------------------------
-def cmd_render(argv: list[str]) -> int:
+#: Cycles' own limits (its RNA hard_max; tests/test_cli_options.py holds them equal).
+CYCLES_MAX_SAMPLES = 1 << 24
+CYCLES_MAX_SEED = 2**31 - 1
+#: Largest light strength a float32 light property holds.
+MAX_STRENGTH = 3.4e38
+RENDER_DESCRIPTION = "Render a structural-colour test scene with Cycles."
+
+
+def add_render_options(p: argparse.ArgumentParser) -> None:
+    """``structcolor render``'s options (parsed here, checked by ``addon.render_cli.check_options``)."""
+    from .precompute.params import PARAMS
+
+    p.add_argument("source", nargs="?", help="AFM file or table folder (default: the embedded egg-sac-like scan)")
+    p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
+    p.add_argument("--mesh", default="plane", choices=["plane", "sphere", "tube"])
+    p.add_argument("--camera", default="30,180", help="θ,φ of the viewer in degrees (default 30,180)")
+    p.add_argument("--sun", help="θ,φ,STRENGTH of a sun light (direction it comes from)")
+    p.add_argument("--point-at-camera", metavar="STRENGTH", help="point light of STRENGTH W at the camera")
+    p.add_argument("--hdri", help="equirectangular environment image")
+    medium = PARAMS["medium_ior"]
+    p.add_argument(medium.flag, help=f"{medium.description}, for building tables (default: the tables' own, or water)")
+    p.add_argument("--samples", default="64", help=f"Cycles samples per pixel, 1..{CYCLES_MAX_SAMPLES} (64)")
+    p.add_argument("--resolution", default="128x128", help="WxH pixels")
+    p.add_argument("--lobes", default="8", help="diffraction lobes per shading point, 0..48 (8)")
+    p.add_argument("--lobes-diffuse", default="2", help="lobes after a diffuse bounce, 0..48 (2)")
+    p.add_argument("--seed", default="0", help=f"Cycles seed, 0..{CYCLES_MAX_SEED} (0)")
+    p.add_argument("--material", default="structcolor", choices=["structcolor", "principled-glossy"])
+    p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
+    p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
+    p.add_argument("--direct-spectral-step", metavar="NM",
+                   help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
+    p.add_argument("--lobe-roughness", help="override the diffraction lobes' GGX α, in (0, 1] (default: the glossy α)")
+    for field in ("model", "units"):
+        d = PARAMS[field]
+        p.add_argument(d.flag, choices=d.choices, help=f"{d.description} (default: the tables' own)")
+    p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def add_demo_options(p: argparse.ArgumentParser) -> None:
+    """``structcolor demo``'s options."""
+    p.add_argument("file", nargs="?", help="your AFM file (default: the embedded egg-sac-like scan)")
+    p.add_argument("-o", "--output", default="out", help="output folder (out)")
+    p.add_argument("--samples", type=int, default=32, help="Cycles samples per pixel (32)")
+    p.add_argument("--resolution", default="480x360", help="WxH pixels of the render (480x360)")
+
+
+def cmd_render(args: argparse.Namespace) -> int:
     """Hand over to the headless Cycles renderer (imports bpy)."""
     try:
         from .addon import render_cli
     except ImportError as exc:
         raise UserError(f"render: the Blender renderer is not available ({exc})") from exc
-    return int(render_cli.main(argv) or 0)
+    return int(render_cli.run(args) or 0)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Tables and a BRDF slice of the default scan (or FILE), then a render."""
+    from .demo import run
+    from .precompute.validate import check_folder_target
+
+    check_folder_target(args.output, "-o")  # before the scan is read or made
+    return int(run(args.output, load_scan_or_default(args.file), user_file=args.file is not None,
+                   samples=args.samples, resolution=args.resolution) or 0)
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -413,7 +482,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--wi", required=True, help="θ,φ of the light (degrees)")
     p.add_argument("--wo", required=True, help="θ,φ of the viewer (degrees)")
     p.add_argument("--wavelengths", default="380:780:5", help="START:STOP:STEP in nm")
-    _add_model_units(p)
+    _add_model_units(p, default="the tables' own")
     p.add_argument("--period-scale", type=float, default=1.0, help="lateral scale c of the structure (period T -> cT; 1)")
     p.add_argument("--orientation", type=float, default=0.0, help="turn ψ of the structure about the normal, degrees (0)")
     p.add_argument("--json", action="store_true")
@@ -423,7 +492,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.add_argument("--wi", required=True, help="θ,φ of the light (degrees)")
     p.add_argument("--wavelengths", default="380:780:10", help="START:STOP:STEP in nm, or a comma list")
-    _add_model_units(p)
+    _add_model_units(p, default="the tables' own")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_efficiency)
 
@@ -435,9 +504,15 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_slice)
 
-    # Listed for --help and the unknown-command message; main() hands their arguments over untouched.
-    sub.add_parser("render", help="render a test scene with Cycles (structcolor render --help)", add_help=False)
-    sub.add_parser("demo", help="tables, a BRDF slice and a render of the default scan (structcolor demo --help)", add_help=False)
+    p = sub.add_parser("render", help="render a test scene with Cycles (needs the bpy module)",
+                       description=RENDER_DESCRIPTION)
+    add_render_options(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("demo", help="tables, a BRDF slice and a render of the default scan",
+                       description="Tables and a BRDF slice of the default scan (or FILE), then a Cycles render.")
+    add_demo_options(p)
+    p.set_defaults(func=cmd_demo)
     return parser
 
 
@@ -499,11 +574,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(argv: list[str]) -> int:
-    if argv and argv[0] == "render":
-        return cmd_render(argv[1:])
-    if argv and argv[0] == "demo":
-        from .demo import main as demo_main
-
-        return int(demo_main(argv[1:]) or 0)
-    args = make_parser().parse_args(argv)
+    parser = make_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named by the verb's own parser ("structcolor render: unrecognized arguments: ...")
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     return int(args.func(args) or 0)

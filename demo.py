@@ -1,41 +1,30 @@
 """``make demo``: tables and a BRDF slice from the default scan (or FILE), then a Cycles render.
 
+``structcolor demo [-o out] [FILE]`` (its options: ``cli.add_demo_options``).
 Prints where everything was written.
 """
 
 from __future__ import annotations
 
-import json
-import sys
-
-from .precompute.errors import UserError
-
-__all__ = ["main"]
+__all__ = ["run"]
 
 
-def main(argv: list[str]) -> int:
-    from .cli import Parser
+def run(output: str, hf, user_file: bool = False, samples: int = 32, resolution: str = "480x360") -> int:
+    """Build the tables of ``hf`` into ``output``/tables, write a BRDF slice, render the demo image.
 
-    p = Parser(prog="structcolor demo")
-    p.add_argument("file", nargs="?", help="your AFM file (default: the embedded egg-sac-like scan)")
-    p.add_argument("-o", "--output", default="out", help="output folder (out)")
-    p.add_argument("--samples", type=int, default=32)
-    p.add_argument("--resolution", default="480x360")
-    args = p.parse_args(argv)
-    from .precompute.params import BuildParams
+    The egg-sac-in-water set-up (:data:`~.precompute.params.EGG_SAC_IN_WATER`);
+    a user's scan (``user_file``) gets its detected period instead.
+    """
+    from .precompute.params import EGG_SAC_IN_WATER
     from .precompute.slices import slice_image, write_png
     from .precompute.tables import build_tables, cache_key, load_tables, tables_up_to_date, write_tables
-    from .cli import load_scan_or_default
-
     from .precompute.validate import check_folder_target
 
-    out = check_folder_target(args.output, "-o")
+    out = check_folder_target(output, "-o")
     out.mkdir(parents=True, exist_ok=True)
-    hf = load_scan_or_default(args.file)
-    # The paper's egg-sac-in-water preset; a user's file gets its detected period.
-    params = BuildParams(medium_ior=1.33)
-    if args.file is None:
-        params = params.replace(period_mean_m=230e-9, period_std_m=72e-9)
+    params = EGG_SAC_IN_WATER
+    if user_file:
+        params = params.replace(period_mean_m=None, period_std_m=None)
     tdir = out / "tables"
     if not tables_up_to_date(tdir, cache_key(hf.content_hash(), params)):
         write_tables(build_tables(hf, params), tdir)
@@ -55,7 +44,7 @@ def main(argv: list[str]) -> int:
     # irradiance of ~4.9 W/m², the highlight peaks near 0.6 (not clipped).
     rc = render_cli.main(
         [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "3000",
-         "--samples", str(args.samples), "--resolution", args.resolution, "--json"]
+         "--samples", str(samples), "--resolution", resolution, "--json"]
     )
     if rc == 0:
         print(f"demo render: {demo_png.resolve()}")

@@ -14,31 +14,32 @@ import re
 from pathlib import Path
 
 from ..precompute.errors import UserError
+from ..precompute.params import EGG_SAC_IN_WATER, MEDIA
+from .state import settings_values
 
 __all__ = ["BUILTIN", "PRESET_KEYS", "list_presets", "load_preset", "preset_values", "save_preset", "user_dir"]
 
+#: The panel fields of the egg-sac presets (the medium is each preset's own).
+_EGG_SAC_FIELDS = ("period_mean_m", "period_std_m", "filter", "layers_sigma_per_um", "coherence_fwhm_m",
+                   "glossy_exponent", "material_ior")
 _EGG_SAC = {
     "use_detected_period": False,
-    "period_mean_nm": 230.0,
-    "period_std_nm": 72.0,
-    "filter": "ideal",
-    "layers_sigma_per_um": 0.41,
-    "coherence_um": 65.0,
-    "glossy_exponent": 500.0,
-    "material_ior": 1.56,
+    **settings_values(EGG_SAC_IN_WATER, _EGG_SAC_FIELDS),
     "source_if_empty": "EGG_SAC",
 }
+_E = EGG_SAC_IN_WATER
 
 #: Built-in presets: name → (description, values).
 BUILTIN: dict[str, tuple[str, dict[str, object]]] = {
     "Egg Sac in Water": (
-        "Spider egg sac under water (the paper's set-up): μ 230 nm, σ 72 nm, ideal filter, σₘ 0.41, Blinn–Phong 500, n₁ 1.33",
-        {**_EGG_SAC, "medium": "WATER"},
+        f"Egg sac under water (the paper's set-up): μ {_E.period_mean_m * 1e9:g} nm, σ {_E.period_std_m * 1e9:g} nm, "
+        f"{_E.filter} filter, σₘ {_E.layers_sigma_per_um:g}, Blinn–Phong {_E.glossy_exponent:g}, n₁ {_E.medium_ior:g}",
+        {**_EGG_SAC, **settings_values(EGG_SAC_IN_WATER, ("medium_ior",))},
     ),
     "Egg Sac in Air": (
-        "The same egg sac in air (n₁ 1.0): the ~230 nm folds diffract only λ below ~600 nm, and only from "
-        "oblique light (the panel says what the medium lets through)",
-        {**_EGG_SAC, "medium": "AIR"},
+        f"The same egg sac in air (n₁ 1.0): the ~{_E.period_mean_m * 1e9:g} nm folds diffract only λ below ~600 nm, "
+        "and only from oblique light (the panel says what the medium lets through)",
+        {**_EGG_SAC, **settings_values(EGG_SAC_IN_WATER.replace(medium_ior=MEDIA["air"]), ("medium_ior",))},
     ),
     "Plain Grating": (
         "A 1 µm sinusoidal grating in air: sharp rainbow orders (detected period, Gaussian filter, no layer blur)",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from ..precompute.params import MEDIA
+from ..precompute.params import EGG_SAC_IN_WATER, MEDIA, PARAMS, PERIOD_STD_FRACTION
 from . import state
 from .state import build_params, medium_ior, scan_spec  # noqa: F401  (the settings' conversions live in state)
 
@@ -62,6 +62,27 @@ RESOLUTIONS = (
     ("512", "512", "512² texel tables: the default"),
     ("1024", "1024", "1024² texel tables: fine detail, slower precompute"),
 )
+
+def _described(field: str, **panel: object) -> dict[str, object]:
+    """A setting's keywords from :data:`~..precompute.params.PARAMS` (label, tooltip, hard limits in its unit);
+    its default is :data:`~..precompute.params.EGG_SAC_IN_WATER`'s.  ``panel`` adds what only the panel has
+    (soft limits, precision, the update callback)."""
+    d = PARAMS[field]
+    kw: dict[str, object] = {"name": d.label, "description": d.description}
+    default = getattr(EGG_SAC_IN_WATER, field)
+    if d.choices:
+        kw["default"] = str(default)
+    elif field == "resolution":
+        kw["default"] = str(int(default))
+    else:
+        kw["default"] = d.to_panel(default)
+        r = d.limits
+        if r is not None:
+            kw["min"] = 0.0 if d.off is not None else d.to_panel(r.lo)  # 0 = off
+            kw["max"] = d.to_panel(r.hi)
+    kw.update(panel)
+    return kw
+
 
 # Enum items built by callbacks must stay referenced from Python (Blender keeps raw pointers).
 _channel_items: list[tuple[str, str, str]] = []
@@ -124,25 +145,17 @@ class StructcolorSettings(bpy.types.PropertyGroup):
 
     # -- band-pass ------------------------------------------------------------
     use_detected_period: BoolProperty(name="Use Detected Period", default=True, update=_params_changed,
-                                      description="Centre the band-pass on the period detected in the scan (σ = 30 % of it)")  # type: ignore[valid-type]
-    period_mean_nm: FloatProperty(name="Period μ (nm)", default=230.0, min=1.0, soft_max=20000.0, precision=1,
-                                  update=_params_changed,
-                                  description="Typical spacing of the structure μ, in nanometres: "
-                                  "the colour comes from this period")  # type: ignore[valid-type]
-    period_std_nm: FloatProperty(name="Spread σ (nm)", default=72.0, min=0.0, soft_max=10000.0, precision=1,
-                                 update=_params_changed,
-                                 description="How much the spacing varies σ, in nanometres (below μ): keeps "
-                                 "periods from μ−σ to μ+σ; wider = broader, paler colours")  # type: ignore[valid-type]
-    filter: EnumProperty(name="Filter", items=FILTERS, default="ideal", update=_params_changed,
-                         description="Shape of the band-pass filter")  # type: ignore[valid-type]
-    coherence_um: FloatProperty(name="Coherence Length (µm)", default=65.0, min=0.0, soft_max=500.0, precision=1,
-                                update=_params_changed,
-                                description="Patch of surface that scatters together, in micrometres (sunlight ≈ 65 µm); "
-                                "smaller = smoother, less sparkly colour; 0 = the whole scan")  # type: ignore[valid-type]
-    layers_sigma_per_um: FloatProperty(name="Layer Softening (per µm)", default=0.41, min=0.0, soft_max=5.0, precision=2,
-                                       update=_params_changed,
-                                       description="Softens the colour bands as stacked, slightly different layers do "
-                                       "(the paper: 0.41 per µm); 0 = one sharp layer")  # type: ignore[valid-type]
+                                      description="Centre the band-pass on the period detected in the scan "
+                                      f"(σ = {PERIOD_STD_FRACTION * 100:g} % of it)")  # type: ignore[valid-type]
+    period_mean_nm: FloatProperty(**_described("period_mean_m", soft_max=20000.0, precision=1,
+                                               update=_params_changed))  # type: ignore[valid-type]
+    period_std_nm: FloatProperty(**_described("period_std_m", soft_max=10000.0, precision=1,
+                                              update=_params_changed))  # type: ignore[valid-type]
+    filter: EnumProperty(items=FILTERS, **_described("filter", update=_params_changed))  # type: ignore[valid-type]
+    coherence_um: FloatProperty(**_described("coherence_fwhm_m", soft_max=500.0, precision=1,
+                                             update=_params_changed))  # type: ignore[valid-type]
+    layers_sigma_per_um: FloatProperty(**_described("layers_sigma_per_um", soft_max=5.0, precision=2,
+                                                    update=_params_changed))  # type: ignore[valid-type]
 
     # -- optics -----------------------------------------------------------------
     medium: EnumProperty(name="Medium", items=MEDIUMS, default="WATER", update=_params_changed,
@@ -150,18 +163,12 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     medium_ior_custom: FloatProperty(name="Medium IOR", default=1.0, min=1.0, max=4.0, precision=3,
                                      update=_params_changed,
                                      description="Refractive index n₁ of a custom medium")  # type: ignore[valid-type]
-    material_ior: FloatProperty(name="Surface IOR", default=1.56, min=1.0, max=4.0, precision=3,
-                                update=_params_changed,
-                                description="Refractive index n₂ of the surface material (chitin ≈ 1.56)")  # type: ignore[valid-type]
-    model: EnumProperty(name="Model", items=MODELS, default="rayleigh-rice", update=_params_changed,
-                        description="Diffraction model the tables are shaded with")  # type: ignore[valid-type]
-    units: EnumProperty(name="Brightness", items=UNIT_ITEMS, default="relative", update=_params_changed,
-                        description="How bright the structural colour is: the paper's normalisation or the scan's "
-                        "measured heights")  # type: ignore[valid-type]
-    glossy_exponent: FloatProperty(name="Highlight Sharpness", default=500.0, min=1.0, soft_max=5000.0,
-                                   update=_params_changed,
-                                   description="How sharp the highlight and the colour bands are (the paper's 500); "
-                                   "lower = broader, softer highlight")  # type: ignore[valid-type]
+    material_ior: FloatProperty(**_described("material_ior", precision=3,
+                                             update=_params_changed))  # type: ignore[valid-type]
+    model: EnumProperty(items=MODELS, **_described("model", update=_params_changed))  # type: ignore[valid-type]
+    units: EnumProperty(items=UNIT_ITEMS, **_described("units", update=_params_changed))  # type: ignore[valid-type]
+    glossy_exponent: FloatProperty(**_described("glossy_exponent", soft_min=1.0, soft_max=5000.0,
+                                                update=_params_changed))  # type: ignore[valid-type]
 
     # -- quality ----------------------------------------------------------------
     lobes: IntProperty(name="Colour Samples", default=8, min=0, max=48,
@@ -176,9 +183,7 @@ class StructcolorSettings(bpy.types.PropertyGroup):
                                   description="Direct path: 0 (or below 0.5) reads the precomputed spectral integral L(s) (fast); "
                                   "0.5–100 nm sums the spectrum at that fixed step, as the paper's pixel shader "
                                   "(reference, slower: 5 nm costs 4–7× the table)")  # type: ignore[valid-type]
-    resolution: EnumProperty(name="Table Resolution", items=RESOLUTIONS, default="512", update=_params_changed,
-                             description="Detail of the precomputed colour tables (texels per side): higher = finer "
-                             "colour detail, slower to build, more disk")  # type: ignore[valid-type]
+    resolution: EnumProperty(items=RESOLUTIONS, **_described("resolution", update=_params_changed))  # type: ignore[valid-type]
 
     # -- state of the last build ------------------------------------------------
     table_dir: StringProperty(name="Tables", subtype="DIR_PATH", default="", options={"HIDDEN"},

@@ -8,7 +8,7 @@
         [--mode auto|lobes|direct|hybrid] [--json]
 
 Without FILE|DIR it renders the embedded egg-sac-like scan with the
-egg-sac-in-water preset (μ 230 nm, σ 72 nm, ideal filter, n1 1.33).
+egg-sac-in-water set-up (``precompute.params.EGG_SAC_IN_WATER``).
 """
 
 from __future__ import annotations
@@ -24,16 +24,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import CYCLES_MAX_SAMPLES, CYCLES_MAX_SEED, MAX_STRENGTH  # noqa: F401  (the options' limits)
 from ..precompute.errors import UserError
 
 __all__ = ["main", "build_parser", "prepare_tables", "render_scene", "image_stats"]
 
 
 def _default_params():
-    """The egg-sac-in-water preset: μ 230 nm, σ 72 nm, ideal filter, n1 1.33."""
-    from ..precompute.params import BuildParams
+    """What the embedded scan is built with: :data:`~..precompute.params.EGG_SAC_IN_WATER`."""
+    from ..precompute.params import EGG_SAC_IN_WATER
 
-    return BuildParams(period_mean_m=230e-9, period_std_m=72e-9, filter="ideal", medium_ior=1.33)
+    return EGG_SAC_IN_WATER
 
 
 def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
@@ -46,40 +47,12 @@ def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
     return vals
 
 
-#: Cycles' own limits (its RNA hard_max; tests/test_cli_options.py holds them equal).
-CYCLES_MAX_SAMPLES = 1 << 24
-CYCLES_MAX_SEED = 2**31 - 1
-#: Largest light strength a float32 light property holds.
-MAX_STRENGTH = 3.4e38
-
-
 def build_parser() -> argparse.ArgumentParser:
-    from ..cli import Parser
+    """``structcolor render``'s parser on its own (the options are the CLI's, :func:`..cli.add_render_options`)."""
+    from ..cli import RENDER_DESCRIPTION, Parser, add_render_options
 
-    p = Parser(prog="structcolor render", description="Render a structural-colour test scene with Cycles.")
-    p.add_argument("source", nargs="?", help="AFM file or table folder (default: the embedded egg-sac-like scan)")
-    p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
-    p.add_argument("--mesh", default="plane", choices=["plane", "sphere", "tube"])
-    p.add_argument("--camera", default="30,180", help="θ,φ of the viewer in degrees (default 30,180)")
-    p.add_argument("--sun", help="θ,φ,STRENGTH of a sun light (direction it comes from)")
-    p.add_argument("--point-at-camera", metavar="STRENGTH", help="point light of STRENGTH W at the camera")
-    p.add_argument("--hdri", help="equirectangular environment image")
-    p.add_argument("--medium", help="surrounding medium for building tables: air, water or an index")
-    p.add_argument("--samples", default="64", help=f"Cycles samples per pixel, 1..{CYCLES_MAX_SAMPLES} (64)")
-    p.add_argument("--resolution", default="128x128", help="WxH pixels")
-    p.add_argument("--lobes", default="8", help="diffraction lobes per shading point, 0..48 (8)")
-    p.add_argument("--lobes-diffuse", default="2", help="lobes after a diffuse bounce, 0..48 (2)")
-    p.add_argument("--seed", default="0", help=f"Cycles seed, 0..{CYCLES_MAX_SEED} (0)")
-    p.add_argument("--material", default="structcolor", choices=["structcolor", "principled-glossy"])
-    p.add_argument("--mode", default="auto", choices=["auto", "lobes", "direct", "hybrid"])
-    p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
-    p.add_argument("--direct-spectral-step", metavar="NM",
-                   help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
-    p.add_argument("--lobe-roughness", help="override the diffraction lobes' GGX α, in (0, 1] (default: the glossy α)")
-    p.add_argument("--model", choices=("rayleigh-rice", "paper"), help="diffraction model (default: the tables' own, rayleigh-rice)")
-    p.add_argument("--units", choices=("physical", "relative"), help="PSD scale (default: the tables' own)")
-    p.add_argument("--cache", help="table cache folder (default $XDG_CACHE_HOME/structcolor/tables)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p = Parser(prog="structcolor render", description=RENDER_DESCRIPTION)
+    add_render_options(p)
     return p
 
 
@@ -207,12 +180,18 @@ def render_scene(scene, output: str, report=None) -> dict[str, object]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``structcolor render ARGS``: parse, then :func:`run`."""
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:
         args = parser.parse_args(args_list)
     except SystemExit as exc:
         return int(exc.code or 0) if exc.code in (0, None) else 2
+    return run(args)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Render what parsed options ask for; a user error is one line naming the option (exit 2)."""
     try:
         return _run(args)
     except UserError as exc:

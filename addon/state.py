@@ -27,7 +27,7 @@ from pathlib import Path
 
 from ..precompute.errors import UserError
 from ..precompute.limits import check_band
-from ..precompute.params import MEDIA, BuildParams, default_period_std_m
+from ..precompute.params import MEDIA, PARAMS, BuildParams, default_period_std_m
 from . import jobs, previews
 
 __all__ = [
@@ -39,6 +39,7 @@ __all__ = [
     "scan_spec",
     "build_params",
     "medium_ior",
+    "settings_values",
     "in_blender_terms",
 ]
 
@@ -102,13 +103,24 @@ def scan_spec(settings) -> jobs.ScanSpec:
     )
 
 
+def _typed(value: float) -> float:
+    """A float setting as the user typed it: Blender stores 0.41 as the float32 0.4099999964…, this gives 0.41.
+
+    The shortest decimal that is the same float32, so the panel's tables have the
+    cache key of the same values on the command line.
+    """
+    import numpy as np
+
+    return float(np.format_float_positional(np.float32(value), unique=True, trim="-"))
+
+
 def medium_ior(settings) -> float:
     """n₁ of the chosen medium."""
     if settings.medium == "AIR":
         return MEDIA["air"]
     if settings.medium == "WATER":
         return MEDIA["water"]
-    return float(settings.medium_ior_custom)
+    return _typed(settings.medium_ior_custom)
 
 
 def build_params(settings) -> BuildParams:
@@ -119,25 +131,56 @@ def build_params(settings) -> BuildParams:
     UserError
         A value out of range (e.g. σ ≥ μ), named as in the panel.
     """
+    def si(field: str) -> float:
+        d = PARAMS[field]
+        return d.to_si(_typed(getattr(settings, d.prop)))
+
     if settings.use_detected_period:
         mean_m = std_m = None
     else:
-        mean_m = settings.period_mean_nm * 1e-9
-        std_m = settings.period_std_nm * 1e-9
+        mean_m, std_m = si("period_mean_m"), si("period_std_m")
         check_band(mean_m, std_m, ("Period Mean μ", "Period Spread σ"))  # the CLI's rule, named as in the panel
-    coherence_m = settings.coherence_um * 1e-6 if settings.coherence_um > 0 else math.inf
+    coherence_m = si("coherence_fwhm_m")  # 0 in the panel: off (inf)
     return BuildParams(
         period_mean_m=mean_m,
         period_std_m=std_m,
         filter=settings.filter,
-        layers_sigma_per_um=float(settings.layers_sigma_per_um),
+        layers_sigma_per_um=_typed(settings.layers_sigma_per_um),
         coherence_fwhm_m=coherence_m,
         medium_ior=medium_ior(settings),
-        material_ior=float(settings.material_ior),
+        material_ior=_typed(settings.material_ior),
         resolution=int(settings.resolution),
         units=str(settings.units),
         model=str(settings.model),
     )
+
+
+def settings_values(params: BuildParams, fields: tuple[str, ...] | None = None) -> dict[str, object]:
+    """The settings that give ``params`` (the inverse of :func:`build_params`), by property name.
+
+    ``fields`` picks :class:`BuildParams` fields (default: every one the panel
+    has); a medium of a named index is its enum item, another is ``CUSTOM``.
+    """
+    out: dict[str, object] = {}
+    for field in fields or tuple(PARAMS):
+        d = PARAMS[field]
+        value = getattr(params, field)
+        if field == "medium_ior":
+            named = {v: k.upper() for k, v in MEDIA.items()}
+            out["medium"] = named.get(value, "CUSTOM")
+            if out["medium"] == "CUSTOM":
+                out["medium_ior_custom"] = float(value)
+        elif d.prop is None:
+            continue
+        elif field == "resolution":
+            out[d.prop] = str(int(value))  # an enum of sizes
+        elif d.choices:
+            out[d.prop] = str(value)
+        elif value is None:
+            continue  # μ, σ: detected
+        else:
+            out[d.prop] = d.to_panel(value)
+    return out
 
 
 # ----------------------------------------------------------------------------------- the scan

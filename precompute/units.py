@@ -10,7 +10,7 @@ import re
 
 from .errors import UserError
 
-__all__ = ["LENGTH_UNITS_M", "parse_length_m", "parse_frequency_per_m", "format_length"]
+__all__ = ["LENGTH_UNITS_M", "parse_length_m", "parse_frequency_per_m", "format_length", "scaled"]
 
 #: Metres per unit, for every spelling that instrument files and users write.
 LENGTH_UNITS_M: dict[str, float] = {
@@ -31,6 +31,26 @@ LENGTH_UNITS_M: dict[str, float] = {
 }
 
 _NUMBER_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([^\d\s]*)\s*$")
+
+
+def scaled(value: str | float, factor: float, divide: bool = False) -> float:
+    """``value × factor`` (``÷`` with ``divide``) rounded once, from the decimal numbers as written.
+
+    So ``230 nm`` is the float ``230e-9``: binary arithmetic rounds twice
+    (``230 * 1e-9`` is ``2.3000000000000002e-07``), and the same length typed on
+    the command line, set in the panel or written as a constant would give
+    different cache keys.
+
+    >>> scaled("230", 1e-9), scaled(0.23, 1e-6), scaled(2.3e-07, 1e-9, divide=True)
+    (2.3e-07, 2.3e-07, 230.0)
+    """
+    from decimal import Decimal, InvalidOperation
+
+    try:
+        v, f = Decimal(str(value).strip()), Decimal(repr(float(factor)))
+        return float(v / f if divide else v * f)
+    except InvalidOperation:
+        return float(value) / factor if divide else float(value) * factor  # inf, nan: the callers' checks name them
 
 
 def parse_length_m(text: str | float, name: str = "length", positive: bool = True) -> float:
@@ -73,7 +93,7 @@ def parse_length_m(text: str | float, name: str = "length", positive: bool = Tru
             raise UserError(
                 f"{name}: unknown unit '{match.group(2)}' in '{text}' (use m, mm, um, nm or pm)"
             )
-        value = float(match.group(1)) * LENGTH_UNITS_M.get(unit, 1.0)
+        value = scaled(match.group(1), LENGTH_UNITS_M.get(unit, 1.0))
     if not math.isfinite(value) or (positive and value <= 0):
         raise UserError(f"{name}: '{text}' must be a finite length greater than zero")
     return value
