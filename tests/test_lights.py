@@ -109,3 +109,92 @@ def test_sync_lights_runs_once_per_render(tables, tmp_path, monkeypatch):
         scm.unregister_handlers()
     assert rc == 0
     assert len(calls) == 1
+
+
+def test_point_intensity_expression_is_the_constant():
+    """The drivers' text and the Python factor are one number: 1/(4π) W/sr per W."""
+    assert float(lights.POINT_INTENSITY_PER_WATT_EXPR) == pytest.approx(1.0 / (4.0 * math.pi), rel=1e-15)
+    assert lights.POINT_INTENSITY_PER_WATT == pytest.approx(1.0 / (4.0 * math.pi), rel=1e-15)
+
+
+def _spot(scene, location, power_w, size_deg, blend, off_axis_deg):
+    """A zero-radius spot at ``location`` whose axis is ``off_axis_deg`` away from the world origin."""
+    from mathutils import Matrix, Vector
+
+    light = bpy.data.lights.new("spot", "SPOT")
+    light.energy = float(power_w)
+    light.shadow_soft_size = 0.0
+    if hasattr(light, "use_soft_falloff"):
+        light.use_soft_falloff = False
+    light.spot_size = math.radians(size_deg)
+    light.spot_blend = blend
+    ob = bpy.data.objects.new("spot", light)
+    scene.collection.objects.link(ob)
+    ob.location = location
+    to_origin = (-Vector(location)).normalized()
+    perp = to_origin.cross(Vector((0.0, 1.0, 0.0))).normalized()
+    axis = Matrix.Rotation(math.radians(off_axis_deg), 3, perp) @ to_origin
+    ob.rotation_euler = axis.to_track_quat("-Z", "Y").to_euler()
+    return ob
+
+
+def _smoothstep(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _centre(img):
+    return img[3:5, 3:5].reshape(-1, 3).mean(axis=0)
+
+
+@pytest.mark.parametrize("off_axis_deg", [0.0, 15.0, 40.0])
+def test_spot_is_a_point_light_times_blenders_cone(tables, tmp_path, off_axis_deg):
+    """Direct path: a spot renders as the point light of its power and place, times the cone of Blender's
+    definition (half angle size/2, smoothstep over (1 − cos(size/2))·blend inside the edge), computed here."""
+    from structcolor.addon.render_cli import _read_exr_rgb, render_scene
+
+    size_deg, blend = 60.0, 1.0
+    out = []
+    for kind in ("point", "spot"):
+        scene = ss.new_scene()
+        ss.configure_render(scene, 4, (8, 8))
+        ob = ss.add_mesh(scene, "plane")
+        ss.add_camera(scene, 60, 0)
+        where = ss.direction(60, 0) * 50.0
+        if kind == "point":
+            ss.add_point(scene, where, 1000.0)
+        else:
+            _spot(scene, where, 1000.0, size_deg, blend, off_axis_deg)
+        scm.apply_material(ob, str(tables), mode="direct", sync=False)
+        path = str(tmp_path / f"{kind}.exr")
+        render_scene(scene, path)
+        out.append(_centre(_read_exr_rgb(path)))
+    cos_half = math.cos(math.radians(size_deg / 2))
+    cone = _smoothstep((math.cos(math.radians(off_axis_deg)) - cos_half) / ((1.0 - cos_half) * blend))
+    point, spot = out
+    assert point.min() > 0
+    # the centre pixels see the light within ±0.2° of the patch centre's direction
+    assert np.allclose(spot, cone * point, rtol=0.01, atol=1e-6 * point.max()), (off_axis_deg, cone, spot / point)
+
+
+def test_spot_cone_matches_cycles_own(tables, tmp_path):
+    """The direct path's cone equals Cycles' spot light on the glossy closure, with the cone's edge across the patch."""
+    from structcolor.addon.render_cli import _read_exr_rgb, render_scene
+
+    means = []
+    for mode in ("lobes", "direct"):
+        scene = ss.new_scene()
+        ss.configure_render(scene, 16, (16, 16))
+        ob = ss.add_mesh(scene, "plane")
+        ss.add_camera(scene, 30, 180)
+        _spot(scene, ss.direction(32, 0) * 3.0, 100.0, 30.0, 0.6, 12.0)  # half angle 15°: the edge crosses the patch
+        mat = scm.apply_material(ob, str(tables), mode=mode, sync=False)
+        next(n for n in mat.node_tree.nodes if n.type == "GROUP").inputs["Strength"].default_value = 0.0
+        path = str(tmp_path / f"{mode}.exr")
+        render_scene(scene, path)
+        img = _read_exr_rgb(path)
+        means.append(img.reshape(-1, 3).mean(axis=0))
+        if mode == "direct":
+            lit = img.reshape(-1, 3).max(axis=1)
+            assert (lit > 0).any() and (lit < 0.5 * lit.max()).mean() > 0.1  # part of the patch is out of the cone
+    assert np.allclose(means[0], means[1], rtol=5e-3), means
