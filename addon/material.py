@@ -20,6 +20,7 @@ from pathlib import Path
 import bpy
 
 from ..precompute.errors import UserError
+from ..precompute.limits import LIMITS
 from . import fallback, lights
 from .lights import (  # noqa: F401  (re-exported: the light sync's public names, as before it moved)
     MAX_DIRECT_LIGHTS, POINT_INTENSITY_PER_WATT, resolve_mode, sync_lights,
@@ -74,9 +75,9 @@ _GROUP_INPUTS = (
      "Shading normal: link a Bump or Normal Map node here (unlinked: the surface normal)"),
     ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
      "Direction of the scan's X axis on the surface (UV tangent)"),
-    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, 48,
+    ("Lobes", "NodeSocketInt", 8, "Lobes", 0, int(LIMITS["lobes"].hi),
      "Noise vs speed under environment and area light: directions sampled per shading point"),
-    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, 48,
+    ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, int(LIMITS["lobes"].hi),
      "As Lobes (sampled directions), for light bounced off other surfaces"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
     ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick)"),
@@ -291,8 +292,9 @@ def apply_material(
     """
     if mode not in MODES:
         raise UserError(f"mode: '{mode}' is not one of {', '.join(MODES)}")
-    if not (0 <= int(lobes) <= 48 and 0 <= int(lobes_diffuse) <= 48):
-        raise UserError(f"lobes: {lobes}/{lobes_diffuse} outside 0..48 (Cycles keeps at most 64 closures)")
+    most = int(LIMITS["lobes"].hi)
+    if not (0 <= int(lobes) <= most and 0 <= int(lobes_diffuse) <= most):
+        raise UserError(f"lobes: {lobes}/{lobes_diffuse} outside 0..{most} (Cycles keeps at most 64 closures)")
     direct_spectral_step = check_direct_spectral_step(direct_spectral_step)
     if obj is None or obj.type != "MESH":
         raise UserError(f"{getattr(obj, 'name', obj)}: not a mesh object")

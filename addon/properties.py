@@ -16,6 +16,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
+from ..precompute.limits import LIMITS
 from ..precompute.params import EGG_SAC_IN_WATER, MEDIA, PARAMS, PERIOD_STD_FRACTION
 from . import state
 from .state import build_params, medium_ior, scan_spec  # noqa: F401  (the settings' conversions live in state)
@@ -171,10 +172,10 @@ class StructcolorSettings(bpy.types.PropertyGroup):
                                                 update=_params_changed))  # type: ignore[valid-type]
 
     # -- quality ----------------------------------------------------------------
-    lobes: IntProperty(name="Colour Samples", default=8, min=0, max=48,
+    lobes: IntProperty(name="Colour Samples", default=8, min=0, max=int(LIMITS["lobes"].hi),
                        description="Directions sampled per shading point for environment and area light: more = less "
                        "noise, slower (8 is a good start; exact lamps need none)")  # type: ignore[valid-type]
-    lobes_diffuse: IntProperty(name="Bounce Samples", default=2, min=0, max=48,
+    lobes_diffuse: IntProperty(name="Bounce Samples", default=2, min=0, max=int(LIMITS["lobes"].hi),
                                description="As Colour Samples, for light bounced off other surfaces (cheaper, less visible)")  # type: ignore[valid-type]
     spectral_mode: EnumProperty(name="Light Paths", items=SPECTRAL_MODES, default="auto",
                                 description="Which lights the structural colour is computed for, and how: exactly "

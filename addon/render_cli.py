@@ -26,6 +26,7 @@ import numpy as np
 
 from ..cli import CYCLES_MAX_SAMPLES, CYCLES_MAX_SEED, MAX_STRENGTH  # noqa: F401  (the options' limits)
 from ..precompute.errors import UserError
+from ..precompute.limits import LIMITS
 
 __all__ = ["main", "build_parser", "prepare_tables", "render_scene", "image_stats"]
 
@@ -217,8 +218,9 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
 
     args.samples = check_number(args.samples, "--samples", 1, CYCLES_MAX_SAMPLES, integer=True)
     args.seed = check_number(args.seed, "--seed", 0, CYCLES_MAX_SEED, integer=True)
-    args.lobes = check_number(args.lobes, "--lobes", 0, 48, integer=True)
-    args.lobes_diffuse = check_number(args.lobes_diffuse, "--lobes-diffuse", 0, 48, integer=True)
+    most = int(LIMITS["lobes"].hi)
+    args.lobes = check_number(args.lobes, "--lobes", 0, most, integer=True)
+    args.lobes_diffuse = check_number(args.lobes_diffuse, "--lobes-diffuse", 0, most, integer=True)
     try:
         w, h = (int(x) for x in args.resolution.lower().split("x"))
     except ValueError:

@@ -90,6 +90,9 @@ LIMITS: dict[str, Range] = {
     "glossy_exponent": Range("glossy-exponent", 0.0, 1e6),
     "scatter_blur": Range("scatter-blur", 0.0, 1.0),
     "theta_deg": Range("θ", 0.0, 90.0, "°"),
+    # Directions the shader samples per shading point: K lobes + the glossy closure (counted twice)
+    # stay within Cycles' 64 closures; the OSL's SC_MAX_LOBES (tests/test_params_described.py).
+    "lobes": Range("lobes", 0, 48, "directions"),
 }
 
 #: Units a bare number was probably meant in, for "did you mean …?" (most likely first).

@@ -101,3 +101,18 @@ def test_egg_sac_presets_build_the_named_constant(name, n1):
         presets.load_preset(settings, name)
     assert settings.layers_sigma_per_um != 0.41  # float32: the check below is not trivially true
     assert state.build_params(settings) == EGG_SAC_IN_WATER.replace(medium_ior=n1)
+
+
+def test_the_lobe_limit_is_the_shaders():
+    """The lobe limit (CLI, panel, node sockets, apply_material) is the OSL's SC_MAX_LOBES and its sockets' max."""
+    import re
+    from pathlib import Path
+
+    import structcolor
+
+    src = (Path(structcolor.__file__).parent / "osl" / "structcolor.osl").read_text()
+    most = LIMITS["lobes"].hi
+    assert float(re.search(r"#define\s+SC_MAX_LOBES\s+(\d+)", src)[1]) == most
+    for socket in ("Lobes", "LobesDiffuse"):
+        decl = re.search(rf"int {socket} = \d+\s*\[\[[^\]]*int max = (\d+)", src)
+        assert decl is not None and float(decl[1]) == most, socket
