@@ -175,9 +175,9 @@ def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None
     if s.table_dir:
         layout.label(text=f"Tables: {Path(s.table_dir).name}", icon="FILE_CACHE")
     layout.operator("structcolor.clear_cache", text=_cache_label(), icon="TRASH")
-    from . import material
+    from . import lights
 
-    active = material.resolve_mode(context.scene, s.spectral_mode)
+    active = lights.resolve_mode(context.scene, s.spectral_mode)
     if active in ("direct", "hybrid"):
         layout.prop(s, "direct_step_nm")
     layout.label(text=f"Now: {_PATH_NAME[active]} — {_PATH_WHY[active]}", icon="LIGHT")

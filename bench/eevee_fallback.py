@@ -52,7 +52,8 @@ def run(resolution: tuple[int, int] = (240, 180), samples: int = 16, eevee: bool
 
     from structcolor.addon import render_cli
     from structcolor.addon import scene_setup as ss
-    from structcolor.addon.material import apply_material, sync_lights
+    from structcolor.addon.lights import sync_lights
+    from structcolor.addon.material import apply_material
     from structcolor.precompute.metrics import delta_e2000
 
     table_dir = render_cli.prepare_tables(None, "water", cache)
