@@ -35,9 +35,9 @@ from .direct_table import (
 from .errors import UserError
 from .heightfield import HeightField, check_plausible_heights
 from .limits import check, check_band, check_build_memory
-from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams
+from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
 from .reach import REACH_POWER_FRACTION, VISIBLE_WEIGHT_FRACTION, reach_at_scale, reach_over_scales, reach_summary, visible_reach
-from .spectrum import compute_spectrum
+from .spectrum import compute_spectrum, power_band_per_m
 from .table_cache import cache_folder, cache_key
 from .table_io import (  # noqa: F401  (_write_exr: tests patch it through table_io)
     TABLE_FILES,
@@ -105,7 +105,7 @@ def build_tables(
     what the manifest and its cache key record).
 
     The period defaults to the detected one when ``params.period_mean_m`` is
-    ``None`` (and σ to 30 % of it when ``period_std_m`` is ``None``).
+    ``None`` (and σ to :func:`~.params.default_period_std_m` of it when ``period_std_m`` is ``None``).
     """
     report = progress or (lambda fraction, message: None)
     t0 = time.perf_counter()
@@ -130,7 +130,7 @@ def build_tables(
     mu = params.period_mean_m if params.period_mean_m is not None else period.period_m
     if mu is None or not math.isfinite(mu):
         raise UserError(f"{hf.source or hf.format}: {period.reason or 'no periodic structure found'}; give --period-mean")
-    sigma = params.period_std_m if params.period_std_m is not None else 0.3 * mu
+    sigma = params.period_std_m if params.period_std_m is not None else default_period_std_m(mu)
     check_band(mu, sigma, ("period-mean (detected)" if params.period_mean_m is None else "period-mean", "period-std"))
     spec = compute_spectrum(hf, params, mu, sigma, progress=lambda f, m: report(0.05 + 0.7 * f, m))
     f_lo, f_hi = spec.band_per_m
@@ -202,6 +202,7 @@ def build_tables(
             "resolution": spec.resolution,
             "f_max_per_m": spec.f_max_per_m,
             "texel_per_m": spec.texel_per_m,
+            "power_band_per_m": list(power_band_per_m(spectrum, spec.f_max_per_m)),  # the shader's BandLow/High
             "layout": "row i along f_y, column j along f_x, centre -f_max + (index + 0.5) * texel",
         },
         "normalisation": {
