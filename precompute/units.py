@@ -77,8 +77,8 @@ def parse_length_m(text: str | float, name: str = "length", positive: bool = Tru
 
     Examples
     --------
-    >>> parse_length_m("230nm")  # 230 × 1e-9 in binary floating point  # doctest: +ELLIPSIS
-    2.3...e-07
+    >>> parse_length_m("230nm")
+    2.3e-07
     >>> parse_length_m("0.23um")
     2.3e-07
     """
