@@ -34,6 +34,7 @@ SLOW_TESTS = frozenset({
     "test_fuzz.py::test_subprocess_hostile_inputs_bounded",
     "test_fuzz.py::test_subprocess_build_refused_under_a_small_address_space",
     "test_fuzz.py::test_subprocess_nid_huge_group_count_reads_quickly",
+    "test_lights.py::test_spot_is_a_point_light_times_blenders_cone",  # Cycles renders
     "test_period_scale.py::test_period_scale_lobes_equal_rescaled_scan",
     "test_period_scale.py::test_cli_build_and_brdf_take_the_scale",
     "test_cli.py::test_user_errors_exit_2_with_one_line[args2-period-mean]",  # generates the default 1536² scan first
