@@ -90,6 +90,9 @@ LIMITS: dict[str, Range] = {
     "glossy_exponent": Range("glossy-exponent", 0.0, 1e6),
     "scatter_blur": Range("scatter-blur", 0.0, 1.0),
     "theta_deg": Range("θ", 0.0, 90.0, "°"),
+    # Directions the shader samples per shading point: K lobes + the glossy closure (counted twice)
+    # stay within Cycles' 64 closures; the OSL's SC_MAX_LOBES (tests/test_params_described.py).
+    "lobes": Range("lobes", 0, 48, "directions"),
 }
 
 #: Units a bare number was probably meant in, for "did you mean …?" (most likely first).
@@ -144,12 +147,13 @@ def check_band(period_mean_m: float, period_std_m: float, names: tuple[str, str]
     every frequency above ``1/(μ+σ)``.
     """
     if period_std_m >= period_mean_m:
+        from .params import PERIOD_STD_FRACTION, default_period_std_m  # params imports this module
         from .units import format_length
 
         raise UserError(
             f"{names[1]}: σ = {format_length(period_std_m)} must be below the period mean "
-            f"μ = {format_length(period_mean_m)} ({names[0]}); lower σ (e.g. 30 % of μ = "
-            f"{format_length(0.3 * period_mean_m)})"
+            f"μ = {format_length(period_mean_m)} ({names[0]}); lower σ (e.g. {PERIOD_STD_FRACTION * 100:g} % of μ = "
+            f"{format_length(default_period_std_m(period_mean_m))})"
         )
 
 

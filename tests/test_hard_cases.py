@@ -11,6 +11,7 @@ at the command line.  tests/README.md lists what each used to do.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -40,10 +41,6 @@ def grating(size_px: int = 128) -> object:
     return sinusoidal_grating(400e-9, 20e-9, size_px=size_px)
 
 
-def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=300)
-
-
 def assert_one_line_error(r: subprocess.CompletedProcess, needle: str) -> None:
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert needle in r.stderr, r.stderr
@@ -57,13 +54,26 @@ def assert_tables_finite(t) -> None:
     json.dumps(t.manifest, allow_nan=False)  # the manifest is valid JSON: no NaN/Inf either
 
 
+#: brdf.smith_G is Walter's rational fit of Beckmann's Λ (as Cycles); the exact erf form differs by ≤ 0.4 % per
+#: direction (tests/test_brdf_references.py), so glossy values held to the written-out form agree to this.
+GLOSSY_RTOL = 8e-3
+
+
 def beckmann_schlick_analytic(wi, wo, alpha, r0):
-    """Glossy term written out independently (D and F by hand, G from the module)."""
+    """Glossy term written out from its definitions: D from Beckmann's slope density, Schlick's F,
+    the height-correlated G2 = 1/(1 + Λi + Λo) with Beckmann's exact Λ (Heitz 2014 eq. 80), not brdf.py's."""
     h = (wi + wo) / np.linalg.norm(wi + wo)
     c = h[2]
     d = np.exp(-(1 - c * c) / (c * c) / alpha**2) / (np.pi * alpha**2 * c**4)
     f = r0 + (1 - r0) * (1 - np.dot(wo, h)) ** 5
-    g = brdf.smith_G(wi[2], wo[2], alpha, "beckmann")
+
+    def lam(cos_t):
+        if cos_t >= 1.0:
+            return 0.0
+        a = cos_t / (alpha * np.sqrt(1.0 - cos_t * cos_t))
+        return 0.0 if a > 30 else 0.5 * (math.erf(a) - 1.0) + math.exp(-a * a) / (2.0 * a * math.sqrt(math.pi))
+
+    g = 1.0 / (1.0 + lam(wi[2]) + lam(wo[2]))
     return d * g * f / (4 * wi[2] * wo[2])
 
 
@@ -135,7 +145,7 @@ class TestAngles:
         np.testing.assert_allclose(rho, expected, rtol=1e-12)
         assert np.any(rho > 0)
         if model == "paper":
-            np.testing.assert_allclose(brdf.glossy_per_sr(t, w, w), beckmann_schlick_analytic(w, w, t.glossy_alpha, t.r0), rtol=1e-9)
+            np.testing.assert_allclose(brdf.glossy_per_sr(t, w, w), beckmann_schlick_analytic(w, w, t.glossy_alpha, t.r0), rtol=GLOSSY_RTOL)
 
     @pytest.mark.parametrize("theta", [0.0, 30.0, 60.0, 89.0])
     def test_mirror_configuration(self, grating_tables, theta):
@@ -146,12 +156,12 @@ class TestAngles:
         np.testing.assert_allclose(
             brdf.glossy_per_sr(t.with_model("paper"), wi, wo),
             beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0),
-            rtol=1e-9,
+            rtol=GLOSSY_RTOL,
         )
         # Default: the exact dielectric reflectance at wo·h (= cos θ at the mirror direction).
         exact = beckmann_schlick_analytic(wi, wo, t.glossy_alpha, t.r0) / brdf.fresnel_schlick(np.cos(np.radians(theta)), t.r0)
         np.testing.assert_allclose(
-            brdf.glossy_per_sr(t, wi, wo), exact * brdf.fresnel_dielectric(np.cos(np.radians(theta)), t.n1, t.n2), rtol=1e-9
+            brdf.glossy_per_sr(t, wi, wo), exact * brdf.fresnel_dielectric(np.cos(np.radians(theta)), t.n1, t.n2), rtol=GLOSSY_RTOL
         )
 
     def test_normal_incidence_factor_is_analytic(self):
@@ -210,7 +220,7 @@ class TestMedia:
             spec = brdf.glossy_per_sr(paper, wi, wo)
             assert np.isfinite(spec)
             if wi[2] > 1e-3 and wo[2] > 1e-3:
-                np.testing.assert_allclose(spec, beckmann_schlick_analytic(wi, wo, t.glossy_alpha, 0.0), rtol=1e-9, atol=1e-300)
+                np.testing.assert_allclose(spec, beckmann_schlick_analytic(wi, wo, t.glossy_alpha, 0.0), rtol=GLOSSY_RTOL, atol=1e-300)
         # Grazing mirror with n1 = n2 too (the formula is 0/0 there).
         g1, g2 = brdf.direction(90, 0), brdf.direction(90, 180)
         assert np.all(brdf.diffraction_factor(g1, g2, LAM, 1.56, 1.56) == 0.0)
@@ -251,7 +261,7 @@ class TestSpectraAndBands:
         assert np.all(brdf.rendered_diffraction_rgb_per_sr(t, wi, wo) == 0.0)
         # Glossy intact: exactly the analytic highlight.
         spec = beckmann_dielectric_analytic(wi, wo, t.glossy_alpha, t.n1, t.n2)
-        np.testing.assert_allclose(brdf.brdf_rgb_per_sr(t, wi, wo, LAM), [spec] * 3, rtol=1e-9)
+        np.testing.assert_allclose(brdf.brdf_rgb_per_sr(t, wi, wo, LAM), [spec] * 3, rtol=GLOSSY_RTOL)
 
     @pytest.mark.parametrize(
         "mu, sigma", [(20e-9, 5e-9), (49e-9, 0.0), (50e-6, 5e-6), (10e-6, 0.0)], ids=["above-nyquist", "nyquist-s0", "below-fundamental", "fund-s0"]
@@ -460,8 +470,8 @@ class TestFuzzedSweep:
         assert np.all(np.isfinite(fac)) and np.all(fac >= 0)
         f = brdf.fresnel_dielectric(np.sum((wi + wo) ** 2) ** 0.5 / 2, n1, n2)
         assert np.isfinite(f) and 0 <= f <= 1
-        if n1 == n2:
-            assert np.all(fac == 0)
+        # n1 = n2 (which the drawn pair almost never is): no interface, nothing diffracted
+        assert np.all(brdf.diffraction_factor(wi, wo, [lam], n1, n1) == 0)
         t = grating_tables
         assert np.all(np.isfinite(brdf.diffraction_per_sr(t, wi, wo, [lam])))
         assert np.isfinite(brdf.specular_per_sr(wi, wo, t.glossy_alpha, n1, n2))
@@ -530,16 +540,16 @@ class TestBadInput:
             ("three_d.npy", "2-D"),
         ],
     )
-    def test_damaged_files_exit_2_one_line(self, files, name, needle):
+    def test_damaged_files_exit_2_one_line(self, files, name, needle, cli):
         for cmd in (("info",), ("build", "-o", str(files / "out"))):
-            assert_one_line_error(run(*cmd, str(files / name), "--pixel-size", "25nm"), needle)
+            assert_one_line_error(cli(*cmd, str(files / name), "--pixel-size", "25nm"), needle)
         assert not (files / "out").exists()
 
-    def test_wrong_channel_name(self, afm_dir):
+    def test_wrong_channel_name(self, afm_dir, cli):
         for name in ("SciFiDatasets__GwiddionReader_chip.gwy", "SciFiDatasets__GwiddionReader_chip.gsf"):
             if not (afm_dir / name).is_file():
                 pytest.skip(f"{name} missing")
-            assert_one_line_error(run("info", str(afm_dir / name), "--channel", "NoSuchChannel"), "NoSuchChannel")
+            assert_one_line_error(cli("info", str(afm_dir / name), "--channel", "NoSuchChannel"), "NoSuchChannel")
 
     @pytest.mark.parametrize(
         "extra, needle",
@@ -552,8 +562,8 @@ class TestBadInput:
             (("--period-mean", "400nm", "--resolution", "8"), "resolution"),
         ],
     )
-    def test_bad_parameters_exit_2_naming_them(self, files, extra, needle):
-        assert_one_line_error(run("build", str(files / "ok.npy"), "--pixel-size", "25nm", "-o", str(files / "o2"), *extra), needle)
+    def test_bad_parameters_exit_2_naming_them(self, files, extra, needle, cli):
+        assert_one_line_error(cli("build", str(files / "ok.npy"), "--pixel-size", "25nm", "-o", str(files / "o2"), *extra), needle)
 
     def test_failed_rebuild_keeps_old_folder(self, tmp_path, monkeypatch):
         out = tmp_path / "tables"
@@ -582,11 +592,11 @@ class TestBadInput:
         np.testing.assert_array_equal(back.spectrum, old.spectrum.astype(np.float32))
         assert back.manifest["band"]["period_std_m"] == pytest.approx(100e-9)
 
-    def test_flat_scan_builds_and_writes_via_cli(self, tmp_path):
+    def test_flat_scan_builds_and_writes_via_cli(self, tmp_path, cli):
         """A flat scan has no detected period (NaN): the manifest must still be strict JSON."""
         np.save(tmp_path / "flat.npy", np.zeros((64, 64)))
         out = tmp_path / "tables"
-        r = run("build", str(tmp_path / "flat.npy"), "--pixel-size", "25nm", "--period-mean", "400nm", "-o", str(out), "--json")
+        r = cli("build", str(tmp_path / "flat.npy"), "--pixel-size", "25nm", "--period-mean", "400nm", "-o", str(out), "--json")
         assert r.returncode == 0, r.stderr
         assert json.loads(r.stdout)["diffraction_visible"] is False
         back = load_tables(out)
