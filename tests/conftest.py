@@ -43,6 +43,8 @@ SLOW_TESTS = frozenset({
     "test_cli.py::test_slice_png",
     "test_physics.py::TestPaperClaims::test_minimum_incidence_in_water",
     "test_physics.py::test_directional_albedo_bounded_by_fresnel",
+    "test_physics.py::test_furnace_needs_the_scatter_loss",  # these two share the furnace tables (512², 4 builds)
+    "test_physics.py::test_relative_scale_is_capped_by_energy",
     "test_physics.py::test_reciprocity_on_egg_sac_tables",
     "test_table_io.py::test_kill_at_every_step_keeps_old_or_new_tables",
     "test_table_io.py::test_every_manifest_entry_damaged_gives_one_line_or_works",
