@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Material wiring: the structcolor OSL shader in a node group, usable headless.
 
-``apply_material(obj, table_dir)`` loads ``osl/structcolor.osl`` into a text
+``apply_material(obj, table_dir)`` loads ``osl/structcolor.osl`` (its headers
+inlined, :func:`shader_source`) into a text
 datablock (Internal script mode: the .blend carries the shader, nothing is
 compiled into the extension folder), wraps the script node in a node group
 with labelled sockets, links a UV Tangent node into its tangent input, sets
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -41,6 +43,7 @@ __all__ = [
     "MAX_DIRECT_LIGHTS",
     "POINT_INTENSITY_PER_WATT",
     "SHADER_PATH",
+    "shader_source",
 ]
 
 Report = Callable[[str, str], None]
@@ -149,8 +152,39 @@ def osl_support(scene: bpy.types.Scene) -> str | None:
     return None
 
 
+#: ``#include "name"`` on a line of its own (Cycles' own headers, e.g. stdcycles.h, are not in osl/).
+_INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]+"([^"]+)"[ \t]*(?://.*)?$', re.MULTILINE)
+
+
+def shader_source(path: Path | None = None) -> str:
+    """The shader text with the headers beside it (osl/*.h) inlined, each once.
+
+    Cycles compiles an Internal script with its own include path only, so our
+    headers are pasted where they are included: the .blend carries one
+    self-contained shader text.  Includes not found beside ``path`` (Cycles'
+    ``stdcycles.h``) are kept for Cycles to resolve.
+    """
+    path = SHADER_PATH if path is None else Path(path)
+    done: set[Path] = set()
+
+    def expand(p: Path) -> str:
+        def sub(m: re.Match) -> str:
+            inc = (p.parent / m[1]).resolve()
+            if not inc.is_file():
+                return m[0]
+            if inc in done:
+                return f"/* {m[1]}: inlined above */"
+            done.add(inc)
+            return f"/* begin {m[1]} (inlined by addon/material.py) */\n{expand(inc)}/* end {m[1]} */"
+
+        return _INCLUDE.sub(sub, p.read_text())
+
+    done.add(path.resolve())
+    return expand(path)
+
+
 def _shader_text() -> bpy.types.Text:
-    source = SHADER_PATH.read_text()
+    source = shader_source()
     text = bpy.data.texts.get(TEXT_NAME)
     if text is None:
         text = bpy.data.texts.new(TEXT_NAME)

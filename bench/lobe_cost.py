@@ -52,7 +52,7 @@ VARIANTS: dict[str, list[tuple[str, str]]] = {
 
 
 def variant_source(name: str) -> str:
-    src = scm.SHADER_PATH.read_text()
+    src = scm.shader_source()
     for old, new in VARIANTS[name]:
         if old not in src:
             raise SystemExit(f"lobe_cost: variant {name}: the shader no longer contains {old!r}")

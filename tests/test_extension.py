@@ -125,6 +125,7 @@ def extension_zip(extension_zips: dict[str, Path]) -> Path:
 def test_zip_contents(extension_zip: Path) -> None:
     names = set(zipfile.ZipFile(extension_zip).namelist())
     assert {"blender_manifest.toml", "__init__.py", "addon/operators.py", "osl/structcolor.osl",
+            "osl/structcolor_formulas.h",
             "precompute/tables.py"} <= names
     assert any(n.startswith("wheels/colour_science-0.4.7") for n in names)
     assert any(n.startswith("wheels/openexr-3.5.3-cp313") for n in names)

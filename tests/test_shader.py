@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,7 +30,6 @@ from structcolor.precompute.params import VISIBLE_NM, BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
 from structcolor.precompute.tables import build_tables, load_tables, write_tables  # noqa: E402
 
-OSL = Path(scm.SHADER_PATH)
 #: Systematic allowance of the lobe path (relative), besides 5 standard errors.
 SYSTEMATIC = 0.03
 #: Allowance of the direct path's table L(s) (bilinear over s, 2 nm) against the 1 nm sum.
@@ -96,7 +94,7 @@ def _check_mean(img, ref, systematic=SYSTEMATIC, floor=1e-7):
 
 
 def _defines():
-    return {m[1]: float(m[2]) for m in re.finditer(r"#define\s+(SC_\w+)\s+([-0-9.e]+)", OSL.read_text())}
+    return {m[1]: float(m[2]) for m in re.finditer(r"#define\s+(SC_\w+)\s+([-0-9.e]+)", scm.shader_source())}
 
 
 def test_osl_constants_match_python():
@@ -111,7 +109,7 @@ def test_osl_constants_match_python():
     # K lobes + the glossy closure (counts double) must stay within Cycles' 64 closures.
     assert d["SC_MAX_LOBES"] + 2 <= 64
     # Sums use acc = w * lobe + acc (acc += keeps ~16 lobes only).
-    src = OSL.read_text()
+    src = scm.shader_source()
     assert "+=" not in "".join(line for line in src.splitlines() if "closure" in line or "acc" in line)
 
 

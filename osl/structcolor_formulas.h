@@ -1,0 +1,168 @@
+/* SPDX-FileCopyrightText: 2026 structcolor authors
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later */
+
+/* structcolor_formulas.h: the formulas the shader shares with the NumPy reference
+ * (precompute/brdf.py), one OSL function per NumPy twin.  Pure functions of their
+ * arguments (no textures, no shader globals), so that tests/osl/formula_probe.osl
+ * can render each one as emission over a strip of inputs and
+ * tests/test_shader_formulas.py compares the strip with its twin.
+ *
+ * Cycles compiles a text datablock with only its own include path: addon/material.py
+ * (shader_source) inlines this file where osl/structcolor.osl includes it, so a .blend
+ * carries one self-contained shader text; the extension zip ships the file itself. */
+
+#ifndef STRUCTCOLOR_FORMULAS_H
+#define STRUCTCOLOR_FORMULAS_H
+
+#define SC_PI 3.14159265358979
+#define SC_COS_EPS 1e-6
+
+/* Exact unpolarised dielectric reflectance n1 -> n2 (brdf.fresnel_dielectric). */
+float sc_fresnel_dielectric(float cos_in, float n1, float n2)
+{
+  float c = clamp(cos_in, 0.0, 1.0);
+  float eta = n1 / n2;
+  float sin_t2 = eta * eta * (1.0 - c * c);
+  if (sin_t2 >= 1.0) {
+    return 1.0;
+  }
+  float ct = sqrt(max(1.0 - sin_t2, 0.0));
+  float rs_den = n1 * c + n2 * ct;
+  float rp_den = n2 * c + n1 * ct;
+  float rs = (rs_den > 0.0) ? (n1 * c - n2 * ct) / rs_den : 1.0;
+  float rp = (rp_den > 0.0) ? (n2 * c - n1 * ct) / rp_den : 1.0;
+  return 0.5 * (rs * rs + rp * rp);
+}
+
+float sc_fresnel_schlick(float cos_h, float r0)
+{
+  float m = 1.0 - clamp(cos_h, 0.0, 1.0);
+  float m2 = m * m;
+  return r0 + (1.0 - r0) * m2 * m2 * m;
+}
+
+float sc_beckmann_d(float cos_m, float alpha)
+{
+  float c = clamp(cos_m, SC_COS_EPS, 1.0);
+  float c2 = c * c;
+  float tan2 = (1.0 - c2) / c2;
+  return exp(-tan2 / (alpha * alpha)) / (SC_PI * alpha * alpha * c2 * c2);
+}
+
+/* Walter et al.'s rational fit of the Beckmann Smith Lambda (as in Cycles). */
+float sc_smith_lambda_beckmann(float cos_n, float alpha)
+{
+  float c = clamp(cos_n, SC_COS_EPS, 1.0);
+  float tan2 = (1.0 - c * c) / (c * c);
+  float a = 1.0 / max(alpha * sqrt(tan2), 1e-30);
+  if (a >= 1.6) {
+    return 0.0;
+  }
+  return (1.0 - 1.259 * a + 0.396 * a * a) / (3.535 * a + 2.181 * a * a);
+}
+
+/* sqrt(x) of a real x as a complex number (re, im) in a vector's first two components. */
+vector sc_csqrt(float x)
+{
+  return (x >= 0.0) ? vector(sqrt(x), 0.0, 0.0) : vector(0.0, sqrt(-x), 0.0);
+}
+
+float sc_cabs2(vector a)
+{
+  return a[0] * a[0] + a[1] * a[1];
+}
+
+/* Unpolarised Rayleigh-Rice polarisation factor Q = (Q_ss + Q_sp + Q_ps + Q_pp)/2
+ * of the interface n1 -> n2, eps = (n2/n1)^2 (brdf.rayleigh_rice_q). */
+float sc_rayleigh_rice_q(vector wi, vector wo, float n1, float n2)
+{
+  float eps = (n2 / n1) * (n2 / n1);
+  float e1 = eps - 1.0;
+  if (e1 == 0.0) {
+    return 0.0; /* no index contrast: nothing scatters, exactly */
+  }
+  float ci = clamp(wi[2], 0.0, 1.0);
+  float co = clamp(wo[2], 0.0, 1.0);
+  vector bi = sc_csqrt(eps - (1.0 - ci * ci));
+  vector bo = sc_csqrt(eps - (1.0 - co * co));
+  /* sin_i sin_o cos(phi), sin_i sin_o sin(phi); phi = 0 at the specular direction. */
+  float c = -(wi[0] * wo[0] + wi[1] * wo[1]);
+  float d = wi[0] * wo[1] - wi[1] * wo[0];
+  float ss = sqrt(c * c + d * d);
+  float cp = 1.0;
+  float sp = 0.0;
+  if (ss >= 1e-12) {
+    cp = c / ss;
+    sp = d / ss;
+  }
+  float dsi = max(sc_cabs2(vector(ci + bi[0], bi[1], 0.0)), 1e-30);
+  float dso = max(sc_cabs2(vector(co + bo[0], bo[1], 0.0)), 1e-30);
+  float dpi = max(sc_cabs2(vector(eps * ci + bi[0], bi[1], 0.0)), 1e-30);
+  float dpo = max(sc_cabs2(vector(eps * co + bo[0], bo[1], 0.0)), 1e-30);
+  /* bo * bi * cos(phi) - eps * ss, complex. */
+  vector num_pp = vector((bo[0] * bi[0] - bo[1] * bi[1]) * cp - eps * ss, (bo[0] * bi[1] + bo[1] * bi[0]) * cp, 0.0);
+  float e2 = e1 * e1;
+  float q_ss = e2 * cp * cp / (dsi * dso);
+  float q_sp = e2 * sc_cabs2(bo) * sp * sp / (dsi * dpo);
+  float q_ps = e2 * sc_cabs2(bi) * sp * sp / (dpi * dso);
+  float q_pp = e2 * sc_cabs2(num_pp) / (dpi * dpo);
+  return 0.5 * (q_ss + q_sp + q_ps + q_pp);
+}
+
+/* Glossy highlight (brdf.specular_per_sr), local frame, 1/sr: exact dielectric
+ * Fresnel (model 0) or Schlick (model 1) at wo.h. */
+float sc_specular(vector wi, vector wo, float alpha, float n1, float n2, int model)
+{
+  if (wi[2] <= 0.0 || wo[2] <= 0.0) {
+    return 0.0;
+  }
+  vector s = wi + wo;
+  float q = sqrt(max(dot(s, s), 1e-30));
+  float cos_i = clamp(wi[2], 0.0, 1.0);
+  float cos_o = clamp(wo[2], 0.0, 1.0);
+  float g = 1.0 / (1.0 + sc_smith_lambda_beckmann(cos_i, alpha) +
+                   sc_smith_lambda_beckmann(cos_o, alpha));
+  float r0 = ((n1 - n2) / (n1 + n2)) * ((n1 - n2) / (n1 + n2));
+  float fres = (model == 1) ? sc_fresnel_schlick(q / 2.0, r0) :
+                              ((n1 == n2) ? 0.0 : sc_fresnel_dielectric(q / 2.0, n1, n2));
+  return sc_beckmann_d(s[2] / q, alpha) * g * fres /
+         (4.0 * max(cos_i, SC_COS_EPS) * max(cos_o, SC_COS_EPS));
+}
+
+/* The lambda-free angular factor g of rho_d (brdf.direct_geometry):
+ * model 0 4 cos_i cos_o Q; model 1 F_Schlick(q/2) q^4 / (4 cos_i cos_o). */
+float sc_diffraction_geometry(vector wi, vector wo, float n1, float n2, int model)
+{
+  if (wi[2] <= 0.0 || wo[2] <= 0.0) {
+    return 0.0;
+  }
+  float ci = clamp(wi[2], 0.0, 1.0);
+  float co = clamp(wo[2], 0.0, 1.0);
+  if (model == 1) {
+    vector s = wi + wo;
+    float q2 = dot(s, s);
+    float r0 = ((n1 - n2) / (n1 + n2)) * ((n1 - n2) / (n1 + n2));
+    return sc_fresnel_schlick(sqrt(q2) / 2.0, r0) * q2 * q2 /
+           (4.0 * max(ci, SC_COS_EPS) * max(co, SC_COS_EPS));
+  }
+  return 4.0 * ci * co * sc_rayleigh_rice_q(wi, wo, n1, n2);
+}
+
+/* Everything in rho_d but g and the PSD: 4 pi^2 (n1/lambda)^4 = 4 pi^2 kk^4, kk = n1/lambda
+ * in 1/m (brdf.diffraction_factor without g). */
+float sc_diffraction_prefactor(float kk)
+{
+  return 4.0 * SC_PI * SC_PI * kk * kk * kk * kk;
+}
+
+/* Cone falloff of a spot light as Cycles applies it: smoothstep over the blend band,
+ * spot = (cos of the half angle, blend width in cos = (1 - cos half) * blend, unused);
+ * cos_axis: cos of the angle between the spot's axis and the direction to the point
+ * (Cycles' spot_attenuation; addon/lights.py drives spot from spot_size and spot_blend). */
+float sc_spot_falloff(float cos_axis, vector spot)
+{
+  return smoothstep(0.0, 1.0, (cos_axis - spot[0]) / max(spot[1], 1e-6));
+}
+
+#endif /* STRUCTCOLOR_FORMULAS_H */
