@@ -73,6 +73,40 @@ float sc_cabs2(vector a)
   return a[0] * a[0] + a[1] * a[1];
 }
 
+/* What Q needs of one direction when eps = (n2/n1)^2 > 1 (real square roots):
+ * (1/(cos + b), 1/(eps cos + b), b), b = sqrt(eps - sin^2).  The lobes compute
+ * the viewer's once per shading point. */
+vector sc_rr_side(float cos_t, float eps)
+{
+  float c = clamp(cos_t, 0.0, 1.0);
+  float b = sqrt(eps - 1.0 + c * c);
+  return vector(1.0 / (c + b), 1.0 / (eps * c + b), b);
+}
+
+/* Q for eps > 1 from both directions' sc_rr_side terms: the four amplitudes of
+ * the general form below, with cos(phi) = c/ss and sin(phi) = d/ss taken into
+ * one division by ss^2 (no complex numbers, one division instead of six). */
+float sc_rayleigh_rice_q_real(vector wi, vector wo, vector ti, vector to, float eps)
+{
+  float e1 = eps - 1.0;
+  float c = -(wi[0] * wo[0] + wi[1] * wo[1]);
+  float d = wi[0] * wo[1] - wi[1] * wo[0];
+  float ss2 = c * c + d * d;
+  float bi = ti[2];
+  float bo = to[2];
+  if (ss2 < 1e-24) {
+    /* normal incidence or exit: phi is arbitrary, cos(phi) = 1, sin(phi) = 0 */
+    float a_ss = ti[0] * to[0];
+    float a_pp = (bo * bi - eps * sqrt(ss2)) * ti[1] * to[1];
+    return 0.5 * e1 * e1 * (a_ss * a_ss + a_pp * a_pp);
+  }
+  float a_ss = c * ti[0] * to[0];
+  float a_sp = d * bo * ti[0] * to[1];
+  float a_ps = d * bi * ti[1] * to[0];
+  float a_pp = (bo * bi * c - eps * ss2) * ti[1] * to[1];
+  return 0.5 * e1 * e1 * (a_ss * a_ss + a_sp * a_sp + a_ps * a_ps + a_pp * a_pp) / ss2;
+}
+
 /* Unpolarised Rayleigh-Rice polarisation factor Q = (Q_ss + Q_sp + Q_ps + Q_pp)/2
  * of the interface n1 -> n2, eps = (n2/n1)^2 (brdf.rayleigh_rice_q). */
 float sc_rayleigh_rice_q(vector wi, vector wo, float n1, float n2)
@@ -82,6 +116,10 @@ float sc_rayleigh_rice_q(vector wi, vector wo, float n1, float n2)
   if (e1 == 0.0) {
     return 0.0; /* no index contrast: nothing scatters, exactly */
   }
+  if (eps > 1.0) {
+    return sc_rayleigh_rice_q_real(wi, wo, sc_rr_side(wi[2], eps), sc_rr_side(wo[2], eps), eps);
+  }
+  /* n2 < n1: complex square roots beyond the critical angle. */
   float ci = clamp(wi[2], 0.0, 1.0);
   float co = clamp(wo[2], 0.0, 1.0);
   vector bi = sc_csqrt(eps - (1.0 - ci * ci));
