@@ -157,21 +157,23 @@ _INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]+"([^"]+)"[ \t]*(?://.*)?$', r
 
 
 def shader_source(path: Path | None = None) -> str:
-    """The shader text with the headers beside it (osl/*.h) inlined, each once.
+    """The shader text with our headers (beside ``path``, else in osl/) inlined, each once.
 
     Cycles compiles an Internal script with its own include path only, so our
     headers are pasted where they are included: the .blend carries one
-    self-contained shader text.  Includes not found beside ``path`` (Cycles'
-    ``stdcycles.h``) are kept for Cycles to resolve.
+    self-contained shader text.  Includes found in neither place (Cycles'
+    ``stdcycles.h``) are kept for Cycles to resolve.  ``path`` defaults to
+    :data:`SHADER_PATH`; the formula probe of the tests includes the same header.
     """
     path = SHADER_PATH if path is None else Path(path)
     done: set[Path] = set()
 
     def expand(p: Path) -> str:
         def sub(m: re.Match) -> str:
-            inc = (p.parent / m[1]).resolve()
-            if not inc.is_file():
+            inc = next((d / m[1] for d in (p.parent, SHADER_PATH.parent) if (d / m[1]).is_file()), None)
+            if inc is None:
                 return m[0]
+            inc = inc.resolve()
             if inc in done:
                 return f"/* {m[1]}: inlined above */"
             done.add(inc)

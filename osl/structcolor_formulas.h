@@ -21,6 +21,9 @@
 /* Exact unpolarised dielectric reflectance n1 -> n2 (brdf.fresnel_dielectric). */
 float sc_fresnel_dielectric(float cos_in, float n1, float n2)
 {
+  if (n1 == n2) {
+    return 0.0; /* no interface: exactly 0, also at grazing where the formula is 0/0 */
+  }
   float c = clamp(cos_in, 0.0, 1.0);
   float eta = n1 / n2;
   float sin_t2 = eta * eta * (1.0 - c * c);
