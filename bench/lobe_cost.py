@@ -7,8 +7,8 @@ written to a temporary file that ``addon.material`` compiles instead:
 * ``unshared``    — one alias-table draw per lobe (the shader before the sharing);
 * ``extra-read``  — shipped plus one more random alias-table read per lobe, result unused;
 * ``no-closures`` — every per-lobe computation kept, but no GGX closure emitted.
-* ``no-table-check`` — without the one texel read per shading point that detects a missing
-  table file (issue 15).
+* ``no-table-check`` — without the texel probe that detects a missing table file (issue 15;
+  since issue 12's cost pass it runs only where no table read of the shade already told).
 
 Renders alternate baseline and variant (flat patch, sun at 60°, 64², 256 spp),
 best of 2 per pair, median over pairs; prints the ratio per variant.  Usage::
