@@ -41,6 +41,8 @@ RELATIVE_RULE = (
 #: against the 1 nm spectral sum at 256² (bilinear lookup), so 2 nm halves the
 #: build time at no visible cost.
 DIRECT_LAM_STEP_NM = 2.0
+#: Wavelengths summed in float32 before :func:`build_direct_table` adds them in float64.
+_LAM_BLOCK = 16
 
 
 def build_direct_table(
@@ -77,41 +79,51 @@ def build_direct_table(
     n = int(resolution)
     s_max = float(s_max)
     c = -s_max + (np.arange(n) + 0.5) * 2.0 * s_max / n
-    sy, sx = np.meshgrid(c, c, indexing="ij")
-    inside = sx * sx + sy * sy <= s_max * s_max
+    inside = c[:, None] ** 2 + c[None, :] ** 2 <= s_max * s_max  # row i: s_y = c[i]; column j: s_x = c[j]
     lam = wavelengths_nm(lam_step_nm)
     w = rgb_weights(lam) * lam_step_nm
     nt = spectrum.shape[0]
     df = 2.0 * f_max_per_m / nt
-    # Only texels whose frequency n1 s/λ holds power contribute: sort the disk
-    # by |s| once, and per λ visit the slice whose radius maps into the
-    # spectrum's non-zero annulus (a fraction of the disk).
+    nz_i, nz_j = np.nonzero(spectrum > 0)
+    if nz_i.size == 0:
+        return np.zeros((n, n, 3), dtype=np.float32)
     ct = -f_max_per_m + (np.arange(nt) + 0.5) * df
-    fr_nonzero = np.hypot(ct[:, None], ct[None, :])[spectrum > 0]
-    out = np.zeros((n * n, 3))
-    if fr_nonzero.size == 0:
-        return out.reshape(n, n, 3).astype(np.float32)
-    f_lo, f_hi = fr_nonzero.min() - df, fr_nonzero.max() + df
-    flat = np.flatnonzero(inside.ravel())
-    radius = np.hypot(sx.ravel()[flat], sy.ravel()[flat])
-    order = np.argsort(radius)
-    flat, radius = flat[order], radius[order]
-    px, py = sx.ravel()[flat], sy.ravel()[flat]
-    spec_flat = np.ascontiguousarray(spectrum, dtype=np.float64).ravel()
-    # Accumulate in radius order (contiguous slices), scatter to the grid once.
-    acc = np.zeros((flat.size, 3))
-    for li, lam_nm in enumerate(lam):
-        k = n1 / (lam_nm * 1e-9)
-        a, b = np.searchsorted(radius, [f_lo / k, f_hi / k])
-        if a >= b:
+    f_hi = np.hypot(ct[nz_i], ct[nz_j]).max() + df
+    # The probed texel is separable: row i(λ, s_y) and column j(λ, s_x), so each λ is one
+    # outer gather spec[i, j] (no per-texel index arithmetic).  Off-grid indices point at a
+    # zero row/column appended to the spectrum.  Rows and columns with |n1 s/λ| beyond the
+    # highest powered frequency (+1 texel) read only zeros and are skipped: a λ visits the
+    # centred square |s_x|, |s_y| ≤ f_hi λ/n1 (a block of λ the square of its longest λ).
+    padded = np.zeros((nt + 1, nt + 1), dtype=np.float32)
+    padded[:nt, :nt] = spectrum
+    k_all = n1 / (lam * 1e-9)
+    coef = (4.0 * np.pi**2 * psd_scale_m4) * k_all[:, None] ** 4 * w  # (λ, RGB)
+    # Gathers and products in float32 (the spectrum is stored in float32 anyway; 3x faster
+    # than float64 here: L(s) moves by < 2e-7 of its peak); each block's sum is added in
+    # float64.  Plain ufuncs, not a BLAS product: OpenBLAS's threads made that 10-100x
+    # slower on a busy 2-core machine.
+    coef32 = coef.astype(np.float32)
+    out = np.zeros((3, n, n))
+    for start in range(0, lam.size, _LAM_BLOCK):
+        ks = k_all[start:start + _LAM_BLOCK]
+        # the block's square is set by its smallest k (longest λ); symmetric about s = 0
+        half = int(np.count_nonzero(np.abs(c[: n // 2]) * ks.min() < f_hi))
+        lo, hi = n // 2 - half, n - n // 2 + half
+        if hi <= lo:
             continue
-        j = np.floor((f_max_per_m - k * px[a:b]) / df).astype(np.int64)
-        i = np.floor((f_max_per_m - k * py[a:b]) / df).astype(np.int64)
-        ok = (i >= 0) & (i < nt) & (j >= 0) & (j < nt)
-        val = np.where(ok, spec_flat[np.where(ok, i * nt + j, 0)], 0.0) * (4.0 * np.pi**2 * k**4 * psd_scale_m4)
-        acc[a:b] += val[:, None] * w[li]
-    out[flat] = acc
-    out = out.reshape(n, n, 3)
+        m = hi - lo
+        idx = np.floor((f_max_per_m - ks[:, None] * c[None, lo:hi]) / df).astype(np.int64)
+        idx[(idx < 0) | (idx >= nt)] = nt
+        acc = np.zeros((3, m, m), dtype=np.float32)
+        tmp = np.empty((m, m), dtype=np.float32)
+        for b in range(ks.size):
+            g = padded[idx[b]][:, idx[b]]
+            for ch in range(3):
+                np.multiply(g, coef32[start + b, ch], out=tmp)
+                acc[ch] += tmp
+        out[:, lo:hi, lo:hi] += acc
+    out = np.ascontiguousarray(out.transpose(1, 2, 0))
+    out[~inside] = 0.0
     if blur_sigma_s > 0:
         sigma_px = blur_sigma_s / (2.0 * s_max / n)
         for ch in range(3):
