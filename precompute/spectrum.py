@@ -104,6 +104,50 @@ def _overlap_matrix(centres: NDArray[np.float64], width: float, resolution: int,
     return np.maximum(hi - lo, 0.0)
 
 
+def _overlaps(centres: NDArray[np.float64], width: float, resolution: int, f_max: float) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """The non-zero entries of :func:`_overlap_matrix` as ``(texel k, bin j, length)``, sorted by k.
+
+    A bin overlaps only the texels its extent spans (2 where texels are
+    wider than bins), so the matrix is applied as a gather and a sum per
+    texel instead of a dense product.  Lengths are computed by the same
+    expression as the dense matrix.
+    """
+    dt = 2.0 * f_max / resolution
+    edges = -f_max + np.arange(resolution + 1) * dt
+    lo, hi = centres - 0.5 * width, centres + 0.5 * width
+    # one texel of margin each side: floor() of a bin edge a rounding away from a texel edge
+    first = np.clip(np.floor((lo + f_max) / dt).astype(np.int64) - 1, 0, resolution - 1)
+    last = np.clip(np.floor((hi + f_max) / dt).astype(np.int64) + 1, 0, resolution - 1)
+    count = np.maximum(last - first + 1, 0)
+    j = np.repeat(np.arange(centres.size), count)
+    k = np.repeat(first, count) + (np.arange(j.size) - np.repeat(np.cumsum(count) - count, count))
+    length = np.maximum(np.minimum(edges[k + 1], hi[j]) - np.maximum(edges[k], lo[j]), 0.0)
+    keep = length > 0
+    k, j, length = k[keep], j[keep], length[keep]
+    order = np.argsort(k, kind="stable")
+    return k[order], j[order], length[order]
+
+
+def _apply_overlaps(a: NDArray[np.float64], overlaps: tuple[NDArray, NDArray, NDArray], resolution: int) -> NDArray[np.float64]:
+    """``W @ a`` (along the first axis) for the sparse ``W`` of :func:`_overlaps` (``resolution`` rows out).
+
+    Entries are added rank by rank (the r-th bin of every texel at once: the
+    target rows are distinct, so each pass is one gather and one add).
+    """
+    k, j, length = overlaps
+    out = np.zeros((resolution,) + a.shape[1:])
+    if k.size == 0:
+        return out
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    rank = np.arange(k.size) - np.repeat(starts, np.diff(np.r_[starts, k.size]))
+    for r in range(int(rank.max()) + 1):
+        sel = np.flatnonzero(rank == r)
+        rows = a[j[sel]]  # fancy indexing copies whole (strided) rows; np.take is slow on a view
+        rows *= length[sel, None]
+        out[k[sel]] += rows
+    return out
+
+
 def _resample_to_table(
     power: NDArray[np.float64],
     fy: NDArray[np.float64],
@@ -119,7 +163,8 @@ def _resample_to_table(
     are coarser or finer than the bins.  Power is so conserved exactly
     (``Σ table · Δt² = Σ bins · Δb²`` for bins inside the grid): copying the
     nearest bin instead lost 6.4 % of a grating's power (DESIGN.md §1).
-    Separable: ``T = W_y P W_xᵀ / Δt²`` with 1-D overlap lengths.  The
+    Separable: ``T = W_y P W_xᵀ / Δt²`` with 1-D overlap lengths, applied
+    sparsely (:func:`_overlaps`: a bin touches one or two texels).  The
     half-plane is mirrored through the origin (PSD(−f) = PSD(f)); the f_x = 0
     column and, for even ``nx``, the Nyquist column are their own mirrors.
     """
@@ -131,17 +176,22 @@ def _resample_to_table(
     table = np.zeros((resolution, resolution))
     if iy.size == 0 or ix.size == 0:
         return table
-    sub = power[np.ix_(iy, ix)]
-    wy = _overlap_matrix(fy[iy], dfy, resolution, f_max)
-    wx = _overlap_matrix(fx[ix], dfx, resolution, f_max)
-    table += (wy @ sub) @ wx.T
+    # Rows first (the scan's bins → texels), gathered straight from the half-plane:
+    # no copy of the sub-array.  ix is a prefix of the rfft columns (fx ≥ 0, ascending).
+    cols = power[:, : ix[-1] + 1] if ix[-1] + 1 == ix.size else power[:, ix]
+    wy = _overlaps(fy[iy], dfy, resolution, f_max)
+    wy = (wy[0], iy[wy[1]], wy[2])  # bin index → row of the half-plane
+    half = _apply_overlaps(cols, wy, resolution)
+    # columns as rows of the (small) transposed result
+    table += _apply_overlaps(half.T.copy(), _overlaps(fx[ix], dfx, resolution, f_max), resolution).T
     mirror = fx[ix] > 0
     if nx is not None and nx % 2 == 0:
         mirror &= ix != len(fx) - 1
     if mirror.any():
-        wy_m = _overlap_matrix(-fy[iy], dfy, resolution, f_max)
-        wx_m = _overlap_matrix(-fx[ix][mirror], dfx, resolution, f_max)
-        table += (wy_m @ sub[:, mirror]) @ wx_m.T
+        wy_m = _overlaps(-fy[iy], dfy, resolution, f_max)
+        wy_m = (wy_m[0], iy[wy_m[1]], wy_m[2])
+        half_m = _apply_overlaps(cols, wy_m, resolution).T[mirror]  # columns selected on the small result
+        table += _apply_overlaps(half_m, _overlaps(-fx[ix][mirror], dfx, resolution, f_max), resolution).T
     table /= dt * dt
     return np.maximum(table, 0.0)
 
