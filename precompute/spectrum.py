@@ -148,6 +148,18 @@ def _apply_overlaps(a: NDArray[np.float64], overlaps: tuple[NDArray, NDArray, ND
     return out
 
 
+def _table_bins(fy: NDArray[np.float64], fx: NDArray[np.float64], f_max: float) -> tuple[float, float, NDArray[np.int64], NDArray[np.int64]]:
+    """Bin widths and the rows/columns of an rfft2 half-plane that overlap the table grid ``|f| ≤ f_max``.
+
+    Columns (``f_x ≥ 0``, ascending) are always a prefix ``0 .. m−1``.
+    """
+    dfy = abs(fy[1] - fy[0]) if len(fy) > 1 else 2.0 * f_max
+    dfx = abs(fx[1] - fx[0]) if len(fx) > 1 else 2.0 * f_max
+    iy = np.flatnonzero(np.abs(fy) < f_max + 0.5 * dfy)
+    ix = np.flatnonzero(fx < f_max + 0.5 * dfx)
+    return dfy, dfx, iy, ix
+
+
 def _resample_to_table(
     power: NDArray[np.float64],
     fy: NDArray[np.float64],
@@ -167,20 +179,21 @@ def _resample_to_table(
     sparsely (:func:`_overlaps`: a bin touches one or two texels).  The
     half-plane is mirrored through the origin (PSD(−f) = PSD(f)); the f_x = 0
     column and, for even ``nx``, the Nyquist column are their own mirrors.
+    ``power`` is the whole half-plane, or only its bins the grid uses
+    (rows and columns :func:`_table_bins` selects).
     """
-    dfy = abs(fy[1] - fy[0]) if len(fy) > 1 else 2.0 * f_max
-    dfx = abs(fx[1] - fx[0]) if len(fx) > 1 else 2.0 * f_max
-    iy = np.flatnonzero(np.abs(fy) < f_max + 0.5 * dfy)
-    ix = np.flatnonzero(fx < f_max + 0.5 * dfx)
+    dfy, dfx, iy, ix = _table_bins(fy, fx, f_max)
     dt = 2.0 * f_max / resolution
     table = np.zeros((resolution, resolution))
     if iy.size == 0 or ix.size == 0:
         return table
+    cropped = power.shape == (iy.size, ix.size)  # the caller kept only the bins the grid uses
     # Rows first (the scan's bins → texels), gathered straight from the half-plane:
     # no copy of the sub-array.  ix is a prefix of the rfft columns (fx ≥ 0, ascending).
-    cols = power[:, : ix[-1] + 1] if ix[-1] + 1 == ix.size else power[:, ix]
+    cols = power if cropped else power[:, : ix.size]
+    rows = np.arange(iy.size) if cropped else iy
     wy = _overlaps(fy[iy], dfy, resolution, f_max)
-    wy = (wy[0], iy[wy[1]], wy[2])  # bin index → row of the half-plane
+    wy = (wy[0], rows[wy[1]], wy[2])  # bin index → row of ``cols``
     half = _apply_overlaps(cols, wy, resolution)
     # columns as rows of the (small) transposed result
     table += _apply_overlaps(half.T.copy(), _overlaps(fx[ix], dfx, resolution, f_max), resolution).T
@@ -189,7 +202,7 @@ def _resample_to_table(
         mirror &= ix != len(fx) - 1
     if mirror.any():
         wy_m = _overlaps(-fy[iy], dfy, resolution, f_max)
-        wy_m = (wy_m[0], iy[wy_m[1]], wy_m[2])
+        wy_m = (wy_m[0], rows[wy_m[1]], wy_m[2])
         half_m = _apply_overlaps(cols, wy_m, resolution).T[mirror]  # columns selected on the small result
         table += _apply_overlaps(half_m, _overlaps(-fx[ix][mirror], dfx, resolution, f_max), resolution).T
     table /= dt * dt
@@ -329,12 +342,19 @@ def compute_spectrum(
         spec = _fft.rfft2(h)
         del h
     report(0.60, "power spectrum")
-    # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴.
+    # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴ -- only on the bins
+    # the table grid covers (the resampling drops the rest; beyond the reach of visible
+    # light that is most of a fine scan's half-plane).
+    _, _, iy, ix = _table_bins(fy, fx, f_max)
+    if iy.size < spec.shape[0] or ix.size < spec.shape[1]:
+        spec = spec[iy, : ix.size]
     power = np.square(spec.real)
     power += np.square(spec.imag)
     del spec
     if not exact_window_order:
-        power *= bandpass_kernel(np.hypot(fy[:, None], fx[None, :]), f_lo, f_hi_eff, params.filter) ** 2
+        fr = np.hypot(fy[iy][:, None], fx[None, : ix.size])
+        power *= bandpass_kernel(fr, f_lo, f_hi_eff, params.filter) ** 2
+        del fr
     power *= dx * dy / (nx * ny * max(window_power, 1e-300))
 
     report(0.75, "resampling")
