@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,25 +104,35 @@ def build_direct_table(
     # float64.  Plain ufuncs, not a BLAS product: OpenBLAS's threads made that 10-100x
     # slower on a busy 2-core machine.
     coef32 = coef.astype(np.float32)
-    out = np.zeros((3, n, n))
-    for start in range(0, lam.size, _LAM_BLOCK):
-        ks = k_all[start:start + _LAM_BLOCK]
-        # the block's square is set by its smallest k (longest λ); symmetric about s = 0
-        half = int(np.count_nonzero(np.abs(c[: n // 2]) * ks.min() < f_hi))
-        lo, hi = n // 2 - half, n - n // 2 + half
-        if hi <= lo:
-            continue
-        m = hi - lo
-        idx = np.floor((f_max_per_m - ks[:, None] * c[None, lo:hi]) / df).astype(np.int64)
-        idx[(idx < 0) | (idx >= nt)] = nt
-        acc = np.zeros((3, m, m), dtype=np.float32)
-        tmp = np.empty((m, m), dtype=np.float32)
-        for b in range(ks.size):
-            g = padded[idx[b]][:, idx[b]]
-            for ch in range(3):
-                np.multiply(g, coef32[start + b, ch], out=tmp)
-                acc[ch] += tmp
-        out[:, lo:hi, lo:hi] += acc
+
+    def partial(blocks: range) -> NDArray[np.float64]:
+        planes = np.zeros((3, n, n))
+        for start in blocks:
+            ks = k_all[start:start + _LAM_BLOCK]
+            # the block's square is set by its smallest k (longest λ); symmetric about s = 0
+            half = int(np.count_nonzero(np.abs(c[: n // 2]) * ks.min() < f_hi))
+            lo, hi = n // 2 - half, n - n // 2 + half
+            if hi <= lo:
+                continue
+            m = hi - lo
+            idx = np.floor((f_max_per_m - ks[:, None] * c[None, lo:hi]) / df).astype(np.int64)
+            idx[(idx < 0) | (idx >= nt)] = nt
+            acc = np.zeros((3, m, m), dtype=np.float32)
+            tmp = np.empty((m, m), dtype=np.float32)
+            for b in range(ks.size):
+                g = padded[idx[b]][:, idx[b]]
+                for ch in range(3):
+                    np.multiply(g, coef32[start + b, ch], out=tmp)
+                    acc[ch] += tmp
+            planes[:, lo:hi, lo:hi] += acc
+        return planes
+
+    # Two fixed halves of the blocks (NumPy releases the GIL in gathers and ufuncs), summed
+    # in one order: the table does not depend on how many cores ran them.
+    starts = range(0, lam.size, _LAM_BLOCK)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        first, second = pool.map(partial, (starts[0::2], starts[1::2]))
+    out = first + second
     out = np.ascontiguousarray(out.transpose(1, 2, 0))
     out[~inside] = 0.0
     if blur_sigma_s > 0:
