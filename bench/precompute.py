@@ -40,23 +40,26 @@ def machine() -> dict[str, object]:
     return {"machine": platform.machine(), "processor": platform.processor(), "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
 
 
-def measure(fn, repeats: int) -> tuple[float, float]:
-    """Median seconds of ``fn()`` and its peak traced allocation (bytes).
+def measure(fn, repeats: int) -> tuple[float, float, float, float]:
+    """Median and best wall seconds of ``fn()``, its median CPU seconds (all threads) and peak traced allocation (bytes).
 
     Timing runs without tracemalloc (it slows Python-level allocation many
-    times over); the memory peak comes from one extra traced run.
+    times over); the memory peak comes from one extra traced run.  On a
+    shared machine the best time is the least disturbed one; CPU seconds
+    count work, whatever the load (and add up threads).
     """
     fn()  # warm-up: imports, caches
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     tracemalloc.start()
     fn()
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    return statistics.median(times), float(peak)
+    return statistics.median(times), min(times), statistics.median(cpu), float(peak)
 
 
 def scan(n: int) -> object:
@@ -78,13 +81,13 @@ def main(argv: list[str] | None = None) -> dict:
     for n in (int(s) for s in args.sizes.split(",")):
         hf = scan(n)
         a = hf.heights_m.copy()
-        base_t, base_m = measure(lambda: scipy.fft.rfft2(a), args.repeats)
-        spec_t, spec_m = measure(lambda: compute_spectrum(hf, params, 230e-9, 72e-9), args.repeats)
-        tab_t, tab_m = measure(lambda: build_tables(hf, params), args.repeats)
+        base_t, base_best, base_cpu, base_m = measure(lambda: scipy.fft.rfft2(a), args.repeats)
+        spec_t, spec_best, spec_cpu, spec_m = measure(lambda: compute_spectrum(hf, params, 230e-9, 72e-9), args.repeats)
+        tab_t, tab_best, tab_cpu, tab_m = measure(lambda: build_tables(hf, params), args.repeats)
         with tempfile.TemporaryDirectory() as d:
             write_tables(build_tables(hf, params), Path(d) / "t")
             # A cache hit hashes the scan afresh (replace() drops the memoised hash).
-            hit_t, _ = measure(lambda: tables_up_to_date(Path(d) / "t", cache_key(hf.replace().content_hash(), params)), args.repeats)
+            hit_t, *_ = measure(lambda: tables_up_to_date(Path(d) / "t", cache_key(hf.replace().content_hash(), params)), args.repeats)
         row = {
             "size": n,
             "rfft2_s": base_t,
@@ -92,6 +95,11 @@ def main(argv: list[str] | None = None) -> dict:
             "tables_s": tab_t,
             "spectrum_time_ratio": spec_t / base_t,
             "tables_time_ratio": tab_t / base_t,
+            "tables_time_ratio_best": tab_best / base_best,
+            "rfft2_cpu_s": base_cpu,
+            "tables_cpu_s": tab_cpu,
+            "tables_cpu_ratio": tab_cpu / max(base_cpu, 1e-9),
+            "spectrum_cpu_ratio": spec_cpu / max(base_cpu, 1e-9),
             "spectrum_peak_bytes": spec_m,
             "tables_peak_bytes": tab_m,
             "spectrum_memory_ratio_to_input": spec_m / a.nbytes,
