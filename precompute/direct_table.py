@@ -44,6 +44,8 @@ RELATIVE_RULE = (
 DIRECT_LAM_STEP_NM = 2.0
 #: Wavelengths summed in float32 before :func:`build_direct_table` adds them in float64.
 _LAM_BLOCK = 16
+#: Texel columns per matrix product: 3 × 16 × 4096 stays under OpenBLAS's threshold for threading.
+_GEMM_CHUNK = 4096
 
 
 def build_direct_table(
@@ -103,7 +105,7 @@ def build_direct_table(
     # than float64 here: L(s) moves by < 2e-7 of its peak); each block's sum is added in
     # float64.  Plain ufuncs, not a BLAS product: OpenBLAS's threads made that 10-100x
     # slower on a busy 2-core machine.
-    coef32 = coef.astype(np.float32)
+    coef_t = np.ascontiguousarray(coef.T, dtype=np.float32)  # (RGB, λ)
 
     def partial(blocks: range) -> NDArray[np.float64]:
         planes = np.zeros((3, n, n))
@@ -117,14 +119,17 @@ def build_direct_table(
             m = hi - lo
             idx = np.floor((f_max_per_m - ks[:, None] * c[None, lo:hi]) / df).astype(np.int64)
             idx[(idx < 0) | (idx >= nt)] = nt
-            acc = np.zeros((3, m, m), dtype=np.float32)
-            tmp = np.empty((m, m), dtype=np.float32)
+            g = np.empty((ks.size, m * m), dtype=np.float32)
             for b in range(ks.size):
-                g = padded[idx[b]][:, idx[b]]
-                for ch in range(3):
-                    np.multiply(g, coef32[start + b, ch], out=tmp)
-                    acc[ch] += tmp
-            planes[:, lo:hi, lo:hi] += acc
+                g[b] = padded[idx[b]][:, idx[b]].ravel()
+            # (RGB, λ) @ (λ, texels) in column chunks small enough that OpenBLAS runs each
+            # on the calling thread (its own threads made one large product 10-100x slower
+            # on a busy 2-core machine).
+            acc = np.empty((3, m * m), dtype=np.float32)
+            cw = coef_t[:, start:start + ks.size]
+            for s0 in range(0, m * m, _GEMM_CHUNK):
+                np.matmul(cw, g[:, s0:s0 + _GEMM_CHUNK], out=acc[:, s0:s0 + _GEMM_CHUNK])
+            planes[:, lo:hi, lo:hi] += acc.reshape(3, m, m)
         return planes
 
     # Two fixed halves of the blocks (NumPy releases the GIL in gathers and ufuncs), summed
