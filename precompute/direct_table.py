@@ -103,8 +103,7 @@ def build_direct_table(
     coef = (4.0 * np.pi**2 * psd_scale_m4) * k_all[:, None] ** 4 * w  # (λ, RGB)
     # Gathers and products in float32 (the spectrum is stored in float32 anyway; 3x faster
     # than float64 here: L(s) moves by < 2e-7 of its peak); each block's sum is added in
-    # float64.  Plain ufuncs, not a BLAS product: OpenBLAS's threads made that 10-100x
-    # slower on a busy 2-core machine.
+    # float64.
     coef_t = np.ascontiguousarray(coef.T, dtype=np.float32)  # (RGB, λ)
 
     def partial(blocks: range) -> NDArray[np.float64]:
@@ -132,7 +131,7 @@ def build_direct_table(
             planes[:, lo:hi, lo:hi] += acc.reshape(3, m, m)
         return planes
 
-    # Two fixed halves of the blocks (NumPy releases the GIL in gathers and ufuncs), summed
+    # Two fixed halves of the blocks (NumPy and OpenBLAS release the GIL), summed
     # in one order: the table does not depend on how many cores ran them.
     starts = range(0, lam.size, _LAM_BLOCK)
     with ThreadPoolExecutor(max_workers=2) as pool:
