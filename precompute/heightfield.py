@@ -221,8 +221,12 @@ def level_plane(hf: HeightField) -> HeightField:
     a = np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]])
     b = np.array([col_h.sum(), x @ col_h, y @ row_h])
     coef = np.linalg.lstsq(a, b, rcond=None)[0]
-    h = hf.heights_m - (coef[0] + coef[1] * x)[None, :]
-    h -= (coef[2] * y)[:, None]
+    plane_x, plane_y = coef[0] + coef[1] * x, coef[2] * y
+    h = np.empty_like(hf.heights_m, dtype=np.float64)
+    step = max(1, (1 << 18) // max(h.shape[1], 1))  # a band of rows at a time: one pass through memory
+    for r0 in range(0, h.shape[0], step):
+        band = np.subtract(hf.heights_m[r0:r0 + step], plane_x[None, :], out=h[r0:r0 + step])
+        band -= plane_y[r0:r0 + step, None]
     if not complete:
         h[~hf.valid] = np.nan
     return hf.replace(heights_m=h)

@@ -209,6 +209,19 @@ def _resample_to_table(
     return np.maximum(table, 0.0)
 
 
+def _centre_and_window(h: NDArray[np.float64], mean: float, wy: NDArray[np.float64], wx: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(h − mean) · wy[:, None] · wx[None, :]`` into ``out`` (may be ``h``), a band of rows at a time.
+
+    The same arithmetic as three whole-array passes, in one pass through memory.
+    """
+    step = max(1, (1 << 18) // max(h.shape[1], 1))
+    for r0 in range(0, h.shape[0], step):
+        band = np.subtract(h[r0:r0 + step], mean, out=out[r0:r0 + step])
+        band *= wy[r0:r0 + step, None]
+        band *= wx[None, :]
+    return out
+
+
 def scattering_blur(psd: NDArray[np.float64], texel_per_m: float, sigma_per_m: float) -> NDArray[np.float64]:
     """The paper's incoherent-scattering blur ``G * D_m``: a Gaussian of σ ``sigma_per_m`` in frequency space.
 
@@ -304,11 +317,8 @@ def compute_spectrum(
     if params.level:
         hf = level_plane(hf)
     h = filled(hf)
-    # In place only on our own copy: the caller's scan is never modified.
-    if h is scan:
-        h = h - h.mean()
-    else:
-        h -= h.mean()
+    mean = h.mean()
+    out = np.empty_like(h) if h is scan else h  # in place only on our own copy: the caller's scan is never modified
 
     report(0.15, "windows")
     # Windows are separable: apply them as row/column vectors (no N² window array).
@@ -319,10 +329,9 @@ def compute_spectrum(
     fx = np.fft.rfftfreq(nx, dx)
     if exact_window_order:
         # The paper's order: band-pass, back to space, coherence window, FFT again.
-        h *= pre_y[:, None]
-        h *= pre_x[None, :]
+        h = _centre_and_window(h, mean, pre_y, pre_x, out)
         spec = _fft.rfft2(h)
-        del h
+        del h, out
         spec *= bandpass_kernel(np.hypot(fy[:, None], fx[None, :]), f_lo, f_hi_eff, params.filter)
         field = _fft.irfft2(spec, s=(ny, nx))
         del spec
@@ -337,10 +346,9 @@ def compute_spectrum(
         # the order changes only a sliver at the band edges, which the second
         # band-pass cuts again (tests/test_physics.py holds the two orders
         # equal); it saves an inverse and a forward FFT of the whole scan.
-        h *= (pre_y * coh_y)[:, None]
-        h *= (pre_x * coh_x)[None, :]
+        h = _centre_and_window(h, mean, pre_y * coh_y, pre_x * coh_x, out)
         spec = _fft.rfft2(h)
-        del h
+        del h, out
     report(0.60, "power spectrum")
     # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴ -- only on the bins
     # the table grid covers (the resampling drops the rest; beyond the reach of visible
