@@ -184,8 +184,6 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "shading.model": lambda v: v in MODELS,
     "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
     "direct.s_max": lambda v: _number(v) and v >= 2.0,  # 2 × the largest period scale served (issue 17)
-    "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,  # issue 12's fields, read by Tables
-    "shading.model": lambda v: v in MODELS,
     "band.period_mean_m": lambda v: _number(v) and v > 0,
     "band.period_std_m": lambda v: _number(v) and v >= 0,
     "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),
