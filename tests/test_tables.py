@@ -142,18 +142,24 @@ class TestWriteAndCache:
             "def slow(path, data):\n"
             "    orig(path, data); print('wrote', path.name, flush=True); time.sleep(30)\n"
             "tio._write_exr = slow\n"
+            "print('key', tab.manifest['cache_key'], flush=True)\n"
             "t.write_tables(tab, %r)\n"
         ) % (str(ROOT), str(target))
         proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-        line = proc.stdout.readline()
-        assert line.startswith("wrote")
-        proc.kill()
-        proc.wait()
+        try:
+            tag, key = proc.stdout.readline().split()
+            assert tag == "key" and len(key) == 64
+            line = proc.stdout.readline()
+            assert line.startswith("wrote")
+        finally:
+            proc.kill()
+            proc.wait()
         assert not target.exists()
         leftovers = list(tmp_path.iterdir())
-        # Only the hidden temporary folder may remain; it is never mistaken for tables.
-        assert all(p.name.startswith(".tables.tmp-") for p in leftovers)
-        assert not tables_up_to_date(leftovers[0], "x") if leftovers else True
+        # Killed after the first texture: only the hidden temporary folder remains, and it is never
+        # mistaken for tables, not even under the key it was being built with.
+        assert len(leftovers) == 1 and leftovers[0].name.startswith(".tables.tmp-"), leftovers
+        assert not tables_up_to_date(leftovers[0], key)
 
 
 class TestReferenceValues:
@@ -252,8 +258,8 @@ class TestRelativeUnitsRule:
 
     @pytest.fixture(scope="class")
     @staticmethod
-    def egg():
-        return build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+    def egg(egg_1536):
+        return build_tables(egg_1536, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                         direct_resolution=128))
 
     def test_peak_equals_planar_specular_peak(self, egg) -> None:
@@ -270,8 +276,8 @@ class TestRelativeUnitsRule:
         assert egg.manifest["normalisation"]["relative_peak"]["rule"] == "diffraction peak = planar peak"
         assert "saturates the planar reflectance" in egg.manifest["normalisation"]["description"]["relative"]
 
-    def test_physical_units_one_switch_away(self, egg) -> None:
-        phys = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+    def test_physical_units_one_switch_away(self, egg, egg_1536) -> None:
+        phys = build_tables(egg_1536, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                         direct_resolution=128, units="physical"))
         s = egg.psd_scale_m4
         assert phys.psd_scale_m4 == pytest.approx(s)
