@@ -130,6 +130,62 @@ def _overlap_matrix(centres: NDArray[np.float64], width: float, resolution: int,
     return np.maximum(hi - lo, 0.0)
 
 
+def _overlaps(centres: NDArray[np.float64], width: float, resolution: int, f_max: float) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """The non-zero entries of :func:`_overlap_matrix` as ``(texel k, bin j, length)``, sorted by k.
+
+    A bin overlaps only the texels its extent spans (2 where texels are
+    wider than bins), so the matrix is applied as a gather and a sum per
+    texel instead of a dense product.  Lengths are computed by the same
+    expression as the dense matrix.
+    """
+    dt = 2.0 * f_max / resolution
+    edges = -f_max + np.arange(resolution + 1) * dt
+    lo, hi = centres - 0.5 * width, centres + 0.5 * width
+    # one texel of margin each side: floor() of a bin edge a rounding away from a texel edge
+    first = np.clip(np.floor((lo + f_max) / dt).astype(np.int64) - 1, 0, resolution - 1)
+    last = np.clip(np.floor((hi + f_max) / dt).astype(np.int64) + 1, 0, resolution - 1)
+    count = np.maximum(last - first + 1, 0)
+    j = np.repeat(np.arange(centres.size), count)
+    k = np.repeat(first, count) + (np.arange(j.size) - np.repeat(np.cumsum(count) - count, count))
+    length = np.maximum(np.minimum(edges[k + 1], hi[j]) - np.maximum(edges[k], lo[j]), 0.0)
+    keep = length > 0
+    k, j, length = k[keep], j[keep], length[keep]
+    order = np.argsort(k, kind="stable")
+    return k[order], j[order], length[order]
+
+
+def _apply_overlaps(a: NDArray[np.float64], overlaps: tuple[NDArray, NDArray, NDArray], resolution: int) -> NDArray[np.float64]:
+    """``W @ a`` (along the first axis) for the sparse ``W`` of :func:`_overlaps` (``resolution`` rows out).
+
+    Entries are added rank by rank (the r-th bin of every texel at once: the
+    target rows are distinct, so each pass is one gather and one add).
+    """
+    k, j, length = overlaps
+    out = np.zeros((resolution,) + a.shape[1:])
+    if k.size == 0:
+        return out
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    rank = np.arange(k.size) - np.repeat(starts, np.diff(np.r_[starts, k.size]))
+    for r in range(int(rank.max()) + 1):
+        sel = np.flatnonzero(rank == r)
+        rows = a[j[sel]]  # fancy indexing copies whole (strided) rows; np.take is slow on a view
+        rows *= length[sel, None]
+        out[k[sel]] += rows
+    return out
+
+
+def _table_bins(fy: NDArray[np.float64], fx: NDArray[np.float64], f_max: float) -> tuple[float, float, NDArray[np.int64], NDArray[np.int64]]:
+    """Bin widths and the rows/columns of an rfft2 half-plane that overlap the table grid ``|f| ≤ f_max``.
+
+    Columns (``f_x ≥ 0``, ascending) are always a prefix ``0 .. m−1``.
+    """
+    dfy = abs(fy[1] - fy[0]) if len(fy) > 1 else 2.0 * f_max
+    dfx = abs(fx[1] - fx[0]) if len(fx) > 1 else 2.0 * f_max
+    iy = np.flatnonzero(np.abs(fy) < f_max + 0.5 * dfy)
+    ix = np.flatnonzero(fx < f_max + 0.5 * dfx)
+    return dfy, dfx, iy, ix
+
+
 def _resample_to_table(
     power: NDArray[np.float64],
     fy: NDArray[np.float64],
@@ -145,31 +201,51 @@ def _resample_to_table(
     are coarser or finer than the bins.  Power is so conserved exactly
     (``Σ table · Δt² = Σ bins · Δb²`` for bins inside the grid): copying the
     nearest bin instead lost 6.4 % of a grating's power (DESIGN.md §1).
-    Separable: ``T = W_y P W_xᵀ / Δt²`` with 1-D overlap lengths.  The
+    Separable: ``T = W_y P W_xᵀ / Δt²`` with 1-D overlap lengths, applied
+    sparsely (:func:`_overlaps`: a bin touches one or two texels).  The
     half-plane is mirrored through the origin (PSD(−f) = PSD(f)); the f_x = 0
     column and, for even ``nx``, the Nyquist column are their own mirrors.
+    ``power`` is the whole half-plane, or only its bins the grid uses
+    (rows and columns :func:`_table_bins` selects).
     """
-    dfy = abs(fy[1] - fy[0]) if len(fy) > 1 else 2.0 * f_max
-    dfx = abs(fx[1] - fx[0]) if len(fx) > 1 else 2.0 * f_max
-    iy = np.flatnonzero(np.abs(fy) < f_max + 0.5 * dfy)
-    ix = np.flatnonzero(fx < f_max + 0.5 * dfx)
+    dfy, dfx, iy, ix = _table_bins(fy, fx, f_max)
     dt = 2.0 * f_max / resolution
     table = np.zeros((resolution, resolution))
     if iy.size == 0 or ix.size == 0:
         return table
-    sub = power[np.ix_(iy, ix)]
-    wy = _overlap_matrix(fy[iy], dfy, resolution, f_max)
-    wx = _overlap_matrix(fx[ix], dfx, resolution, f_max)
-    table += (wy @ sub) @ wx.T
+    cropped = power.shape == (iy.size, ix.size)  # the caller kept only the bins the grid uses
+    # Rows first (the scan's bins → texels), gathered straight from the half-plane:
+    # no copy of the sub-array.  ix is a prefix of the rfft columns (fx ≥ 0, ascending).
+    cols = power if cropped else power[:, : ix.size]
+    rows = np.arange(iy.size) if cropped else iy
+    wy = _overlaps(fy[iy], dfy, resolution, f_max)
+    wy = (wy[0], rows[wy[1]], wy[2])  # bin index → row of ``cols``
+    half = _apply_overlaps(cols, wy, resolution)
+    # columns as rows of the (small) transposed result
+    table += _apply_overlaps(half.T.copy(), _overlaps(fx[ix], dfx, resolution, f_max), resolution).T
     mirror = fx[ix] > 0
     if nx is not None and nx % 2 == 0:
         mirror &= ix != len(fx) - 1
     if mirror.any():
-        wy_m = _overlap_matrix(-fy[iy], dfy, resolution, f_max)
-        wx_m = _overlap_matrix(-fx[ix][mirror], dfx, resolution, f_max)
-        table += (wy_m @ sub[:, mirror]) @ wx_m.T
+        wy_m = _overlaps(-fy[iy], dfy, resolution, f_max)
+        wy_m = (wy_m[0], rows[wy_m[1]], wy_m[2])
+        half_m = _apply_overlaps(cols, wy_m, resolution).T[mirror]  # columns selected on the small result
+        table += _apply_overlaps(half_m, _overlaps(-fx[ix][mirror], dfx, resolution, f_max), resolution).T
     table /= dt * dt
     return np.maximum(table, 0.0)
+
+
+def _centre_and_window(h: NDArray[np.float64], mean: float, wy: NDArray[np.float64], wx: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(h − mean) · wy[:, None] · wx[None, :]`` into ``out`` (may be ``h``), a band of rows at a time.
+
+    The same arithmetic as three whole-array passes, in one pass through memory.
+    """
+    step = max(1, (1 << 18) // max(h.shape[1], 1))
+    for r0 in range(0, h.shape[0], step):
+        band = np.subtract(h[r0:r0 + step], mean, out=out[r0:r0 + step])
+        band *= wy[r0:r0 + step, None]
+        band *= wx[None, :]
+    return out
 
 
 def scattering_blur(psd: NDArray[np.float64], texel_per_m: float, sigma_per_m: float) -> NDArray[np.float64]:
@@ -267,11 +343,8 @@ def compute_spectrum(
     if params.level:
         hf = level_plane(hf)
     h = filled(hf)
-    # In place only on our own copy: the caller's scan is never modified.
-    if h is scan:
-        h = h - h.mean()
-    else:
-        h -= h.mean()
+    mean = h.mean()
+    out = np.empty_like(h) if h is scan else h  # in place only on our own copy: the caller's scan is never modified
 
     report(0.15, "windows")
     # Windows are separable: apply them as row/column vectors (no N² window array).
@@ -282,10 +355,9 @@ def compute_spectrum(
     fx = np.fft.rfftfreq(nx, dx)
     if exact_window_order:
         # The paper's order: band-pass, back to space, coherence window, FFT again.
-        h *= pre_y[:, None]
-        h *= pre_x[None, :]
+        h = _centre_and_window(h, mean, pre_y, pre_x, out)
         spec = _fft.rfft2(h)
-        del h
+        del h, out
         spec *= bandpass_kernel(np.hypot(fy[:, None], fx[None, :]), f_lo, f_hi_eff, params.filter)
         field = _fft.irfft2(spec, s=(ny, nx))
         del spec
@@ -300,17 +372,23 @@ def compute_spectrum(
         # the order changes only a sliver at the band edges, which the second
         # band-pass cuts again (tests/test_physics.py holds the two orders
         # equal); it saves an inverse and a forward FFT of the whole scan.
-        h *= (pre_y * coh_y)[:, None]
-        h *= (pre_x * coh_x)[None, :]
+        h = _centre_and_window(h, mean, pre_y * coh_y, pre_x * coh_x, out)
         spec = _fft.rfft2(h)
-        del h
+        del h, out
     report(0.60, "power spectrum")
-    # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴.
+    # PSD with ∫ PSD d²f = variance of the (pre-window) heights, m⁴ -- only on the bins
+    # the table grid covers (the resampling drops the rest; beyond the reach of visible
+    # light that is most of a fine scan's half-plane).
+    _, _, iy, ix = _table_bins(fy, fx, f_max)
+    if iy.size < spec.shape[0] or ix.size < spec.shape[1]:
+        spec = spec[iy, : ix.size]
     power = np.square(spec.real)
     power += np.square(spec.imag)
     del spec
     if not exact_window_order:
-        power *= bandpass_kernel(np.hypot(fy[:, None], fx[None, :]), f_lo, f_hi_eff, params.filter) ** 2
+        fr = np.hypot(fy[iy][:, None], fx[None, : ix.size])
+        power *= bandpass_kernel(fr, f_lo, f_hi_eff, params.filter) ** 2
+        del fr
     power *= dx * dy / (nx * ny * max(window_power, 1e-300))
 
     report(0.75, "resampling")
