@@ -12,6 +12,10 @@ ratio to the baseline rendered in the same pair, so a load change between
 pairs moves all three alike.  At 1 spp the time is nearly all fixed cost (scene
 sync, OSL optimisation and JIT compilation at the render's start).
 
+``--oso-only`` prints the size of each compiled shader (lines of its .oso,
+about one per op: what Cycles' OSL optimises and JIT-compiles at each render
+start) and renders nothing.
+
 Prints JSON and writes ``bench/results/shader_ab.json``.
 """
 
@@ -48,6 +52,18 @@ def revision_shader(rev: str, dest: Path) -> Path:
     return dest / "structcolor.osl"
 
 
+def oso_lines(osl_path: Path) -> int:
+    """Lines of the .oso that Cycles' compiler makes of the shader (its headers inlined)."""
+    import _cycles
+
+    d = Path(tempfile.mkdtemp(prefix="structcolor-oso-"))
+    src, oso = d / "s.osl", d / "s.oso"
+    src.write_text(scm.shader_source(osl_path))
+    if not _cycles.osl_compile(str(src), str(oso)):
+        raise SystemExit(f"shader_ab: {osl_path} does not compile")
+    return len(oso.read_text().splitlines())
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser()
     p.add_argument("--rev", default="HEAD", help="git revision whose osl/ is the 'before' shader")
@@ -55,10 +71,15 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--samples", default="64,1", help="comma-separated sample counts")
     p.add_argument("--resolution", type=int, default=64)
     p.add_argument("--out", default=str(ROOT / "bench" / "results"), help="results folder ('' prints only)")
+    p.add_argument("--oso-only", action="store_true", help="print the compiled shaders' sizes only")
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
     (tmp / "rev").mkdir()
     shaders = {"before": revision_shader(args.rev, tmp / "rev"), "after": scm.SHADER_PATH}
+    if args.oso_only:
+        sizes = {name: oso_lines(path) for name, path in shaders.items()}
+        print(json.dumps({"rev": args.rev, "oso_lines": sizes}))
+        return sizes
     tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
     egg = write_tables(tables, tmp / "egg")
     sh = tables.manifest["shading"]
