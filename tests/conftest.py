@@ -14,6 +14,14 @@ import _bootstrap  # noqa: E402
 
 _bootstrap.load()
 
+# Hypothesis draws the same examples on every run (CI must not go red on a new random draw);
+# HYPOTHESIS_PROFILE=explore draws fresh ones when you go looking for cases.
+from hypothesis import settings as _hypothesis_settings  # noqa: E402
+
+_hypothesis_settings.register_profile("ci", derandomize=True)
+_hypothesis_settings.register_profile("explore", derandomize=False)
+_hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
 AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "afm"))
 
 # --- tiers: `make test` runs everything, `make test-fast` (-m "not slow") what is left here ----------

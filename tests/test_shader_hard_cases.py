@@ -38,7 +38,7 @@ SUN = 3.0
 SYSTEMATIC = 0.03
 #: Cycles drops a closure whose mean RGB weight is below this, silently.
 CYCLES_DROP = 1e-5
-# derandomize: CI draws the same 12 examples every run.  A random draw found (6.5°, 0°) → (73°, 0°)
+# derandomize (also the conftest profile): the same 12 examples every run.  A random draw found (6.5°, 0°) → (73°, 0°)
 # 4.5/10/4.8 % below material_rgb_per_sr; the NumPy direct path gives the same ratio there, and it
 # is this fixture's coarse 64-texel spectrum (at resolution 256 both agree within 1.4 %), not the shader.
 FUZZ = settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
