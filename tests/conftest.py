@@ -14,13 +14,21 @@ import _bootstrap  # noqa: E402
 
 _bootstrap.load()
 
+# Hypothesis draws the same examples on every run (CI must not go red on a new random draw);
+# HYPOTHESIS_PROFILE=explore draws fresh ones when you go looking for cases.
+from hypothesis import settings as _hypothesis_settings  # noqa: E402
+
+_hypothesis_settings.register_profile("ci", derandomize=True)
+_hypothesis_settings.register_profile("explore", derandomize=False)
+_hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
 AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "afm"))
 
 # --- tiers: `make test` runs everything, `make test-fast` (-m "not slow") what is left here ----------
 #: Whole modules in the slow tier: renders through Cycles, the bench scripts, packaging the extension.
 SLOW_MODULES = frozenset({
     "test_artist.py", "test_bench.py", "test_extension.py", "test_portable.py", "test_render.py",
-    "test_shader.py", "test_shader_hard_cases.py", "test_shader_period_scale.py",
+    "test_shader.py", "test_shader_formulas.py", "test_shader_hard_cases.py", "test_shader_period_scale.py",
 })
 #: Single tests (node ids with or without parameters, or a class) that take a second or more on the
 #: 2-core machine: full-size builds, subprocess matrices (kills, address-space limits), real-file sweeps.
