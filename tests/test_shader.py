@@ -97,7 +97,7 @@ def test_osl_constants_match_python():
     # K lobes + the glossy closure (counts double) must stay within Cycles' 64 closures.
     assert d["SC_MAX_LOBES"] + 2 <= 64
     # The glossy's scatter loss: <(1 um/lambda)^2> per channel, as brdf.inv_lambda2_rgb.
-    m = re.search(r"#define\s+SC_INV_LAM2_UM2\s+color\(([^)]*)\)", OSL.read_text())
+    m = re.search(r"#define\s+SC_INV_LAM2_UM2\s+color\(([^)]*)\)", scm.shader_source())
     np.testing.assert_allclose([float(x) for x in m[1].split(",")], brdf.inv_lambda2_rgb(), rtol=1e-8)
     # Sums use acc = w * lobe + acc (acc += keeps ~16 lobes only).
     src = scm.shader_source()
@@ -148,9 +148,12 @@ def test_coloured_pair_is_coloured(egg_tables, tmp_path):
 def test_small_weights_keep_their_energy(egg_tables, tmp_path):
     """Lobes below Cycles' 1e-5 cutoff go through Russian roulette instead of vanishing."""
     scene, mat = _patch(egg_tables, (60, 0), (60, 0), samples=256, res=48)
-    _group(mat).inputs["Strength"].default_value = 3e-5  # every lobe weight ≪ 1e-5 (paper-normalised units are ~60x band-RMS ones)
+    # every lobe weight ≪ 1e-5 (paper-normalised units are ~60x band-RMS ones); the same weights as
+    # before issue 12's energy cap, which put the relative scale at peak_over_planar (0.052) of them
+    strength = 3e-5 / load_tables(egg_tables).manifest["normalisation"]["relative_peak"].get("peak_over_planar", 1.0)
+    _group(mat).inputs["Strength"].default_value = strength
     _, img = _render(scene, tmp_path)
-    ref = _reference(egg_tables, (60, 0), (60, 0)) * 3e-5
+    ref = _reference(egg_tables, (60, 0), (60, 0)) * strength
     assert ref.mean() < 1e-5
     mean, _ = _check_mean(img, ref, floor=1e-10)
     assert mean.mean() > 0.5 * ref.mean()
