@@ -24,12 +24,12 @@ re-exported here.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
 import bpy
 
+from ..precompute.atomic import replace_folder
 from . import resolver
 from .resolver import (  # noqa: F401  (re-exported: the add-on's and the tests' one entry point)
     ENV_UNPACK_DIR,
@@ -118,17 +118,13 @@ def _source_dir(mat) -> tuple[Path, dict]:
 
 
 def _copy_folder(src: Path, dest: Path, manifest: dict) -> None:
-    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}-{os.urandom(4).hex()}")
-    os.mkdir(tmp, 0o777)  # the user's umask (mkdtemp would force 0700)
-    try:
+    """Copy one table folder next to the .blend through the tables' own crash-safe swap."""
+
+    def fill(tmp: Path) -> None:
         for name in _file_names(manifest) + ["manifest.json"]:
             shutil.copy2(src / name, tmp / name)
-        if dest.exists():
-            shutil.rmtree(dest)
-        os.replace(tmp, dest)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    replace_folder(dest, fill)
 
 
 def collect(blend_path: str | None = None, mats=None, report=None) -> list[Path]:
