@@ -64,8 +64,12 @@ def _cache_root(arg: str | None) -> Path:
     return Path(base) / "structcolor" / "tables"
 
 
-def prepare_tables(source: str | None, medium: str | None, cache: str | None = None) -> Path:
-    """A table folder for FILE (built into the cache), DIR (as is) or the default scan."""
+def prepare_tables(source: str | None, medium: str | None, cache: str | None = None, model: str | None = None) -> Path:
+    """A table folder for FILE (built into the cache), DIR (as is) or the default scan.
+
+    ``model``: the diffraction model FILE or the default scan is built for (its L(s) carries the
+    model's λ-weight and its relative scale the model's rule); a DIR is shaded as built.
+    """
     from ..precompute.params import parse_medium
     from ..precompute.tables import build_tables, cache_folder, cache_key, tables_up_to_date, verify_tables, write_tables
 
@@ -92,6 +96,8 @@ def prepare_tables(source: str | None, medium: str | None, cache: str | None = N
         params = BuildParams()
     if medium is not None:
         params = params.replace(medium_ior=parse_medium(medium))
+    if model is not None:
+        params = params.replace(model=model)
     key = cache_key(hf.content_hash(), params)
     folder = cache_folder(_cache_root(cache), key)
     if not tables_up_to_date(folder, key):  # missing, stale or damaged: rebuilt from the known source
@@ -262,7 +268,7 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
 def _run(args: argparse.Namespace) -> int:
     check_options(args)
     cam, sun, (w, h) = args.camera, args.sun, args.size
-    table_dir = prepare_tables(args.source, args.medium, args.cache)
+    table_dir = prepare_tables(args.source, args.medium, args.cache, args.model)
     from ..precompute.tables import verify_tables
 
     manifest = verify_tables(table_dir)

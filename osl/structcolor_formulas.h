@@ -202,10 +202,25 @@ float sc_diffraction_geometry(vector wi, vector wo, float n1, float n2, int mode
   return 4.0 * ci * co * sc_rayleigh_rice_q(wi, wo, n1, n2);
 }
 
-/* Everything in rho_d but g and the PSD: 4 pi^2 (n1/lambda)^4 = 4 pi^2 kk^4, kk = n1/lambda
- * in 1/m (brdf.diffraction_factor without g). */
-float sc_diffraction_prefactor(float kk)
+/* Reference wavelength (nm) of the paper model's lambda^-2 weight (brdf.PAPER_REF_NM). */
+#define SC_PAPER_REF_NM 550.0
+
+/* The wavenumber whose square the lobes' weight carries (brdf.spectral_prefactor over
+ * 4 pi^2 kk^2, the (lambda/n1)^2 of the lobe's solid angle taken out): kk = n1/lambda (1/m)
+ * for Rayleigh-Rice's lambda^-4, the fixed n1/lambda_ref for the paper's lambda^-2. */
+float sc_lobe_wavenumber(float kk, float n1, int model)
 {
+  return (model == 1) ? n1 / (SC_PAPER_REF_NM * 1e-9) : kk;
+}
+
+/* Everything in rho_d but g and the PSD (brdf.spectral_prefactor): 4 pi^2 (n1/lambda)^4
+ * = 4 pi^2 kk^4, kk = n1/lambda in 1/m; the paper (model 1): 4 pi^2 kk^2 (n1/lambda_ref)^2. */
+float sc_diffraction_prefactor(float kk, float n1, int model)
+{
+  if (model == 1) {
+    float kw = sc_lobe_wavenumber(kk, n1, model);
+    return 4.0 * SC_PI * SC_PI * kk * kk * kw * kw;
+  }
   return 4.0 * SC_PI * SC_PI * kk * kk * kk * kk;
 }
 

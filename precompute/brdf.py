@@ -5,9 +5,10 @@ Local frame: X = tangent (the scan's X axis), Y = bitangent, Z = normal.
 ``z > 0``; ``(u, v, w) = −(wi + wo)``.  A medium of index n1 shortens λ to
 λ/n1, so the spatial frequency probed is ``f = n1 (u, v) / λ``.
 
-Two diffraction models, both written ``ρ_d = 4π² (n1/λ)⁴ · g(wi, wo) · PSD(f)``
+Two diffraction models, both written ``ρ_d = K(λ) · g(wi, wo) · PSD(f)``
 so that the angular factor ``g`` is λ-free (the direct-light table L(s)
-holds everything else, :func:`direct_geometry` gives ``g``):
+holds everything else, :func:`direct_geometry` gives ``g``, :func:`spectral_prefactor`
+the λ-weight K):
 
 ``rayleigh-rice`` (default)
     Small-perturbation theory (Rayleigh–Rice, in Church & Takacs' / Stover's
@@ -28,8 +29,11 @@ holds everything else, :func:`direct_geometry` gives ``g``):
 ``paper``
     The paper's scalar (Kirchhoff / Stam 1999) formula::
 
-        ρ_d = 4π² (n1/λ)⁴ · F_Schlick(θh) · q⁴ / (4 cos θi cos θo) · PSD(f)
+        ρ_d = 4π² (n1/λ)² (n1/λ_ref)² · F_Schlick(θh) · q⁴ / (4 cos θi cos θo) · PSD(f)
 
+    with the paper's own spectral weight: its ``(w/λ)² · F/(R0 w²)`` is an
+    apparent λ⁻² (not Kirchhoff's λ⁻⁴; DESIGN.md §1: cyan to whitish flanks
+    instead of blue-only), λ_ref = :data:`PAPER_REF_NM` fixing the dimension.
     ``q² = |wi + wo|²``, Schlick's Fresnel with ``R0 = ((n1−n2)/(n1+n2))²`` at the
     half-vector angle ``cos θh = q/2``; glossy with Schlick too.  Kept to
     reproduce the paper's figures side by side.
@@ -37,7 +41,8 @@ holds everything else, :func:`direct_geometry` gives ``g``):
 ``PSD`` in m⁴ (``∫ PSD d²f`` = height variance) is the table's spectrum, which
 already carries the paper's incoherent-scattering blur ``G * D_m`` (applied
 once, in frequency space: ``spectrum.scattering_blur``).  At normal incidence
-both models integrate to Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``.
+``rayleigh-rice`` integrates to Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``
+(``paper`` at λ_ref only: elsewhere its λ-weight differs by ``(λ/λ_ref)²``).
 
 Glossy highlight: Cycles' Beckmann microfacet lobe (α from the paper's
 Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with the model's Fresnel at
@@ -119,6 +124,7 @@ __all__ = [
     "brdf_rgb_per_sr",
     "direct_table_lookup",
     "direct_geometry",
+    "spectral_prefactor",
     "direct_diffraction_rgb_per_sr",
     "direct_rgb_per_sr",
     "rendered_diffraction_rgb_per_sr",
@@ -135,6 +141,9 @@ DEFAULT_MODEL = MODELS[0]
 
 #: Smallest cosine used in divisions (grazing directions stay finite).
 COS_EPS = 1e-6
+#: Reference wavelength (nm, in vacuum) of the ``paper`` model's λ⁻² weight
+#: ``4π²(n1/λ)²(n1/λ_ref)²`` (:func:`spectral_prefactor`; the OSL's SC_PAPER_REF_NM).
+PAPER_REF_NM = 550.0
 
 
 def check_model(model: str) -> str:
@@ -275,7 +284,7 @@ def rayleigh_rice_q(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float) -> NDArr
 
 
 def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float, model: str = DEFAULT_MODEL) -> NDArray[np.float64]:
-    """The λ-free angular factor g of ρ_d = 4π²(n1/λ)⁴ g PSD (0 below the surface).
+    """The λ-free angular factor g of ρ_d = K(λ) g PSD (0 below the surface; K: :func:`spectral_prefactor`).
 
     ``rayleigh-rice``: ``4 cos θi cos θo Q``; ``paper``: ``F_Schlick(q/2) q⁴ / (4 cos θi cos θo)``,
     written with ``q⁴`` (bounded by 16) so that no cancelling large terms appear
@@ -291,12 +300,28 @@ def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float, model: s
     return np.where(above, g, 0.0)
 
 
+def spectral_prefactor(lam_nm: ArrayLike, n1: float, model: str = DEFAULT_MODEL) -> NDArray[np.float64]:
+    """The λ-weight of ρ_d (1/m⁴), shape of ``lam_nm``: ``4π²(n1/λ)⁴`` or the paper's ``4π²(n1/λ)²(n1/λ_ref)²``.
+
+    ``rayleigh-rice`` carries the λ⁻⁴ of small-perturbation theory.  The
+    paper's formula ``(w/λ)² (G * D_m)(n1 u/λ, n1 v/λ) · F/(R0 w²)`` carries
+    λ⁻² (the w² cancels): ``paper`` weights by ``(n1/λ)²`` and fixes the
+    dimension with :data:`PAPER_REF_NM` (equal to the λ⁻⁴ weight there; the
+    paper's relative units rescale it away).
+    """
+    check_model(model)
+    k = n1 / (np.asarray(lam_nm, dtype=np.float64) * 1e-9)
+    if model == "rayleigh-rice":
+        return 4.0 * np.pi**2 * k**4
+    k_ref = n1 / (PAPER_REF_NM * 1e-9)
+    return 4.0 * np.pi**2 * (k * k) * (k_ref * k_ref)
+
+
 def diffraction_factor(
     wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float, n2: float, model: str = DEFAULT_MODEL
 ) -> NDArray[np.float64]:
-    """Everything in ρ_d but the PSD: ``4π²(n1/λ)⁴ g(wi, wo)`` (1/m⁴ sr), shape ``(..., L)``."""
-    lam_m = np.asarray(lam_nm, dtype=np.float64) * 1e-9
-    pref = 4.0 * np.pi**2 * (n1 / lam_m) ** 4
+    """Everything in ρ_d but the PSD: :func:`spectral_prefactor` × ``g(wi, wo)`` (1/m⁴ sr), shape ``(..., L)``."""
+    pref = spectral_prefactor(lam_nm, n1, model)
     return direct_geometry(wi, wo, n1, n2, model)[..., None] * pref
 
 

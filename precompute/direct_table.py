@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numpy.typing import NDArray
 
-from .brdf import direct_table_lookup, direction
+from .brdf import DEFAULT_MODEL, direct_table_lookup, direction, spectral_prefactor
 from .colour_tables import rgb_weights, wavelengths_nm
 from .filters import gaussian_blur
 from .params import VISIBLE_NM, BuildParams
@@ -62,16 +62,20 @@ def build_direct_table(
     blur_sigma_s: float = 0.0,
     lam_step_nm: float = 1.0,
     s_max: float = 2.0,
+    model: str = DEFAULT_MODEL,
 ) -> NDArray[np.float32]:
-    """L(s) = Σ_λ 4π²(n1/λ)⁴ PSD(−n1 s/λ) w(λ) Δλ over the disk |s| ≤ s_max (RGB, 1/sr per unit g).
+    """L(s) = Σ_λ K(λ) PSD(−n1 s/λ) w(λ) Δλ over the disk |s| ≤ s_max (RGB, 1/sr per unit g).
+
+    K(λ) is the model's λ-weight (:func:`.brdf.spectral_prefactor`): 4π²(n1/λ)⁴
+    for ``rayleigh-rice``, the paper's 4π²(n1/λ)²(n1/λ_ref)² for ``paper``.
 
     The probed frequency is ``f = −n1 s/λ`` (:func:`.brdf.probed_frequency_per_m`),
     as in the lobe path, whose lobe of frequency f sits at s = −λ f/n1.
 
     With it the direct-light path needs one lookup per light:
     ``RGB = g(wi, wo) · L(s)``, ``s = (wi + wo)_xy``, g the model's λ-free
-    angular factor (:func:`.brdf.direct_geometry`); L(s) itself does not
-    depend on the model.
+    angular factor (:func:`.brdf.direct_geometry`); L(s) depends on the
+    model through K(λ) only.
     Grid: ``resolution²`` texels over ``s ∈ [−s_max, s_max]²``, centres at
     ``−s_max + (j+½)·2 s_max/resolution``; outside the disk the value is 0.
     ``s_max = 2`` covers the hemisphere (|s| ≤ 2); a period scale c reads
@@ -105,7 +109,10 @@ def build_direct_table(
     padded = np.zeros((nt + 1, nt + 1), dtype=np.float32)
     padded[:nt, :nt] = spectrum
     k_all = n1 / (lam * 1e-9)
-    coef = (4.0 * np.pi**2 * psd_scale_m4) * k_all[:, None] ** 4 * w  # (λ, RGB)
+    if model == DEFAULT_MODEL:  # written as before the paper's weight existed: the default table is bitwise unchanged
+        coef = (4.0 * np.pi**2 * psd_scale_m4) * k_all[:, None] ** 4 * w  # (λ, RGB)
+    else:
+        coef = psd_scale_m4 * spectral_prefactor(lam, n1, model)[:, None] * w
     # Gathers and products in float32 (the spectrum is stored in float32 anyway; 3x faster
     # than float64 here: L(s) moves by < 2e-7 of its peak); each block's sum is added in
     # float64.

@@ -46,8 +46,9 @@ UNITS = ("relative", "physical")
 #: 5: the manifest records each file's size and SHA-256 ("integrity", issue 19; 3 and 4 are
 #: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule; 7: 6 plus issue 12's
 #: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s);
-#: 8: relative units capped by energy (direct_table.relative_energy_cap_m4, issue 12's furnace).
-TABLES_FORMAT = 8
+#: 8: relative units capped by energy (direct_table.relative_energy_cap_m4, issue 12's furnace);
+#: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴.
+TABLES_FORMAT = 9
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 #: GGX roughness of each diffraction lobe: near-delta, because the spectrum already

@@ -160,7 +160,7 @@ def build_tables(
     direct_n = direct_table_resolution(params)
     direct = build_direct_table(
         spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, direct_n, 0.0,
-        DIRECT_LAM_STEP_NM, s_max=direct_s_max,
+        DIRECT_LAM_STEP_NM, s_max=direct_s_max, model=model,
     )
     rel_info: dict[str, object] = {"rule": "no power"}
     if band_rms_scale > 0:

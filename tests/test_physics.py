@@ -186,6 +186,30 @@ class TestRayleighRiceFactor:
         np.testing.assert_allclose(g_k / g_rr, kirchhoff_over_rcwa, rtol=0.07)
 
 
+def test_paper_model_weights_lambda_minus_two():
+    """The paper's formula ``(w/λ)² (G * D_m)(n1 u/λ, n1 v/λ) · F/(R0 w²)`` carries λ⁻² (the w² cancels),
+    small-perturbation theory λ'⁻⁴ (``16π²/λ'⁴``).  Both read the same PSD at the same frequency
+    ``n1 (u, v)/λ`` and their angular factors are λ-free, so on the same tables the paper's
+    diffraction over the default's is ∝ λ² at every direction pair (DESIGN.md §1: the λ⁻⁴ weight
+    made the paper model's flanks blue-only)."""
+    hf = random_rough(2e-9, 2e-6, size_px=256, pixel_m=100e-9)
+    params = BuildParams(period_mean_m=20e-6, period_std_m=0.999 * 20e-6, medium_ior=1.33, **{**SHARP, "resolution": 256})
+    rr = build_tables(hf, params, units="physical")
+    paper = rr.with_model("paper")
+    rng = np.random.default_rng(5)
+    a = brdf.direction(rng.uniform(0, 80, 40), rng.uniform(-180, 180, 40))
+    b = brdf.direction(rng.uniform(0, 80, 40), rng.uniform(-180, 180, 40))
+    lam = np.array([400.0, 450.0, 500.0, 600.0, 700.0])
+    d_rr = brdf.diffraction_per_sr(rr, a, b, lam)
+    d_paper = brdf.diffraction_per_sr(paper, a, b, lam)
+    ok = np.all(d_rr > 0, axis=1)
+    assert ok.sum() >= 20  # the rough surface scatters everywhere: most pairs see power at every λ
+    ratio = d_paper[ok] / d_rr[ok]
+    np.testing.assert_allclose(ratio / ratio[:, :1], np.broadcast_to((lam / lam[0]) ** 2, ratio.shape), rtol=1e-9)
+    # Not λ⁻⁴ in disguise: the 700/400 nm ratio is (7/4)² = 3.06, not 1.
+    assert np.all(ratio[:, -1] / ratio[:, 0] > 3.0)
+
+
 class TestPaperClaims:
     """Dhillon 2021: T = 190 nm shows no visible diffraction in air; in water only
     blue-green from a minimum incidence; T = 225 nm reaches further."""

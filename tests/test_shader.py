@@ -91,6 +91,7 @@ def test_osl_constants_match_python():
     assert d["SC_LAMBDA_MIN_NM"] + d["SC_LAMBDA_RANGE_NM"] == VISIBLE_NM[1]
     assert d["SC_RGB_TEXELS"] == rgb_weights().shape[0]
     assert d["SC_COS_EPS"] == brdf.COS_EPS
+    assert d["SC_PAPER_REF_NM"] == brdf.PAPER_REF_NM
     assert d["SC_PI"] == pytest.approx(math.pi, rel=1e-14)
     # Cycles drops closures whose mean weight is < 1e-5: the floor must clear it.
     assert d["SC_WEIGHT_FLOOR"] > 1e-5

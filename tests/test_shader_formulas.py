@@ -221,7 +221,7 @@ def test_beckmann_and_smith_strip(tmp_path):
 def test_spot_falloff_and_prefactor_strip(tmp_path):
     """sc_spot_falloff with the spot vector made as addon/lights.py's drivers make it, against Cycles'
     spot_attenuation (smoothstep((cos − cos(size/2)) / ((1 − cos(size/2)) · blend))), hard edge (blend 0)
-    included; sc_diffraction_prefactor against brdf.diffraction_factor / brdf.direct_geometry."""
+    included; sc_diffraction_prefactor of both models against brdf.diffraction_factor / brdf.direct_geometry."""
     sizes = np.radians([30.0, 60.0, 120.0, 45.0])
     blends = np.array([0.15, 0.5, 1.0, 0.0])
     n = 16
@@ -233,6 +233,7 @@ def test_spot_falloff_and_prefactor_strip(tmp_path):
     lam_nm = np.linspace(380.0, 780.0, n)
     b = np.zeros_like(a)
     b[..., 0] = 1.33 / (lam_nm * 1e-9)
+    b[..., 1] = 1.33
     scale = 1e-27
     got = render_strip(tmp_path, 5, a, b, Scale=scale)
     a, b = _f32(a), _f32(b)
@@ -245,8 +246,9 @@ def test_spot_falloff_and_prefactor_strip(tmp_path):
     assert np.any((got[:3, :, 0] > 0.05) & (got[:3, :, 0] < 0.95))  # the blend bands are sampled
     wi = brdf.direction(30.0, 0.0)
     lam = 1.33 / b[0, :, 0] * 1e9
-    want = brdf.diffraction_factor(wi, wi, lam, 1.33, 1.56) / brdf.direct_geometry(wi, wi, 1.33, 1.56) * scale
-    _close(got[0, :, 1], want, rtol=1e-4)
+    for ch, model in ((1, "rayleigh-rice"), (2, "paper")):
+        want = brdf.diffraction_factor(wi, wi, lam, 1.33, 1.56, model) / brdf.direct_geometry(wi, wi, 1.33, 1.56, model)
+        _close(got[0, :, ch], want * scale, rtol=1e-4)
 
 
 def test_direct_spot_matches_cycles_spot(tmp_path):
