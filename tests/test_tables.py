@@ -312,3 +312,23 @@ def test_resampling_keeps_a_gratings_power(size_px, resolution):
         t = build_tables(hf, params.replace(scatter_blur=blur), units="physical")
         variance = t.spectrum.sum() * t.texel_per_m**2 * t.psd_scale_m4["physical"]
         np.testing.assert_allclose(variance, amplitude**2 / 8, rtol=1e-6)
+
+
+def test_paper_tables_carry_the_paper_weight_on_both_paths():
+    """Paper-model tables: the direct table L(s) and the lobes' expectation estimate material_rgb_per_sr,
+    which carries the paper's λ⁻² weight (its colour is redder than λ⁻⁴'s by the λ² of each channel:
+    R/B grows; the angular factors are λ-free and cancel in R/B)."""
+    params = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256, direct_resolution=128, medium_ior=1.33)
+    paper = build_tables(egg_sac_like(), params.replace(model="paper"))
+    rr = build_tables(egg_sac_like(), params)
+    assert paper.manifest["structcolor_tables"] == 9
+    for (ti, pi), (to, po) in [((45, 0), (45, 0)), ((60, 0), (60, 0)), ((70, 30), (70, 30)), ((55, 10), (50, -5))]:
+        wi, wo = brdf.direction(ti, pi), brdf.direction(to, po)
+        ref = brdf.material_rgb_per_sr(paper, wi, wo) - brdf.glossy_rgb_per_sr(paper, wi, wo)
+        assert ref.min() > 1e-3
+        # measured: direct within 0.6 %, lobes (α = 0.01, 2² points per texel) 0.2–1.7 % low
+        np.testing.assert_allclose(brdf.direct_diffraction_rgb_per_sr(paper, wi, wo), ref, rtol=0.015)
+        np.testing.assert_allclose(brdf.rendered_diffraction_rgb_per_sr(paper, wi, wo, texel_subsamples=2), ref, rtol=0.03)
+        ref_rr = brdf.material_rgb_per_sr(rr, wi, wo) - brdf.glossy_rgb_per_sr(rr, wi, wo)
+        # the λ² of red over blue weighted by where the spectrum reaches: 1.20 (45°) to 1.63 (60°) measured
+        assert (ref[0] / ref[2]) / (ref_rr[0] / ref_rr[2]) > 1.15
