@@ -141,7 +141,11 @@ class TestAngles:
             q_ss = (eps - 1) ** 2 / (c + b) ** 4
             q_pp = (eps - 1) ** 2 * (b * b + eps * s2) ** 2 / (eps * c + b) ** 4
             g = 4 * c * c * 0.5 * (q_ss + q_pp)
-        expected = 4 * np.pi**2 * (t.n1 / (lam * 1e-9)) ** 4 * g * psd
+        k = t.n1 / (lam * 1e-9)
+        # Rayleigh–Rice: 16π²/λ'⁴ (λ' = λ/n1); the paper: its (w/λ)² · F/(R0 w²), a λ⁻² weight, at the
+        # dimension of 4π² k⁴ at λ_ref = 550 nm.
+        weight = k**4 if model == "rayleigh-rice" else k**2 * (t.n1 / 550e-9) ** 2
+        expected = 4 * np.pi**2 * weight * g * psd
         np.testing.assert_allclose(rho, expected, rtol=1e-12)
         assert np.any(rho > 0)
         if model == "paper":
