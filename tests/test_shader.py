@@ -392,3 +392,38 @@ def test_rendered_white_furnace_within_fresnel(egg_tables, tmp_path, theta):
     se = pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0])
     assert np.all(mean <= 1.02 * fres + 5 * se), (mean / fres, se / fres)
     assert np.all(mean >= 0.5 * fres), mean / fres  # the glossy is there: not a vacuous bound
+
+
+# --- the paper model's own λ⁻² weight, rendered -------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def paper_tables(tmp_path_factory):
+    """The egg-sac-like scan in water, tables built for the paper model (its L(s) and relative rule)."""
+    from structcolor.precompute.synthetic import egg_sac_like
+
+    d = tmp_path_factory.mktemp("paper") / "tables"
+    write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+                                                          direct_resolution=128, medium_ior=1.33, model="paper")), d)
+    return d
+
+
+@pytest.mark.parametrize("mode", ["direct", "lobes"])
+def test_paper_model_renders_its_reference(paper_tables, tmp_path, mode):
+    """Both paths on paper-model tables (the shader's Model = 1 from the manifest) against
+    material_rgb_per_sr, which carries the paper's λ⁻² weight: the direct table's L(s) and the lobes'
+    fixed wavenumber (sc_lobe_wavenumber).  A λ⁻⁴ lobe weight would be off in red over blue by ≈1.6×."""
+    wi_deg = wo_deg = (60.0, 0.0)  # back-scatter, where the flanks' colour is
+    if mode == "direct":
+        scene, mat = _patch(paper_tables, wi_deg, wo_deg, mode=mode, samples=4, res=16)
+    else:  # SE ≈ 2–3 % per channel (128 spp at 32², K = 8, gave 6–9 %: 5 SE would pass a λ⁻⁴ weight)
+        scene, mat = _patch(paper_tables, wi_deg, wo_deg, mode=mode, samples=256, res=48, lobes=16)
+    assert _group(mat).inputs["Model"].default_value == 1
+    _, img = _render(scene, tmp_path)
+    ref = _reference(paper_tables, wi_deg, wo_deg)
+    assert ref.min() > 1e-3
+    if mode == "direct":
+        np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), ref, rtol=DIRECT_TABLE_TOL)
+    else:
+        mean, se = _check_mean(img, ref)
+        print(f"paper lobes: mean/ref {mean / ref}, se/ref {se / ref}")
