@@ -36,7 +36,13 @@ def test_efficiency_matches_rcwa(kind, period_nm, depth_nm, theta_deg, lam_nm):
     rr = rcwa.structcolor_fraction(kind, period_nm * 1e-9, depth_nm * 1e-9, theta_deg, lam_nm, "rayleigh-rice")
     assert abs(rr / ref - 1.0) <= 0.10, (rr, ref, rr / ref)
     paper = rcwa.structcolor_fraction(kind, period_nm * 1e-9, depth_nm * 1e-9, theta_deg, lam_nm, "paper")
-    assert paper / ref > 1.10, paper / ref  # the Kirchhoff factor is what the default replaced
+    # The Kirchhoff factor is what the default replaced.  The paper model weights by the paper's λ⁻²
+    # (equal to λ⁻⁴ at λ_ref = 550 nm, a convention of its physical units): compare its angular
+    # factor with the λ⁻⁴ weight restored, (λ_ref/λ)².
+    from structcolor.precompute.brdf import PAPER_REF_NM
+
+    kirchhoff = paper * (PAPER_REF_NM / lam_nm) ** 2
+    assert kirchhoff / ref > 1.10, kirchhoff / ref
 
 
 def test_efficiency_cli_json(tmp_path, cli):
