@@ -73,6 +73,17 @@ def test_lobe_cost_bench_variants_still_apply():
     assert all(v["ratio"] > 0 for v in rows.values())
 
 
+def test_small_weights_bench_quick(tmp_path):
+    """bench/small_weights.py: per-seed ratios to the reference and their mean ± SE over seeds."""
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "small_weights.py"), "--seeds", "2", "--samples", "4",
+                        "--resolution", "8", "--tables", str(tmp_path / "egg"), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    (run,) = json.loads((tmp_path / "small_weights.json").read_text())
+    assert len(run["ratio_per_seed"]) == 2 and all(x >= 0 for row in run["ratio_per_seed"] for x in row)
+    assert min(run["reference_rgb"]) > 0 and len(run["ratio_se"]) == 3
+
+
 def test_period_scale_cost_bench_quick(tmp_path):
     """Issue 17: linked Period Scale / Orientation vs constant; writes rows, ratios and the figure."""
     r = subprocess.run([sys.executable, str(ROOT / "bench" / "period_scale_cost.py"), "--quick", "--out", str(tmp_path)],
