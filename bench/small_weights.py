@@ -1,6 +1,6 @@
 """Lobes far below Cycles' 1e-5 closure cutoff: mean ± standard error over seeds against the reference.
 
-    .venv/bin/python bench/small_weights.py [--rev REV] [--strength 3e-5] [--seeds 8]
+    .venv/bin/python bench/small_weights.py [--rev REV] [--strength 3e-5] [--seeds 8] [--first-seed 0]
         [--samples 256] [--resolution 48] [--light-threshold 0.01] [--tables DIR]
 
 tests/test_shader.py's flat patch (sun at 60°, camera at 60° back-scatter, the
@@ -81,6 +81,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--rev", default="", help="git revision whose osl/ to render ('' = the working tree)")
     p.add_argument("--strength", type=float, default=3e-5)
     p.add_argument("--seeds", type=int, default=8)
+    p.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     p.add_argument("--samples", type=int, default=256)
     p.add_argument("--resolution", type=int, default=48)
     p.add_argument("--light-threshold", type=float, default=None, help="Cycles' Light Threshold (default: Cycles')")
@@ -98,13 +99,13 @@ def main(argv: list[str] | None = None) -> dict:
         shader = shader_ab.revision_shader(args.rev, tmp / "rev")
     ref = shader_helpers.reference(tables, *PAIR, SUN) * args.strength
     runs = [render_mean(tables, shader, args.strength, s, args.samples, args.resolution, args.light_threshold, tmp)
-            for s in range(args.seeds)]
+            for s in range(args.first_seed, args.first_seed + args.seeds)]
     means = np.array([r[0] for r in runs])
     ratio = means / ref
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.rev or "HEAD"],
                          capture_output=True, text=True).stdout.strip() + ("" if args.rev else "+tree")
     res = {
-        "rev": rev, "strength": args.strength, "seeds": args.seeds, "samples": args.samples,
+        "rev": rev, "strength": args.strength, "seeds": args.seeds, "first_seed": args.first_seed, "samples": args.samples,
         "resolution": args.resolution,
         "light_threshold": args.light_threshold if args.light_threshold is not None else "default",
         "reference_rgb": ref.tolist(),

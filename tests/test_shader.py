@@ -149,10 +149,10 @@ def test_small_weights_keep_their_energy(egg_tables, tmp_path):
     """Lobes below Cycles' 1e-5 cutoff go through Russian roulette instead of vanishing.
 
     Not lower: at Strength 3e-5 (weights ~19x below the cutoff) the roulette is unbiased but
-    heavy-tailed (bench/small_weights.py, 48 seeds: 1.10±0.20, 1.19±0.12, 1.16±0.13 of the
-    reference, 06efb1c's shader 0.89±0.13, 0.95±0.12, 1.03±0.10; median render 0.6-1.0x, seed 0
-    0.12, 0.27, 0.39x), and one render's pixel spread understates its true spread 2-4x, so a
-    single render's 5 standard errors would not hold there.
+    heavy-tailed (bench/small_weights.py, 144 seeds: 0.89±0.09, 1.00±0.07, 1.00±0.06 of the
+    reference; 06efb1c's shader, 48 seeds: 0.89±0.13, 0.95±0.12, 1.03±0.10; median render
+    0.5-0.9x, seed 0 0.12, 0.27, 0.39x), and one render's pixel spread understates its true
+    spread 2-4x, so a single render's 5 standard errors would not hold there.
     """
     scene, mat = _patch(egg_tables, (60, 0), (60, 0), samples=256, res=48)
     # every lobe weight ≪ 1e-5 (paper-normalised units are ~60x band-RMS ones); the same weights as
