@@ -11,6 +11,7 @@ Usage: ``.venv/bin/python bench/relative_cap.py`` (≈ 1 min).
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from structcolor.precompute.readers import read_scan  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
 from structcolor.precompute.tables import build_tables  # noqa: E402
 
-AFM = Path("/work/shared/afm")
+AFM = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", Path(__file__).resolve().parents[2] / "shared" / "afm"))
 SCANS = [
     ("egg-sac-like (230±72 nm)", None, dict(period_mean_m=230e-9, period_std_m=72e-9)),
     ("bipm grating (.gsf)", AFM / "DERIVED__bipm_from_gwyo.gsf", {}),

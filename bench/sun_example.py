@@ -12,6 +12,7 @@ Usage: ``.venv/bin/python bench/sun_example.py [-o docs/sun_example.png]`` (≈ 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SCAN = "/work/shared/afm/erma0x__topography_in_nanometers.txt"
+SCAN = str(Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "afm")) / "erma0x__topography_in_nanometers.txt")
 RENDER = ["--mesh", "sphere", "--sun", "45,180,3", "--medium", "air", "--resolution", "320x320", "--samples", "16"]
 
 
