@@ -30,6 +30,7 @@ from pathlib import Path
 import bpy
 
 from ..precompute.atomic import replace_folder
+from ..precompute.params import PARAMS, cli_options
 from . import resolver
 from .resolver import (  # noqa: F401  (re-exported: the add-on's and the tests' one entry point)
     ENV_UNPACK_DIR,
@@ -100,7 +101,24 @@ def on_apply(mat, table_dir, manifest: dict) -> None:
         mat[PROP_KEY] = key
         if PROP_REL in mat.keys():
             del mat[PROP_REL]  # other tables now; the folder is copied again on save
-    mat[PROP_REBUILD] = rebuild_hint(manifest, key)
+    options, extra = _rebuild_options(manifest)
+    mat[PROP_REBUILD] = rebuild_hint(manifest, key, options=options, extra=extra)
+
+
+def _rebuild_options(manifest: dict) -> tuple[list[str], list[str]]:
+    """The build options (``params.cli_options``) and panel-only settings that rebuild ``manifest``'s tables.
+
+    μ and σ come from the band when the scan's period was detected, so the line pins what was detected.
+    """
+    params = dict(manifest.get("params", {}))
+    band = manifest.get("band", {})
+    for field in ("period_mean_m", "period_std_m"):
+        if params.get(field) is None and band.get(field) is not None:
+            params[field] = band[field]
+    extra = [f"{p.label} {params[f]:g}" if isinstance(params[f], float) else f"{p.label} {params[f]}"
+             for f, p in PARAMS.items()
+             if p.flag is None and f in params and params[f] is not None and params[f] != p.default]
+    return cli_options(params, explicit=True), extra
 
 
 def _source_dir(mat) -> tuple[Path, dict]:

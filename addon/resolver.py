@@ -195,8 +195,14 @@ def _key_of(mat) -> str | None:
     return None
 
 
-def rebuild_hint(manifest: dict | None, key: str | None = None) -> str:
-    """How to rebuild the tables of ``manifest``: scan hash, cache key and a ``structcolor build`` line."""
+def rebuild_hint(manifest: dict | None, key: str | None = None, options: list[str] | None = None,
+                 extra: list[str] | None = None) -> str:
+    """How to rebuild the tables of ``manifest``: scan hash, cache key and a ``structcolor build`` line.
+
+    ``options`` and ``extra`` are the build options and the panel-only settings as the add-on
+    spells them from ``precompute.params.PARAMS`` (``portable.on_apply`` records that line on the
+    material); this module is bpy + stdlib only, so without them it spells the common options itself
+    (a .blend saved before the add-on recorded a line)."""
     if not manifest:
         return f"cache key {key or '?'} (no manifest recorded): rebuild the tables from the original scan and re-apply"
     scan = manifest.get("scan", {})
@@ -208,6 +214,8 @@ def rebuild_hint(manifest: dict | None, key: str | None = None) -> str:
     cmd += ["-o", "<dir>"]
     if scan.get("channel"):
         cmd += ["--channel", shlex.quote(str(scan["channel"]))]
+    if options is not None:
+        return _hint_text(manifest, key, scan, src, cmd + [shlex.quote(o) for o in options], list(extra or []))
     mu = p.get("period_mean_m") or band.get("period_mean_m")
     sd = p.get("period_std_m") or band.get("period_std_m")
     if mu:
@@ -237,6 +245,10 @@ def rebuild_hint(manifest: dict | None, key: str | None = None) -> str:
         extra.append(f"units {p['units']}")
     if p.get("direct_resolution") not in (None, 256):
         extra.append(f"direct resolution {p['direct_resolution']}")
+    return _hint_text(manifest, key, scan, src, cmd, extra)
+
+
+def _hint_text(manifest: dict, key: str | None, scan: dict, src: object, cmd: list[str], extra: list[str]) -> str:
     scan_hash = str(scan.get("content_sha256", "?"))
     text = (f"scan {src} (sha256 {scan_hash[:16]}, {scan.get('format', '?')}, "
             f"{'x'.join(str(n) for n in scan.get('shape', []))} px), cache key "

@@ -291,11 +291,13 @@ PARAMS: dict[str, Param] = {p.field: p for p in (
 )}
 
 
-def cli_options(params: dict[str, object]) -> list[str]:
+def cli_options(params: dict[str, object], explicit: bool = False) -> list[str]:
     """``structcolor build`` options that rebuild the tables of ``params`` (a manifest's ``params``).
 
-    Only values that differ from the defaults are spelled out; μ and σ always
-    are when known (a detected period is then pinned to what was detected).
+    Only values that differ from the defaults are spelled out, unless
+    ``explicit`` (a rebuild line that must not depend on a later version's
+    defaults); μ and σ always are when known (a detected period is then pinned
+    to what was detected).
     """
     out: list[str] = []
     for field, p in PARAMS.items():
@@ -304,7 +306,7 @@ def cli_options(params: dict[str, object]) -> list[str]:
         v = params[field]
         if v is None and p.off is not None:
             v = p.off  # the manifest writes inf as null
-        if v is None or (v == p.default and field not in ("period_mean_m", "period_std_m")):
+        if v is None or (not explicit and v == p.default and field not in ("period_mean_m", "period_std_m")):
             continue
         out += [p.flag, p.cli_text(v)]
     if params.get("remove_lines"):

@@ -28,8 +28,9 @@ ROUND_TRIP = {
 @pytest.mark.parametrize("params", ROUND_TRIP.values(), ids=ROUND_TRIP)
 def test_the_rebuild_options_parse_back_to_the_same_params(params):
     """``structcolor build -o DIR`` + cli_options(manifest params) builds with exactly the params recorded."""
-    argv = ["build", "-o", "tables", *cli_options(params.to_json())]
-    assert build_params_from_args(make_parser().parse_args(argv)) == params
+    for explicit in (False, True):  # the material's rebuild line spells every option (explicit)
+        argv = ["build", "-o", "tables", *cli_options(params.to_json(), explicit=explicit)]
+        assert build_params_from_args(make_parser().parse_args(argv)) == params, explicit
 
 
 def test_build_help_is_the_description(capsys):

@@ -263,6 +263,8 @@ def test_missing_tables_warn_with_the_rebuild_command(built_tables, cache, tmp_p
         assert f"structcolor: WARNING: material '{mat.name}': diffraction tables {key16} not found" in text
         assert "structcolor build" in text and "--period-mean 230nm --period-std 72nm" in text
         assert "sha256 " in text and "--medium 1.33" in text
+        # the line the add-on recorded from params.PARAMS, every option spelled (not the resolver's fallback)
+        assert "--model rayleigh-rice" in text and "--period-scale-max 2" in text
     errors = [ln for ln in log.splitlines() if ln.startswith("structcolor: ERROR:")]
     assert len(errors) == 1 and f"material '{mat.name}'" in errors[0], log[-2000:]
     assert f"ship the .blend with its {portable.FOLDER} folder" in errors[0] and "structcolor build" in errors[0]
