@@ -164,3 +164,20 @@ def egg_1536_tables(egg_1536, tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("egg1536") / "tables"
     write_tables(build_tables(egg_1536, BuildParams(**EGG_BAND)), d)
     return d
+
+
+@pytest.fixture(scope="session")
+def small_egg_tables(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Tables of a small egg-sac scan (128², 10 µm; 32-texel tables), built once per session; read-only.
+
+    test_lights and test_band_extent read this folder (copy it before changing anything).
+    """
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.synthetic import egg_sac_like
+    from structcolor.precompute.tables import build_tables, write_tables
+
+    d = tmp_path_factory.mktemp("small_egg") / "tables"
+    hf = egg_sac_like(size_px=128, extent_m=10e-6)
+    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
+                                              direct_resolution=32)), d)
+    return d

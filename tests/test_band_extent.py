@@ -8,10 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from structcolor.precompute.params import BuildParams
 from structcolor.precompute.spectrum import power_band_per_m, table_axis
-from structcolor.precompute.synthetic import egg_sac_like
-from structcolor.precompute.tables import build_tables, read_exr, write_tables
+from structcolor.precompute.tables import read_exr
 
 
 def test_one_texel_by_hand():
@@ -37,13 +35,9 @@ def test_ring_of_power_and_float32_underflow():
     assert f0 - 2 * texel <= lo < f0 < hi <= f0 + 2 * texel
 
 
-@pytest.fixture(scope="module")
-def tables(tmp_path_factory):
-    d = tmp_path_factory.mktemp("band") / "tables"
-    hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
-                                              direct_resolution=32)), d)
-    return d
+@pytest.fixture()
+def tables(small_egg_tables):
+    return small_egg_tables
 
 
 def test_manifest_records_the_band_of_the_written_spectrum(tables):

@@ -111,13 +111,23 @@ def _snell(theta_i: np.ndarray, n1: float, n2: float) -> np.ndarray:
     return np.arcsin(n1 * np.sin(theta_i) / n2)
 
 
+def _critical(n1: float, n2: float) -> float:
+    """The critical angle (rad); 90° where there is none (n1 ≤ n2)."""
+    return math.asin(n2 / n1) if n1 > n2 else 0.5 * math.pi
+
+
+def _transmitting(lo_deg: float, hi_deg: float, num: int, n1: float, n2: float) -> tuple[np.ndarray, np.ndarray]:
+    """Incidence angles in [lo, hi]° short of the critical angle, and their refraction angles (rad)."""
+    ti = np.radians(np.linspace(lo_deg, hi_deg, num))
+    ti = ti[ti < _critical(n1, n2) - 1e-3]
+    return ti, _snell(ti, n1, n2)
+
+
 @pytest.mark.parametrize("n1, n2", MEDIA)
 def test_fresnel_matches_sine_and_tangent_laws(n1, n2):
     """r_s = −sin(θi − θt)/sin(θi + θt), r_p = tan(θi − θt)/tan(θi + θt) (Hecht eqs. 4.42, 4.43)."""
-    crit = math.asin(n2 / n1) if n1 > n2 else 0.5 * math.pi
-    ti = np.radians(np.linspace(0.5, 89.5, 500))
-    ti = ti[ti < crit - 1e-3]
-    tt = _snell(ti, n1, n2)
+    crit = _critical(n1, n2)
+    ti, tt = _transmitting(0.5, 89.5, 500, n1, n2)
     rs = -np.sin(ti - tt) / np.sin(ti + tt)
     rp = np.tan(ti - tt) / np.tan(ti + tt)
     np.testing.assert_allclose(brdf.fresnel_dielectric(np.cos(ti), n1, n2), 0.5 * (rs**2 + rp**2), rtol=1e-9, atol=1e-15)
@@ -138,10 +148,7 @@ def test_fresnel_at_brewster_angle_keeps_only_s(n1, n2):
 @pytest.mark.parametrize("n1, n2", MEDIA)
 def test_fresnel_conserves_energy_with_transmission(n1, n2):
     """R = 1 − T, T from the transmission amplitudes t_s, t_p (Hecht eqs. 4.44, 4.45, 4.62)."""
-    crit = math.asin(n2 / n1) if n1 > n2 else 0.5 * math.pi
-    ti = np.radians(np.linspace(0.0, 89.0, 300))
-    ti = ti[ti < crit - 1e-3]
-    tt = _snell(ti, n1, n2)
+    ti, tt = _transmitting(0.0, 89.0, 300, n1, n2)
     ci, ct = np.cos(ti), np.cos(tt)
     ts = 2 * n1 * ci / (n1 * ci + n2 * ct)
     tp = 2 * n1 * ci / (n2 * ci + n1 * ct)

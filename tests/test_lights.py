@@ -19,18 +19,11 @@ bpy = pytest.importorskip("bpy")
 from structcolor.addon import lights  # noqa: E402
 from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
-from structcolor.precompute.params import BuildParams  # noqa: E402
-from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
-from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def tables(tmp_path_factory):
-    d = tmp_path_factory.mktemp("lights") / "tables"
-    hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
-                                              direct_resolution=32)), d)
-    return d
+@pytest.fixture()
+def tables(small_egg_tables):
+    return small_egg_tables
 
 
 def _evaluated(sn):

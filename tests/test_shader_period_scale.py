@@ -141,21 +141,7 @@ def test_out_of_visible_scale_is_glossy_only(grating, tmp_path):
 def test_linked_texture_varies_the_scale_per_point(egg, tmp_path):
     """Period Scale from a node tree (object x > 0 → 1.25, else 0.8): each half renders its own scale."""
     scene, mat = _patch(egg, (60, 0), (60, 0), mode="direct", samples=2, res=16)
-    nt = mat.node_tree
-    g = _group(mat)
-    tex = nt.nodes.new("ShaderNodeTexCoord")
-    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
-    gt = nt.nodes.new("ShaderNodeMath")
-    gt.operation = "GREATER_THAN"
-    gt.inputs[1].default_value = 0.0
-    ma = nt.nodes.new("ShaderNodeMath")
-    ma.operation = "MULTIPLY_ADD"
-    ma.inputs[1].default_value = 0.45
-    ma.inputs[2].default_value = 0.8
-    nt.links.new(tex.outputs["Object"], sep.inputs[0])
-    nt.links.new(sep.outputs["X"], gt.inputs[0])
-    nt.links.new(gt.outputs[0], ma.inputs[0])
-    nt.links.new(ma.outputs[0], g.inputs["Period Scale"])
+    _split_scale(mat, 0.8, 1.25)
     img = _render(scene, tmp_path)
     refs = [_reference(egg, (60, 0), (60, 0), c) for c in (0.8, 1.25)]
     # the halves split along one image axis: take the one whose halves differ
