@@ -30,10 +30,8 @@ import _bootstrap  # noqa: E402
 _bootstrap.load()
 import colour  # noqa: E402
 
+from model_images import MEDIA, MODELS, render_panel  # noqa: E402  (bench/ is on sys.path: the script's own folder)
 from structcolor.addon import render_cli  # noqa: E402
-
-MODELS = ("paper", "rayleigh-rice")
-MEDIA = ("water", "air")
 D65_XY = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
 
 
@@ -68,10 +66,7 @@ def main(argv: list[str] | None = None) -> dict:
         for medium in MEDIA:
             for model in MODELS:
                 exr = Path(tmp) / f"{medium}-{model}.exr"
-                rc = render_cli.main(["-o", str(exr), "--mesh", "tube", "--medium", medium, "--point-at-camera", str(args.light),
-                                      "--samples", str(args.samples), "--resolution", args.resolution, "--model", model, "--json"])
-                if rc != 0:
-                    raise SystemExit(f"render failed: {medium} {model}")
+                render_panel(exr, medium, model, args.samples, args.resolution, args.light)
                 w, h = (int(x) for x in args.resolution.split("x"))
                 rgb = render_cli._read_exr_rgb(str(exr)).reshape(h, w, 3).astype(np.float64)
                 flank, peak = flank_pixels(rgb)

@@ -30,11 +30,19 @@ MODELS = ("paper", "rayleigh-rice")
 MEDIA = ("water", "air")
 
 
+def render_panel(out: Path, medium: str, model: str, samples: int, resolution: str, light_w: float) -> None:
+    """One panel: the tube in ``medium`` with ``model``, point light at the camera, written to ``out``."""
+    rc = render_cli.main(["-o", str(out), "--mesh", "tube", "--medium", medium, "--point-at-camera", str(light_w),
+                          "--samples", str(samples), "--resolution", resolution, "--model", model, "--json"])
+    if rc != 0:
+        raise SystemExit(f"render failed: {medium} {model}")
+
+
 def main(argv: list[str] | None = None) -> Path:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--resolution", default="240x180")
-    p.add_argument("--light", type=float, default=3000.0, help="point light at the camera, W (make demo's)")
+    p.add_argument("--light", type=float, default=3000.0, help="point light at the camera, W (the docs image's; make demo now uses 18 kW)")
     p.add_argument("-o", "--output", default=str(ROOT / "docs" / "models_tube.png"))
     args = p.parse_args(argv)
     from PIL import Image, ImageDraw
@@ -45,10 +53,7 @@ def main(argv: list[str] | None = None) -> Path:
             row = []
             for model in MODELS:
                 png = Path(tmp) / f"{medium}-{model}.png"
-                rc = render_cli.main(["-o", str(png), "--mesh", "tube", "--medium", medium, "--point-at-camera", str(args.light),
-                                      "--samples", str(args.samples), "--resolution", args.resolution, "--model", model, "--json"])
-                if rc != 0:
-                    raise SystemExit(f"render failed: {medium} {model}")
+                render_panel(png, medium, model, args.samples, args.resolution, args.light)
                 img = Image.open(png).convert("RGB")
                 ImageDraw.Draw(img).text((6, 4), f"{model}, {medium}", fill=(255, 255, 255))
                 row.append(img)
