@@ -602,6 +602,10 @@ def direct_rgb_per_sr(
     return diff + glossy_rgb_per_sr(tables, wi, wo, period_scale=period_scale)
 
 
+#: Elements (texel subsamples × wavelengths) the lobes' expectation evaluates at once (memory bound).
+_LOBE_CHUNK = 1 << 19
+
+
 def rendered_diffraction_rgb_per_sr(
     tables: "Tables",
     wi: ArrayLike,
@@ -622,7 +626,12 @@ def rendered_diffraction_rgb_per_sr(
     texel (midpoint rule, or ``texel_subsamples``² points per texel: the
     shader jitters inside the texel, and a near-delta lobe narrower than a
     texel's image needs them) and every λ (rectangle rule, ``lam_step_nm``),
-    then divides by cos θi to give a BRDF value.
+    then divides by cos θi to give a BRDF value.  Only lobes whose centre
+    lies within 20α (+10⁻³) of wi in the projected disk are summed (a GGX
+    lobe is < 10⁻⁵ of its peak beyond); texels and wavelengths that cannot
+    place a subsample there are dropped before the subsamples are made,
+    which leaves the sum as it was and makes it cost in proportion to the
+    lobes that reach wi, not to the table.
 
     ``period_scale`` c maps each drawn frequency f to f/c (its texel's area
     to 1/c², its PSD to c²: the energy per texel is unchanged), in the frame
@@ -639,35 +648,60 @@ def rendered_diffraction_rgb_per_sr(
     if fxy.shape[0] == 0:
         return np.zeros(3)
     n_sub = max(int(texel_subsamples), 1)
-    if n_sub > 1:
-        off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
-        oy, ox = np.meshgrid(off, off, indexing="ij")
-        fxy = (fxy[:, None, :] + np.stack([ox.ravel(), oy.ravel()], axis=1)[None, :, :]).reshape(-1, 2)
-        psd = np.repeat(psd, n_sub * n_sub)
-        cell = cell / (n_sub * n_sub)
-    fxy, psd, cell = fxy / c, psd * (c * c), cell / (c * c)
+    off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
+    oy, ox = np.meshgrid(off, off, indexing="ij")
+    off = np.stack([ox.ravel(), oy.ravel()], axis=1)  # (n_sub², 2); (0, 0) for the midpoint rule
+    psd, cell = psd * (c * c), cell / (n_sub * n_sub) / (c * c)
     lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
     w_rgb = rgb_weights(lam) * lam_step_nm
-    acc = np.zeros(3)
     n1 = tables.n1
-    for li, lam_nm in enumerate(lam):
-        scale = lam_nm * 1e-9 / n1
-        xy = -wo[:2] - scale * fxy
-        r2 = np.sum(xy * xy, axis=1)
-        # Only lobes that can reach wi matter: a GGX lobe of roughness α falls
-        # off as (α²/(angle²))², so beyond 20α in the projected disk it is < 1e-5.
-        near = (r2 < 1.0) & (np.sum((xy - wi[:2]) ** 2, axis=1) < (20 * alpha + 1e-3) ** 2)
-        if not near.any():
-            continue
-        xy_k = xy[near]
-        wi_k = np.concatenate([xy_k, np.sqrt(1.0 - r2[near])[:, None]], axis=1)
-        rho = diffraction_factor(wi_k, wo, [lam_nm], n1, tables.n2, tables.model)[:, 0] * psd[near]
-        energy = rho * scale * scale * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
-        h = wi_k + wo
-        h /= np.linalg.norm(h, axis=1, keepdims=True)
-        lobe = microfacet_eval(wi, wo, h, alpha, "ggx")
-        acc += np.sum(energy * lobe) * w_rgb[li]
-    return acc / wi[2]
+    scale = lam * 1e-9 / n1
+    # Lobes beyond 20α of wi in the projected disk fall off as (α²/angle²)² and are dropped (< 1e-5).
+    reach = 20 * alpha + 1e-3
+    # A subsample's image lies within scale·h of its texel centre's (h: half the texel's diagonal, /c).
+    h = 0.5 * math.sqrt(2.0) * tables.texel_per_m / c * 1.001
+    s = wi[:2] + wo[:2]
+    g = fxy / c
+    # λ-free prefilter: the centre's images over every λ lie on the segment {−t g: t ∈ [scale_min, scale_max]}
+    # from wo's side; keep the texels whose segment passes within reach + scale_max·h of wi.
+    gg = np.maximum(np.sum(g * g, axis=1), 1e-300)
+    t = np.clip(-(g @ s) / gg, scale[0], scale[-1])
+    d2 = np.sum((s[None, :] + t[:, None] * g) ** 2, axis=1)
+    keep = np.flatnonzero(d2 < (reach * 1.000001 + scale[-1] * h) ** 2)
+    fxy, g, psd = fxy[keep], g[keep], psd[keep]
+    per_lam = np.zeros(lam.size)
+    block = max(1, _LOBE_CHUNK // max(keep.size, 1))
+    for l0 in range(0, lam.size, block):
+        sc = scale[l0 : l0 + block]
+        # (texel, λ) whose centre image is within reach + scale·h of wi.
+        d2 = np.sum((s[None, None, :] + sc[None, :, None] * g[:, None, :]) ** 2, axis=2)
+        kk, ll = np.nonzero(d2 < (reach * 1.000001 + sc[None, :] * h) ** 2)
+        ll = ll + l0
+        step = max(1, _LOBE_CHUNK // off.shape[0])
+        for p0 in range(0, kk.size, step):
+            k, li = kk[p0 : p0 + step], ll[p0 : p0 + step]
+            # The same arithmetic per subsample as a full sum: (centre + offset)/c, then its image.
+            f_sub = (fxy[k][:, None, :] + off[None, :, :]).reshape(-1, 2) / c
+            sc_e = np.repeat(scale[li], off.shape[0])
+            xy = -wo[:2] - sc_e[:, None] * f_sub
+            r2 = np.sum(xy * xy, axis=1)
+            near = (r2 < 1.0) & (np.sum((xy - wi[:2]) ** 2, axis=1) < reach**2)
+            if not near.any():
+                continue
+            xy_k, sc_k = xy[near], sc_e[near]
+            l_k = np.repeat(li, off.shape[0])[near]
+            wi_k = np.concatenate([xy_k, np.sqrt(1.0 - r2[near])[:, None]], axis=1)
+            rho = (
+                direct_geometry(wi_k, wo, n1, tables.n2, tables.model)
+                * spectral_prefactor(lam[l_k], n1, tables.model)
+                * np.repeat(psd[k], off.shape[0])[near]
+            )
+            energy = rho * sc_k * sc_k * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
+            hv = wi_k + wo
+            hv /= np.linalg.norm(hv, axis=1, keepdims=True)
+            lobe = microfacet_eval(wi, wo, hv, alpha, "ggx")
+            per_lam += np.bincount(l_k, weights=energy * lobe, minlength=lam.size)
+    return (per_lam @ w_rgb) / wi[2]
 
 
 def rendered_rgb_per_sr(
