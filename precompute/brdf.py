@@ -604,6 +604,32 @@ def direct_rgb_per_sr(
 
 #: Elements (texel subsamples × wavelengths) the lobes' expectation evaluates at once (memory bound).
 _LOBE_CHUNK = 1 << 19
+#: Radius (in lobe roughness α, + 10⁻³) about wi in the projected disk inside which the lobes'
+#: expectation subsamples texels; beyond it a lobe varies by < 20 % over a texel's image and each
+#: texel counts once at its centre.  Nothing is cut off: a GGX lobe's tail holds ≈ 4α²/r² of its
+#: energy beyond r (1 % beyond 20α), and on a sharp spectrum those tails are what colours the skirts.
+LOBE_NEAR_ALPHAS = 20.0
+
+
+def _lobe_energy_sum(
+    tables: "Tables", wi: NDArray, wo: NDArray, f_sub: NDArray, psd: NDArray, cell: float,
+    lam: NDArray, li: NDArray, alpha: float, minlength: int,
+) -> NDArray[np.float64]:
+    """Σ over (frequency, λ) points of the lobe's energy × its value at wi, per λ index (the shader's weight)."""
+    n1 = tables.n1
+    sc = lam[li] * 1e-9 / n1
+    xy = -wo[:2] - sc[:, None] * f_sub
+    r2 = np.sum(xy * xy, axis=1)
+    ok = r2 < 1.0  # evanescent otherwise
+    if not ok.any():
+        return np.zeros(minlength)
+    xy, r2, sc, li, psd = xy[ok], r2[ok], sc[ok], li[ok], psd[ok]
+    wi_k = np.concatenate([xy, np.sqrt(1.0 - r2)[:, None]], axis=1)
+    rho = direct_geometry(wi_k, wo, n1, tables.n2, tables.model) * spectral_prefactor(lam[li], n1, tables.model) * psd
+    energy = rho * sc * sc * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
+    hv = wi_k + wo
+    hv /= np.linalg.norm(hv, axis=1, keepdims=True)
+    return np.bincount(li, weights=energy * microfacet_eval(wi, wo, hv, alpha, "ggx"), minlength=minlength)
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -623,15 +649,12 @@ def rendered_diffraction_rgb_per_sr(
     the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a GGX lobe
     of roughness ``lobe_alpha`` about the half vector of (wi_k, wo), weighted
     by the energy ρ_d(wi_k) cos θi_k dω_k.  This sums the same over every
-    texel (midpoint rule, or ``texel_subsamples``² points per texel: the
-    shader jitters inside the texel, and a near-delta lobe narrower than a
-    texel's image needs them) and every λ (rectangle rule, ``lam_step_nm``),
-    then divides by cos θi to give a BRDF value.  Only lobes whose centre
-    lies within 20α (+10⁻³) of wi in the projected disk are summed (a GGX
-    lobe is < 10⁻⁵ of its peak beyond); texels and wavelengths that cannot
-    place a subsample there are dropped before the subsamples are made,
-    which leaves the sum as it was and makes it cost in proportion to the
-    lobes that reach wi, not to the table.
+    texel and every λ (rectangle rule, ``lam_step_nm``), then divides by
+    cos θi to give a BRDF value.  Texels whose image at λ lies within
+    :data:`LOBE_NEAR_ALPHAS` α of wi are sampled at ``texel_subsamples``²
+    points (the shader jitters inside the texel, and a near-delta lobe
+    narrower than a texel's image needs them), the rest at their centre;
+    every lobe's whole tail is summed, as Cycles evaluates it.
 
     ``period_scale`` c maps each drawn frequency f to f/c (its texel's area
     to 1/c², its PSD to c²: the energy per texel is unchanged), in the frame
@@ -650,57 +673,36 @@ def rendered_diffraction_rgb_per_sr(
     n_sub = max(int(texel_subsamples), 1)
     off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
     oy, ox = np.meshgrid(off, off, indexing="ij")
-    off = np.stack([ox.ravel(), oy.ravel()], axis=1)  # (n_sub², 2); (0, 0) for the midpoint rule
-    psd, cell = psd * (c * c), cell / (n_sub * n_sub) / (c * c)
+    off = np.stack([ox.ravel(), oy.ravel()], axis=1)  # (n_sub², 2)
+    g, psd, cell = fxy / c, psd * (c * c), cell / (c * c)
     lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
     w_rgb = rgb_weights(lam) * lam_step_nm
-    n1 = tables.n1
-    scale = lam * 1e-9 / n1
-    # Lobes beyond 20α of wi in the projected disk fall off as (α²/angle²)² and are dropped (< 1e-5).
-    reach = 20 * alpha + 1e-3
+    scale = lam * 1e-9 / tables.n1
+    near_r = LOBE_NEAR_ALPHAS * alpha + 1e-3
     # A subsample's image lies within scale·h of its texel centre's (h: half the texel's diagonal, /c).
-    h = 0.5 * math.sqrt(2.0) * tables.texel_per_m / c * 1.001
+    h = 0.5 * math.sqrt(2.0) * tables.texel_per_m / c
     s = wi[:2] + wo[:2]
-    g = fxy / c
-    # λ-free prefilter: the centre's images over every λ lie on the segment {−t g: t ∈ [scale_min, scale_max]}
-    # from wo's side; keep the texels whose segment passes within reach + scale_max·h of wi.
-    gg = np.maximum(np.sum(g * g, axis=1), 1e-300)
-    t = np.clip(-(g @ s) / gg, scale[0], scale[-1])
-    d2 = np.sum((s[None, :] + t[:, None] * g) ** 2, axis=1)
-    keep = np.flatnonzero(d2 < (reach * 1.000001 + scale[-1] * h) ** 2)
-    fxy, g, psd = fxy[keep], g[keep], psd[keep]
     per_lam = np.zeros(lam.size)
-    block = max(1, _LOBE_CHUNK // max(keep.size, 1))
+    block = max(1, _LOBE_CHUNK // g.shape[0])
     for l0 in range(0, lam.size, block):
         sc = scale[l0 : l0 + block]
-        # (texel, λ) whose centre image is within reach + scale·h of wi.
-        d2 = np.sum((s[None, None, :] + sc[None, :, None] * g[:, None, :]) ** 2, axis=2)
-        kk, ll = np.nonzero(d2 < (reach * 1.000001 + sc[None, :] * h) ** 2)
-        ll = ll + l0
+        xy = -wo[:2] - sc[None, :, None] * g[:, None, :]  # centre images (texel, λ, 2)
+        d2 = np.sum((xy - wi[:2]) ** 2, axis=2)
+        inside = np.sum(xy * xy, axis=2) < (1.0 + sc[None, :] * h) ** 2
+        near = d2 < (near_r + sc[None, :] * h) ** 2
+        # Far from wi: one point per texel, its centre.
+        kk, ll = np.nonzero(inside & ~near)
+        per_lam += _lobe_energy_sum(tables, wi, wo, g[kk], psd[kk], cell, lam, ll + l0, alpha, lam.size)
+        # Near wi: n_sub² points per texel (the texel's (centre + offset)/c).
+        kk, ll = np.nonzero(near)
         step = max(1, _LOBE_CHUNK // off.shape[0])
         for p0 in range(0, kk.size, step):
-            k, li = kk[p0 : p0 + step], ll[p0 : p0 + step]
-            # The same arithmetic per subsample as a full sum: (centre + offset)/c, then its image.
+            k, li = kk[p0 : p0 + step], ll[p0 : p0 + step] + l0
             f_sub = (fxy[k][:, None, :] + off[None, :, :]).reshape(-1, 2) / c
-            sc_e = np.repeat(scale[li], off.shape[0])
-            xy = -wo[:2] - sc_e[:, None] * f_sub
-            r2 = np.sum(xy * xy, axis=1)
-            near = (r2 < 1.0) & (np.sum((xy - wi[:2]) ** 2, axis=1) < reach**2)
-            if not near.any():
-                continue
-            xy_k, sc_k = xy[near], sc_e[near]
-            l_k = np.repeat(li, off.shape[0])[near]
-            wi_k = np.concatenate([xy_k, np.sqrt(1.0 - r2[near])[:, None]], axis=1)
-            rho = (
-                direct_geometry(wi_k, wo, n1, tables.n2, tables.model)
-                * spectral_prefactor(lam[l_k], n1, tables.model)
-                * np.repeat(psd[k], off.shape[0])[near]
+            per_lam += _lobe_energy_sum(
+                tables, wi, wo, f_sub, np.repeat(psd[k], off.shape[0]), cell / off.shape[0],
+                lam, np.repeat(li, off.shape[0]), alpha, lam.size,
             )
-            energy = rho * sc_k * sc_k * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
-            hv = wi_k + wo
-            hv /= np.linalg.norm(hv, axis=1, keepdims=True)
-            lobe = microfacet_eval(wi, wo, hv, alpha, "ggx")
-            per_lam += np.bincount(l_k, weights=energy * lobe, minlength=lam.size)
     return (per_lam @ w_rgb) / wi[2]
 
 
