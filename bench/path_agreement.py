@@ -14,7 +14,7 @@ luminance Y = 1) between
 
 as median, 90th percentile and maximum, and writes ``results/path_agreement.json``.
 
-Usage: ``.venv/bin/python bench/path_agreement.py [--pairs 60]`` (≈ 4 min on 2 cores).
+Usage: ``.venv/bin/python bench/path_agreement.py [--pairs 60] [--lobe-alpha A] [--out JSON]``.
 """
 
 from __future__ import annotations
@@ -50,9 +50,12 @@ SCANS = {
 #: A pair is "visible" when the material's diffraction reaches this fraction of the scan's
 #: brightest sampled diffraction (pairs in the dark only compare blur tails).
 VISIBLE_FRACTION = 0.02
-#: λ step of the lobes' NumPy expectation (the shader's λ are continuous; 4 nm with 2×2 texel
-#: subsamples resolves lobes of α = 0.01 to about a per cent: tests/test_tables.py).
+#: Quadrature of the lobes' NumPy expectation (the shader's λ are continuous and it jitters inside
+#: each texel): λ step and texel subsamples per axis.  Convergence on 15 visible bipm pairs
+#: (bench/README.md, issue 12): from 4 nm, 2×2 to 1 nm, 8×8 the ΔE2000 against the material moves
+#: by ≤ 0.025 (median 0.003), so the quadrature is not what separates the paths.
 LOBE_LAM_STEP_NM = 4.0
+LOBE_TEXEL_SUBSAMPLES = 2
 
 
 def delta_e2000(rgb_a: np.ndarray, rgb_b: np.ndarray, rgb_ref: np.ndarray) -> float:
@@ -70,7 +73,7 @@ def _stats(x: list[float]) -> dict[str, float]:
     return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "max": float(a.max())}
 
 
-def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int) -> dict:
+def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int, lobe_alpha: float | None = None) -> dict:
     tables = build_tables(read_scan(AFM / file), params)
     rng = np.random.default_rng(seed)
     # Candidate pairs; keep those whose diffraction is visible next to the brightest.
@@ -86,7 +89,10 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int)
         spec = brdf.glossy_per_sr(tables, a, b)
         mat = diff[k]
         direct = brdf.direct_rgb_per_sr(tables, a, b) - spec
-        lobes = brdf.rendered_rgb_per_sr(tables, a, b, lam_step_nm=LOBE_LAM_STEP_NM, texel_subsamples=2) - spec
+        # As brdf.rendered_rgb_per_sr (lobes + glossy) less the same grey glossy, with the lobes' α.
+        lobes = brdf.rendered_diffraction_rgb_per_sr(
+            tables, a, b, LOBE_LAM_STEP_NM, lobe_alpha=lobe_alpha, texel_subsamples=LOBE_TEXEL_SUBSAMPLES
+        ) + (brdf.glossy_rgb_per_sr(tables, a, b) - spec)
         d_dl.append(delta_e2000(direct, lobes, mat))
         d_dm.append(delta_e2000(direct, mat, mat))
         d_lm.append(delta_e2000(lobes, mat, mat))
@@ -95,6 +101,7 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int)
         "scan": name,
         "file": file,
         "pairs": int(len(visible)),
+        "lobe_alpha": tables.lobe_alpha if lobe_alpha is None else lobe_alpha,
         "direct_vs_lobes_dE2000": _stats(d_dl),
         "direct_vs_material_dE2000": _stats(d_dm),
         "lobes_vs_material_dE2000": _stats(d_lm),
@@ -108,12 +115,18 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--lobe-alpha", type=float, default=None, help="lobes' GGX roughness (default: the tables', LOBE_ALPHA)")
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "path_agreement.json")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    results = [run_scan(name, f, p, args.pairs, args.seed) for name, (f, p) in SCANS.items()]
-    summary = {"results": results, "seconds": time.perf_counter() - t0, "visible_fraction": VISIBLE_FRACTION}
-    out = ROOT / "bench" / "results" / "path_agreement.json"
-    out.write_text(json.dumps(summary, indent=2))
+    results = [run_scan(name, f, p, args.pairs, args.seed, args.lobe_alpha) for name, (f, p) in SCANS.items()]
+    summary = {
+        "results": results,
+        "seconds": time.perf_counter() - t0,
+        "visible_fraction": VISIBLE_FRACTION,
+        "lobe_quadrature": {"lam_step_nm": LOBE_LAM_STEP_NM, "texel_subsamples": LOBE_TEXEL_SUBSAMPLES},
+    }
+    args.out.write_text(json.dumps(summary, indent=2))
     return summary
 
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import subprocess
 import sys
@@ -184,6 +186,43 @@ class TestReferenceValues:
         diff_exact, diff_rendered = exact - spec, rendered - spec
         assert diff_exact.sum() > 0
         np.testing.assert_allclose(diff_rendered, diff_exact, rtol=0.03)
+
+    def test_rendered_expectation_converges_in_its_quadrature(self, egg_tables, monkeypatch):
+        """The lobes' expectation is a quadrature of what the shader integrates (λ continuous, f
+        jittered in the texel, every lobe's whole GGX tail): 4 nm with 2² points per texel near wi
+        (bench/path_agreement.py's) within 2 % of 1 nm with 6² on these coarse 256² tables (measured
+        1.1 %, green), and the texels far from wi taken at their centre within 0.1 % of subsampling
+        every texel."""
+        wi, wo = brdf.direction(70, 20), brdf.direction(40, -10)
+        base = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=4.0, texel_subsamples=2)
+        fine = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=1.0, texel_subsamples=6)
+        np.testing.assert_allclose(base, fine, rtol=0.02)
+        monkeypatch.setattr(brdf, "LOBE_NEAR_ALPHAS", 1e4)
+        every = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=4.0, texel_subsamples=2)
+        np.testing.assert_allclose(base, every, rtol=1e-3)
+
+    def test_rendered_expectation_keeps_the_lobe_tails(self):
+        """One texel of power: at wi 40α from its lobe (outside any near-wi window) the expectation
+        is the lobe's tail, not 0 — Cycles evaluates the GGX closure everywhere, and those tails
+        (≈ 4α²/r² of a lobe's energy beyond r) are what fills a grating's dark skirts."""
+        t = build_tables(egg_sac_like(size_px=256, extent_m=12e-6), EGG.replace(resolution=64))
+        spec = np.zeros_like(t.spectrum)
+        i, j = np.unravel_index(np.argmax(t.spectrum), spec.shape)
+        spec[i, j] = t.spectrum[i, j]
+        one = dataclasses.replace(t, spectrum=spec)
+        (f,), _, _ = one.nonzero_texels()
+        u = f / np.linalg.norm(f)
+        wo = np.array([*(-0.9 * u), math.sqrt(1 - 0.81)])
+        lam = 1.3 * one.n1 / np.linalg.norm(f) * 1e9  # the lobe at λ sits at wi_xy = −wo_xy − (λ/n1) f = −0.4 u
+        assert 380 < lam < 780
+        centre = -wo[:2] - lam * 1e-9 / one.n1 * f
+        away = centre + 40 * one.lobe_alpha * np.array([-u[1], u[0]])  # across the line the lobes sweep over λ
+        wi = np.array([*away, math.sqrt(1 - away @ away)])
+        tail = brdf.rendered_diffraction_rgb_per_sr(one, wi, wo, lam_step_nm=1.0)
+        peak_wi = np.array([*centre, math.sqrt(1 - centre @ centre)])
+        peak = brdf.rendered_diffraction_rgb_per_sr(one, peak_wi, wo, lam_step_nm=1.0)
+        assert tail.sum() > 0
+        assert tail.sum() < 1e-2 * peak.sum()  # measured 1.6e-3: the lines of lobes over λ, seen 40α off
 
 
 def _afm_files(afm_dir: Path) -> list[Path]:
