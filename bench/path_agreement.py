@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -53,9 +54,17 @@ VISIBLE_FRACTION = 0.02
 #: Quadrature of the lobes' NumPy expectation (the shader's λ are continuous and it jitters inside
 #: each texel): λ step and texel subsamples per axis.  Convergence on 15 visible bipm pairs
 #: (bench/README.md, issue 12): from 4 nm, 2×2 to 1 nm, 8×8 the ΔE2000 against the material moves
-#: by ≤ 0.025 (median 0.003), so the quadrature is not what separates the paths.
+#: by ≤ 0.025 (median 0.007; 2 nm: 0.008 / 0.002 at twice the cost), so the quadrature is not what
+#: separates the paths.  Those runs cut each lobe at 20α; its tail beyond (now summed) is taken at
+#: texel centres, which tests/test_tables.py holds to 0.1 % of subsampling every texel.
 LOBE_LAM_STEP_NM = 4.0
 LOBE_TEXEL_SUBSAMPLES = 2
+
+
+def lobe_subsamples(lobe_alpha: float) -> int:
+    """Texel subsamples per axis for lobes of roughness α: 2 at α = 0.01, more as the lobe narrows
+    below a texel's image (at α = 0.005, 2² moved one bipm pair's ΔE by 0.06 against 4²)."""
+    return max(LOBE_TEXEL_SUBSAMPLES, math.ceil(LOBE_TEXEL_SUBSAMPLES * 0.01 / lobe_alpha - 1e-9))
 
 
 def delta_e2000(rgb_a: np.ndarray, rgb_b: np.ndarray, rgb_ref: np.ndarray) -> float:
@@ -83,6 +92,7 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int,
     diff = brdf.material_rgb_per_sr(tables, wi, wo) - brdf.glossy_per_sr(tables, wi, wo)[:, None]
     lum = diff @ np.array([0.2126, 0.7152, 0.0722])
     visible = np.flatnonzero(lum > VISIBLE_FRACTION * lum.max())[:n_pairs]
+    alpha = tables.lobe_alpha if lobe_alpha is None else lobe_alpha
     d_dl, d_dm, d_lm, rel = [], [], [], []
     for k in visible:
         a, b = wi[k], wo[k]
@@ -91,7 +101,7 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int,
         direct = brdf.direct_rgb_per_sr(tables, a, b) - spec
         # As brdf.rendered_rgb_per_sr (lobes + glossy) less the same grey glossy, with the lobes' α.
         lobes = brdf.rendered_diffraction_rgb_per_sr(
-            tables, a, b, LOBE_LAM_STEP_NM, lobe_alpha=lobe_alpha, texel_subsamples=LOBE_TEXEL_SUBSAMPLES
+            tables, a, b, LOBE_LAM_STEP_NM, lobe_alpha=alpha, texel_subsamples=lobe_subsamples(alpha)
         ) + (brdf.glossy_rgb_per_sr(tables, a, b) - spec)
         d_dl.append(delta_e2000(direct, lobes, mat))
         d_dm.append(delta_e2000(direct, mat, mat))
@@ -101,7 +111,8 @@ def run_scan(name: str, file: str, params: BuildParams, n_pairs: int, seed: int,
         "scan": name,
         "file": file,
         "pairs": int(len(visible)),
-        "lobe_alpha": tables.lobe_alpha if lobe_alpha is None else lobe_alpha,
+        "lobe_alpha": alpha,
+        "lobe_texel_subsamples": lobe_subsamples(alpha),
         "direct_vs_lobes_dE2000": _stats(d_dl),
         "direct_vs_material_dE2000": _stats(d_dm),
         "lobes_vs_material_dE2000": _stats(d_lm),
@@ -124,7 +135,7 @@ def main(argv: list[str] | None = None) -> dict:
         "results": results,
         "seconds": time.perf_counter() - t0,
         "visible_fraction": VISIBLE_FRACTION,
-        "lobe_quadrature": {"lam_step_nm": LOBE_LAM_STEP_NM, "texel_subsamples": LOBE_TEXEL_SUBSAMPLES},
+        "lobe_lam_step_nm": LOBE_LAM_STEP_NM,
     }
     args.out.write_text(json.dumps(summary, indent=2))
     return summary
