@@ -83,7 +83,7 @@ _GROUP_INPUTS = (
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, int(LIMITS["lobes"].hi),
      "As Lobes (sampled directions), for light bounced off other surfaces"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
-    ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick)"),
+    ("Model", "NodeSocketInt", 0, "Model", 0, 1, "Diffraction model the tables were built for: 0 Rayleigh–Rice (exact Fresnel), 1 paper (Kirchhoff/Stam, Schlick); to change it, rebuild (the panel's Model does)"),
     # Spatially varying structure (issue 17): link a texture or attribute to paint them.
     ("Period Scale", "NodeSocketFloat", 1.0, "PeriodScale", 0.5, 2.0,
      "Lateral scale c of the structure (period T → cT), per shading point; tables serve c up to their period_scale_max"),
@@ -309,10 +309,11 @@ def apply_material(
     Strength (the diffraction gain; None keeps it).  The material goes into
     material slot ``slot`` (default: the active slot; a new slot when the
     object has none).  ``setup_render`` switches the scene to Cycles + OSL
-    (never the device).  ``model``
-    (``rayleigh-rice`` | ``paper``) and ``units`` (``physical`` | ``relative``)
-    override what the manifest records (L(s), written in the manifest's units,
-    is rescaled).
+    (never the device).  ``model`` (``rayleigh-rice`` | ``paper``) must be
+    the one the tables were built for (their L(s) carries its λ-weight and
+    their relative scale its rule; another raises :class:`UserError` naming the
+    rebuild); ``units`` (``physical`` | ``relative``) overrides what the
+    manifest records (L(s), written in the manifest's units, is rescaled).
     ``period_scale`` and ``orientation_deg`` are the Period Scale and
     Orientation sockets' values (link a texture to them to vary them);
     ``period_scale_range`` is the range a linked Period Scale will take: the
@@ -382,7 +383,13 @@ def apply_material(
     _set_input(sn, "MaterialIOR", sh["n2"])
     _set_input(sn, "GlossyRoughness", sh["glossy_alpha"])
     _set_input(sn, "LobeRoughness", sh.get("lobe_alpha", sh["glossy_alpha"]))
-    model_index = MODEL_INDEX[model or sh.get("model", "rayleigh-rice")]
+    built = sh.get("model", "rayleigh-rice")
+    if model is not None and model != built:
+        # L(s) carries the build model's λ-weight and the relative scale its rule: shading the
+        # tables with another model would give two different materials on the two light paths.
+        raise UserError(f"model: the tables in {d} were built for the '{built}' model; rebuild them with "
+                        f"--model {model} (structcolor build ... --model {model}) to shade with '{model}'")
+    model_index = MODEL_INDEX[built]
 
     # The Eevee fallback's highlight loses what the diffraction scatters, at normal view (brdf.specular_loss_rgb).
     from ..precompute.brdf import specular_loss_rgb

@@ -298,23 +298,25 @@ def test_lobes_frame_handedness(tmp_path_factory, tmp_path):
 
 @pytest.mark.parametrize("model", brdf.MODELS)
 @pytest.mark.parametrize("wi_deg,wo_deg", [((60, 180), (30, 180)), ((70, 20), (40, -10)), ((80, 0), (80, 0)), ((85, 30), (60, -150))])
-def test_direct_spectral_sum_mode_matches_numpy(egg_tables, tmp_path, wi_deg, wo_deg, model):
+def test_direct_spectral_sum_mode_matches_numpy(request, tmp_path, wi_deg, wo_deg, model):
     """The OSL formulas equal the NumPy ones: the direct path's reference mode (a λ loop over
-    spectrum.exr) against brdf's spectral sum, for both models, in and out of the plane of
-    incidence, near grazing and on the glossy highlight's tail.
+    spectrum.exr) against brdf's spectral sum, for both models (tables built for each), in and
+    out of the plane of incidence, near grazing and on the glossy highlight's tail.
 
     5 nm steps at the step centres, nearest spectrum texel: brdf.integrate_rgb_diffraction +
     glossy_rgb_per_sr (the glossy less its scatter loss), × E cos θi.  Deterministic: 1 %.
     """
     from structcolor.addon import render_cli
 
+    tables_dir = request.getfixturevalue("paper_tables" if model == "paper" else "egg_tables")
     out = tmp_path / "d.exr"
-    rc = render_cli.main([str(egg_tables), "-o", str(out), "--mesh", "plane", "--sun", f"{wi_deg[0]},{wi_deg[1]},{SUN}",
+    rc = render_cli.main([str(tables_dir), "-o", str(out), "--mesh", "plane", "--sun", f"{wi_deg[0]},{wi_deg[1]},{SUN}",
                           "--camera", f"{wo_deg[0]},{wo_deg[1]}", "--samples", "4", "--resolution", "16x16",
                           "--mode", "direct", "--direct-spectral-step", "5", "--model", model])
     assert rc == 0
     pix = render_cli._read_exr_rgb(str(out)).reshape(-1, 3)
-    t = load_tables(egg_tables).with_model(model)
+    t = load_tables(tables_dir)
+    assert t.model == model
     wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
     lam = np.arange(380.0 + 2.5, 780.0, 5.0)
     ref = (brdf.integrate_rgb_diffraction(t, wi, wo, lam) + brdf.glossy_rgb_per_sr(t, wi, wo)) * wi[2] * SUN
@@ -413,6 +415,23 @@ def paper_tables(tmp_path_factory):
     write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                           direct_resolution=128, medium_ior=1.33, model="paper")), d)
     return d
+
+
+def test_model_other_than_the_tables_is_refused(egg_tables, tmp_path, capsys):
+    """Shading tables with another model than they were built for would make the direct path
+    (L(s) carries the build model's λ-weight) and the lobes two materials: refused, naming the rebuild."""
+    from structcolor.addon import render_cli
+
+    assert load_tables(egg_tables).model == "rayleigh-rice"
+    out = tmp_path / "m.exr"
+    rc = render_cli.main([str(egg_tables), "-o", str(out), "--mesh", "plane", "--samples", "1",
+                          "--resolution", "4x4", "--model", "paper"])
+    err = capsys.readouterr().err
+    assert rc != 0 and not out.exists()
+    assert "built for the 'rayleigh-rice' model" in err and "--model paper" in err and str(egg_tables) in err
+    # Its own model is accepted.
+    assert render_cli.main([str(egg_tables), "-o", str(out), "--mesh", "plane", "--samples", "1",
+                            "--resolution", "4x4", "--model", "rayleigh-rice"]) == 0
 
 
 @pytest.mark.parametrize("mode", ["direct", "lobes"])
