@@ -50,7 +50,7 @@ def unblurred_copy(tables, folder: Path, out: Path) -> Path:
     m = copy.deepcopy(read_manifest(folder))
     d = m["direct"]
     lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1,
-                             int(d["resolution"]), 0.0, float(d["lam_step_nm"]))
+                             int(d["resolution"]), 0.0, float(d["lam_step_nm"]), model=tables.model)
     d["blur_sigma_s"] = 0.0
     return write_tables(dataclasses.replace(tables, direct=lut, manifest=m), out)  # records the new file's hash
 
