@@ -240,7 +240,8 @@ def estimate_build_bytes(shape: tuple[int, int], resolution: int = 512, direct_r
 def _cgroup_limit() -> float:
     for p in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
         try:
-            text = open(p).read().strip()
+            with open(p) as f:
+                text = f.read().strip()
         except OSError:
             continue
         if text.isdigit():

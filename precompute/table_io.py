@@ -16,7 +16,7 @@ from .atomic import fault_point, folder_lock, recover_folder, replace_folder
 from .brdf import DEFAULT_MODEL
 from .colour_tables import rgb_weights, wavelengths_nm
 from .errors import UserError, native_output_captured
-from .params import MODELS
+from .params import MODELS, BuildParams, cli_options
 from .table_layout import TABLES_FORMAT, UNITS, Tables
 from .validate import is_finite_number as _number
 
@@ -136,12 +136,19 @@ def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
 
 
 def _rebuild_hint(d: Path, manifest: dict | None) -> str:
+    """The ``structcolor build`` line that rebuilds ``d``: its scan and the options its manifest records."""
     src = None
+    opts = "(with the options it was built with)"
     if isinstance(manifest, dict) and isinstance(manifest.get("scan"), dict):
         src = manifest["scan"].get("source")
-    if isinstance(src, str) and src and not src.startswith(("synthetic", "<")):
-        return f"rebuild it: structcolor build {shlex.quote(src)} -o {shlex.quote(str(d))} (with the options it was built with)"
-    return f"rebuild it: structcolor build [SCAN] -o {shlex.quote(str(d))} (with the options it was built with)"
+    if isinstance(manifest, dict) and isinstance(manifest.get("params"), dict):
+        try:  # only options that validate (a damaged manifest's may not): else the generic text
+            BuildParams(**manifest["params"])
+            opts = " ".join(shlex.quote(o) for o in cli_options(manifest["params"])) or "(default options)"
+        except (UserError, TypeError, ValueError, KeyError, AttributeError):
+            pass
+    scan = shlex.quote(src) if isinstance(src, str) and src and not src.startswith(("synthetic", "<")) else "[SCAN]"
+    return f"rebuild it: structcolor build {scan} -o {shlex.quote(str(d))} {opts}"
 
 
 def _recover(d: Path) -> None:

@@ -16,7 +16,7 @@ import pytest
 
 from structcolor.precompute.atomic import FOLDER_STEPS, KILL_ENV, atomic_write, folder_lock
 from structcolor.precompute.errors import UserError
-from structcolor.precompute.params import BuildParams
+from structcolor.precompute.params import BuildParams, cli_options
 from structcolor.precompute.synthetic import egg_sac_like
 from structcolor.precompute.tables import (
     TABLE_FILES,
@@ -284,6 +284,24 @@ def test_every_command_refuses_a_damaged_folder(damaged, tmp_path, capsys, verb)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "direct.exr" in err and "rebuild" in err
     assert not (tmp_path / "s.png").exists() and not (tmp_path / "r.png").exists()
+
+
+def test_damaged_folder_names_the_options_it_was_built_with(damaged):
+    """The rebuild line spells the options the manifest records (the generic "[SCAN] ... with the
+    options it was built with" only when they do not validate)."""
+    (damaged / "direct.exr").write_bytes(b"")
+    with pytest.raises(UserError) as e:
+        load_tables(damaged)
+    msg = str(e.value)
+    built = _manifest(damaged)["params"]
+    want = cli_options(built)
+    assert "--resolution" in want and " ".join(want) in msg and "with the options it was built with" not in msg
+    m = _manifest(damaged)
+    m["params"]["resolution"] = "many"
+    (damaged / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(UserError) as e:
+        load_tables(damaged)
+    assert "with the options it was built with" in str(e.value) and "many" not in str(e.value)
 
 
 def test_render_rebuilds_a_damaged_cache_entry(tmp_path, monkeypatch):
