@@ -416,6 +416,26 @@ def test_one_spp_finite_and_deterministic(egg, tmp_path, mode):
     assert imgs[0].mean() > 0
 
 
+@pytest.mark.parametrize("step,gone", [(0.0, "direct.exr"), (5.0, "spectrum.exr"), (0.0, "alias.exr")])
+def test_unreadable_table_renders_flat_magenta(egg, tmp_path, step, gone):
+    """A table Cycles cannot open (moved or deleted after the material was made) renders flat magenta
+    with the shader's error line, in every mode that reads it: the direct table, the spectral-sum
+    reference mode's spectrum (it summed the "missingcolor" −1 as a power: negative pixels), the lobes'
+    alias table.  Never a colour computed from what a failed read returns."""
+    import shutil
+
+    d = tmp_path / "t"
+    shutil.copytree(egg, d)
+    mode = "lobes" if gone == "alias.exr" else "direct"
+    scene, mat, _ = _patch(d, (60, 0), (60, 0), mode=mode, samples=1, res=8)
+    scm.script_node(mat).inputs["DirectSpectralStep"].default_value = step
+    (d / gone).unlink()
+    stats, img = _render(scene, tmp_path)
+    _finite(stats, img)
+    pix = img.reshape(-1, 3)
+    assert np.all(pix[:, 1] == 0.0) and np.all(pix[:, 0] > 0) and np.allclose(pix[:, 0], pix[:, 2]), pix[:3]
+
+
 # --- grazing, backfacing, below the horizon ------------------------------------------------------
 
 
