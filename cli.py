@@ -418,6 +418,11 @@ def add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hdri", help="equirectangular environment image")
     medium = PARAMS["medium_ior"]
     p.add_argument(medium.flag, help=f"{medium.description}, for building tables (default: the tables' own, or water)")
+    for field, default in (("period_mean_m", "the scan's detected period; 230nm for the embedded scan"),
+                           ("period_std_m", "30%% of μ; 72nm for the embedded scan")):
+        d = PARAMS[field]
+        p.add_argument(d.flag, help=f"{d.description.replace('%', '%%')}, for building tables from FILE or the "
+                                    f"embedded scan (default: {default})")
     p.add_argument("--samples", default="64", help=f"Cycles samples per pixel, 1..{CYCLES_MAX_SAMPLES} (64)")
     p.add_argument("--resolution", default="128x128", help="WxH pixels")
     most = int(LIMITS["lobes"].hi)

@@ -3,7 +3,8 @@
 
     structcolor render [FILE|DIR] -o OUT.(png|exr) [--mesh plane|sphere|tube]
         [--camera θ,φ] [--sun θ,φ,STRENGTH] [--point-at-camera STRENGTH]
-        [--hdri PATH] [--medium water] [--samples N] [--resolution WxH]
+        [--hdri PATH] [--medium water] [--period-mean 190nm --period-std 19nm]
+        [--samples N] [--resolution WxH]
         [--lobes K] [--seed S] [--material structcolor|principled-glossy]
         [--mode auto|lobes|direct|hybrid] [--json]
 
@@ -64,17 +65,22 @@ def _cache_root(arg: str | None) -> Path:
     return Path(base) / "structcolor" / "tables"
 
 
-def prepare_tables(source: str | None, medium: str | None, cache: str | None = None, model: str | None = None) -> Path:
+def prepare_tables(source: str | None, medium: str | None, cache: str | None = None, model: str | None = None,
+                   period_mean_m: float | None = None, period_std_m: float | None = None) -> Path:
     """A table folder for FILE (built into the cache), DIR (as is) or the default scan.
 
     ``model``: the diffraction model FILE or the default scan is built for (its L(s) carries the
     model's λ-weight and its relative scale the model's rule); a DIR is shaded as built.
+    ``period_mean_m``, ``period_std_m``: the band-pass μ, σ FILE or the default scan is built with
+    (default: the scan's detected period, or the embedded scan's 230 nm, 72 nm); a DIR keeps its own.
     """
     from ..precompute.params import parse_medium
     from ..precompute.tables import build_tables, cache_folder, cache_key, tables_up_to_date, verify_tables, write_tables
 
     if source is not None and Path(source).is_dir():
         d = Path(source)
+        if period_mean_m is not None or period_std_m is not None:
+            raise UserError(f"--period-mean/--period-std: {d} holds built tables; give the scan file to band-pass it")
         manifest = verify_tables(d)
         if medium is not None:
             n1 = manifest["shading"]["n1"]
@@ -98,6 +104,10 @@ def prepare_tables(source: str | None, medium: str | None, cache: str | None = N
         params = params.replace(medium_ior=parse_medium(medium))
     if model is not None:
         params = params.replace(model=model)
+    if period_mean_m is not None:  # μ alone: σ as for any scan whose μ alone is known (PERIOD_STD_FRACTION)
+        params = params.replace(period_mean_m=period_mean_m, period_std_m=period_std_m)
+    elif period_std_m is not None:
+        params = params.replace(period_std_m=period_std_m)
     key = cache_key(hf.content_hash(), params)
     folder = cache_folder(_cache_root(cache), key)
     if not tables_up_to_date(folder, key):  # missing, stale or damaged: rebuilt from the known source
@@ -262,13 +272,21 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
         parse_medium(args.medium)
     if args.source is not None and not Path(args.source).exists():
         raise UserError(f"{args.source}: no such file or folder")
+    from ..precompute.limits import check_band, parse_length_option
+
+    args.period_mean_m = (None if args.period_mean is None
+                          else parse_length_option(args.period_mean, "period_mean_m", "--period-mean"))
+    args.period_std_m = (None if args.period_std is None
+                         else parse_length_option(args.period_std, "period_std_m", "--period-std"))
+    if args.period_mean_m is not None and args.period_std_m is not None:
+        check_band(args.period_mean_m, args.period_std_m, ("--period-mean", "--period-std"))
     return args
 
 
 def _run(args: argparse.Namespace) -> int:
     check_options(args)
     cam, sun, (w, h) = args.camera, args.sun, args.size
-    table_dir = prepare_tables(args.source, args.medium, args.cache, args.model)
+    table_dir = prepare_tables(args.source, args.medium, args.cache, args.model, args.period_mean_m, args.period_std_m)
     from ..precompute.tables import verify_tables
 
     manifest = verify_tables(table_dir)

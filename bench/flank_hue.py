@@ -7,10 +7,13 @@ its length, where the glossy highlight does not reach) and reports the
 dominant wavelength (CIE 1931 2°, D65 white point, colour-science) of their
 mean linear Rec.709 colour, the 10th–90th percentile of the per-pixel dominant
 wavelength (pixels above 5 % of the flank's 99th-percentile luminance: a few grazing rim pixels must not set it), and the mean
-luminance of the flanks relative to the highlight's peak.  A negative dominant
+luminance of the flanks relative to the highlight's peak, the fraction of the
+panel's pixels clipped in the PNG (a channel ≥ 1), and per model the flanks'
+mean luminance in air over that in water (same light, same units: the
+"no colour in air" figure of the ``periodic-190`` band).  A negative dominant
 wavelength is colour-science's complementary (purple) one.
 
-Usage: ``.venv/bin/python bench/flank_hue.py [--samples 16] [--resolution 240x180]``.
+Usage: ``.venv/bin/python bench/flank_hue.py [--band egg-sac|periodic-190] [--samples 16] [--resolution 240x180]``.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import _bootstrap  # noqa: E402
 _bootstrap.load()
 import colour  # noqa: E402
 
-from model_images import MEDIA, MODELS, render_panel  # noqa: E402  (bench/ is on sys.path: the script's own folder)
+from model_images import BANDS, MEDIA, MODELS, render_panel  # noqa: E402  (bench/ is on sys.path: the script's own folder)
 from structcolor.addon import render_cli  # noqa: E402
 D65_XY = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
 
@@ -59,14 +62,15 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--resolution", default="240x180")
-    p.add_argument("--light", type=float, default=3000.0, help="point light at the camera, W (model_images.py's)")
+    p.add_argument("--band", default="egg-sac", choices=list(BANDS), help="model_images.py's band (egg-sac)")
+    p.add_argument("--light", type=float, help="point light at the camera, W (default: the band's, model_images.BANDS)")
     args = p.parse_args(argv)
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         for medium in MEDIA:
             for model in MODELS:
                 exr = Path(tmp) / f"{medium}-{model}.exr"
-                render_panel(exr, medium, model, args.samples, args.resolution, args.light)
+                render_panel(exr, medium, model, args.samples, args.resolution, args.band, args.light)
                 w, h = (int(x) for x in args.resolution.split("x"))
                 rgb = render_cli._read_exr_rgb(str(exr)).reshape(h, w, 3).astype(np.float64)
                 flank, peak = flank_pixels(rgb)
@@ -81,7 +85,12 @@ def main(argv: list[str] | None = None) -> dict:
                     "dominant_nm_p10_p50_p90": np.percentile(per_px, [10, 50, 90]).round(1).tolist(),
                     "flank_pixels_used": int(bright.shape[0]),
                     "flank_over_highlight_peak": float(np.mean(lum) / peak) if peak > 0 else None,
+                    "flank_mean_luminance": float(np.mean(lum)),
+                    "clipped_fraction": float(np.mean(np.any(rgb >= 1.0, axis=-1))),
                 }
+    for model in MODELS:
+        water, air = out[f"water/{model}"]["flank_mean_luminance"], out[f"air/{model}"]["flank_mean_luminance"]
+        out[f"air_over_water/{model}"] = air / water if water > 0 else None
     print(json.dumps(out))  # the last line (each render prints its own --json line before it)
     return out
 
