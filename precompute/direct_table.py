@@ -172,6 +172,7 @@ def relative_scale_m4(
     fallback_m4: float,
     s_max: float = 2.0,
     energy_cap_m4: float | None = None,
+    retro_visible: bool = True,
 ) -> tuple[float, dict[str, object]]:
     """PSD scale (m⁴ per unit of T) of the paper's relative units: diffraction peak = planar peak.
 
@@ -195,6 +196,14 @@ def relative_scale_m4(
     energy_cap_m4
         The largest scale energy allows (:func:`relative_energy_cap_m4`); the
         peak rule yields to it (``None``: no cap, the paper model).
+    retro_visible
+        Whether the structure's own spectrum reaches a visible wavelength at
+        retro-reflection within θ ≤ :data:`RELATIVE_PEAK_MAX_THETA_DEG`
+        (:func:`.reach.retro_reach_visible`, the grating equation).  If not,
+        whatever ``direct_unit`` holds there is the blur's tail at the CMFs'
+        violet end, and scaling it to the planar peak would multiply the
+        diffraction by ~10⁸ (the paper model, a 190 nm band in air): the
+        fallback is used.
 
     Returns
     -------
@@ -220,7 +229,7 @@ def relative_scale_m4(
     planar = float(planar_peak_per_sr)
     info: dict[str, object] = {"planar_peak_per_sr": planar, "peak_theta_deg": float(tt.ravel()[k]),
                                "peak_phi_deg": float(pp.ravel()[k])}
-    if not (peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
+    if not (retro_visible and peak_unit > 0.0 and math.isfinite(peak_unit) and planar > 0.0):
         info["rule"] = "fallback: no diffraction at retro-reflection within 60 deg (band RMS units)"
         return float(fallback_m4), info
     scale = planar / peak_unit

@@ -12,7 +12,7 @@ from .params import VISIBLE_NM
 from .spectrum import SpectrumResult, table_axis
 from .validate import is_finite_number
 
-__all__ = ["visible_reach", "reach_at_scale", "reach_over_scales", "reach_summary", "REACH_POWER_FRACTION", "VISIBLE_WEIGHT_FRACTION"]
+__all__ = ["visible_reach", "retro_reach_visible", "reach_at_scale", "reach_over_scales", "reach_summary", "REACH_POWER_FRACTION", "VISIBLE_WEIGHT_FRACTION"]
 
 #: Fraction of the band's power allowed to lie below the reach radius: window
 #: leakage and blur tails carry a little power to every frequency, and a
@@ -48,9 +48,27 @@ def visible_reach(spec: SpectrumResult, n1: float) -> dict[str, object]:
     return _reach_from_f_min(f_min, n1)
 
 
-def _reach_from_f_min(f_min: float, n1: float) -> dict[str, object]:
-    """The ``medium`` entry for a lowest powered frequency ``f_min`` (:func:`visible_reach`)."""
-    lam_max_nm = 2.0 * n1 / max(f_min, 1e-300) * 1e9
+def retro_reach_visible(f_min: float | None, n1: float, theta_max_deg: float) -> bool:
+    """Whether retro-reflection (light at the viewer) within ``theta_max_deg`` of the normal diffracts visible colour.
+
+    Retro-reflection probes ``|f| = 2 n1 sin θ / λ`` (grating equation,
+    ``s = 2 ω_xy``), so the lowest powered frequency ``f_min``
+    (:func:`visible_reach`'s) reaches only ``λ ≤ 2 n1 sin θ_max / f_min``;
+    visible by the same weight share as :func:`visible_reach`.  A 190 nm band
+    in air within 60°: λ ≤ 362 nm, none.
+    """
+    if f_min is None or not f_min > 0:
+        return False
+    s_max = 2.0 * math.sin(math.radians(float(theta_max_deg)))
+    return bool(_reach_from_f_min(float(f_min), n1, s_max)["diffraction_visible"])
+
+
+def _reach_from_f_min(f_min: float, n1: float, s_max: float = 2.0) -> dict[str, object]:
+    """The ``medium`` entry for a lowest powered frequency ``f_min`` (:func:`visible_reach`).
+
+    ``s_max``: the largest ``|s| = |(ωi + ωo)_xy|`` considered (2: grazing in, grazing out).
+    """
+    lam_max_nm = n1 * s_max / max(f_min, 1e-300) * 1e9
     w = rgb_weights()
     lam = wavelengths_nm(1.0)
     reach_weight = w[lam <= lam_max_nm].sum(axis=0) / w.sum(axis=0)

@@ -47,8 +47,10 @@ UNITS = ("relative", "physical")
 #: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule; 7: 6 plus issue 12's
 #: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s);
 #: 8: relative units capped by energy (direct_table.relative_energy_cap_m4, issue 12's furnace);
-#: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴.
-TABLES_FORMAT = 9
+#: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴;
+#: 10: relative units fall back to band-RMS units where retro-reflection within 60° reaches no visible
+#: colour by the grating equation (reach.retro_reach_visible; the paper model's 190 nm band in air).
+TABLES_FORMAT = 10
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 #: GGX roughness of each diffraction lobe: near-delta, because the spectrum already

@@ -37,7 +37,8 @@ from .errors import UserError
 from .heightfield import HeightField, check_plausible_heights
 from .limits import check, check_band, check_build_memory
 from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
-from .reach import REACH_POWER_FRACTION, VISIBLE_WEIGHT_FRACTION, reach_at_scale, reach_over_scales, reach_summary, visible_reach
+from .reach import (REACH_POWER_FRACTION, VISIBLE_WEIGHT_FRACTION, reach_at_scale, reach_over_scales, reach_summary,
+                    retro_reach_visible, visible_reach)
 from .spectrum import compute_spectrum, power_band_per_m
 from .table_cache import cache_folder, cache_key
 from .table_io import (  # noqa: F401  (_write_exr: tests patch it through table_io)
@@ -163,6 +164,8 @@ def build_tables(
         DIRECT_LAM_STEP_NM, s_max=direct_s_max, model=model,
     )
     rel_info: dict[str, object] = {"rule": "no power"}
+    no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
+    reach = visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
     if band_rms_scale > 0:
         unit = direct.astype(np.float64) / band_rms_scale
         n1, n2 = params.medium_ior, params.material_ior
@@ -171,10 +174,9 @@ def build_tables(
         cap = relative_energy_cap_m4(float(spectrum.sum()) * spec.texel_per_m**2, n1) if model == "rayleigh-rice" else None
         scales["relative"], rel_info = relative_scale_m4(
             unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2, model), planar, band_rms_scale, s_max=direct_s_max,
-            energy_cap_m4=cap)
+            energy_cap_m4=cap,
+            retro_visible=retro_reach_visible(reach["f_min_power_per_m"], n1, RELATIVE_PEAK_MAX_THETA_DEG))
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
-    no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
-    reach = visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
     scan_hash = hf.content_hash()
     manifest = {
         "structcolor_tables": TABLES_FORMAT,

@@ -247,6 +247,62 @@ class TestPaperClaims:
         assert t225.manifest["diffraction_visible"] is True
         assert 440.0 < t225.manifest["medium"]["reachable_nm"][1] < 460.0
 
+    @staticmethod
+    @functools.lru_cache(maxsize=None)
+    def _egg_band(mu_nm: float, sigma_nm: float, n1: float, model: str):
+        """The egg-sac-like scan (quasi-periodic folds, 36 µm) band-passed at μ ± σ."""
+        hf = egg_sac_like(size_px=768, extent_m=36e-6)
+        return build_tables(hf, BuildParams(period_mean_m=mu_nm * 1e-9, period_std_m=sigma_nm * 1e-9, medium_ior=n1,
+                                            model=model, resolution=256, direct_resolution=64))
+
+    @pytest.mark.parametrize("model", ["paper", "rayleigh-rice"])
+    def test_quasi_periodic_190nm_band_is_dark_in_air(self, model):
+        """The tube's flanks (retro-reflection, light at the camera) of one surface, physical units.
+
+        Retro-reflection diffracts λ = 2 n1 T sin θ: a 190 ± 19 nm band (10 % period jitter) reaches at most
+        2 · 209 nm = 418 nm in air (deep violet, where the eye is nearly blind) and 556 nm in water.  DESIGN
+        §1: with 5–10 % jitter a violet lobe 10–100× weaker than in water, "no colour in air" for the
+        periodic part.  Measured: air/water luminance ≤ 0.034 (paper) / 0.028 (default) over 45–88°.  The
+        egg sac's own 230 ± 72 nm band (μ + σ = 302 nm: up to 604 nm in air) fails the same bound, 0.85–1.6×
+        from 65° on (docs/models_tube.png).
+        """
+        theta = np.array([45.0, 55.0, 65.0, 75.0, 80.0, 85.0, 88.0])
+        w = brdf.direction(theta, np.zeros_like(theta))
+        lum = np.array([0.2126, 0.7152, 0.0722])
+
+        def flank_luminance(mu_nm: float, sigma_nm: float, n1: float) -> np.ndarray:
+            t = self._egg_band(mu_nm, sigma_nm, n1, model)
+            diffraction = brdf.material_rgb_per_sr(t, w, w, "physical") - brdf.glossy_rgb_per_sr(t, w, w, "physical")
+            return diffraction @ lum
+
+        water, air = flank_luminance(190.0, 19.0, 1.33), flank_luminance(190.0, 19.0, 1.0)
+        assert np.all(water[2:] > 0) and water[-1] > 1e3 * air[0]  # water: blue-green from 65° on
+        assert np.all(air <= 0.1 * water), air / water
+        assert np.all(air[:2] < 1e-9 * water.max())  # to 55°: λ ≤ 2 · 209 nm · sin θ < 380 nm, the blur's tail only
+        wide_water, wide_air = flank_luminance(230.0, 72.0, 1.33), flank_luminance(230.0, 72.0, 1.0)
+        assert np.all(wide_air[2:] > 0.5 * wide_water[2:])  # the check can fail: the broad band colours air
+
+    @pytest.mark.parametrize("model", ["paper", "rayleigh-rice"])
+    def test_relative_units_do_not_amplify_the_violet_tail_in_air(self, model):
+        """Relative units set the diffraction peak at retro-reflection within 60° to the planar peak; a
+        190 ± 19 nm band in air reaches there only λ ≤ 2 · 209 nm · sin 60° = 362 nm (grating equation), so the
+        rule falls back to band-RMS units instead of scaling the blur's violet tail up ~10⁸× (format 9: the
+        paper model's air flanks at 10⁴–10⁵× the planar peak).  Water and the 230 ± 72 nm band keep their rule."""
+        from structcolor.precompute.reach import retro_reach_visible
+
+        assert not retro_reach_visible(1 / 209e-9, 1.0, 60.0)
+        assert retro_reach_visible(1 / 209e-9, 1.33, 60.0) and retro_reach_visible(1 / 302e-9, 1.0, 60.0)
+        air = self._egg_band(190.0, 19.0, 1.0, model)
+        assert air.manifest["normalisation"]["relative_peak"]["rule"].startswith("fallback")
+        for other in (self._egg_band(190.0, 19.0, 1.33, model), self._egg_band(230.0, 72.0, 1.0, model)):
+            assert not other.manifest["normalisation"]["relative_peak"]["rule"].startswith("fallback")
+        theta = np.linspace(0.0, 88.0, 45)
+        w = brdf.direction(theta, np.zeros_like(theta))
+        n = brdf.direction(0.0, 0.0)
+        planar = float(brdf.glossy_rgb_per_sr(air, n, n, "relative").max())
+        diffraction = brdf.material_rgb_per_sr(air, w, w, "relative") - brdf.glossy_rgb_per_sr(air, w, w, "relative")
+        assert diffraction.max() < 0.2 * planar  # measured ≤ 0.10 (paper, blue, 88°); format 9: ~10⁵
+
     def test_reach_summary_quotes_the_limits(self):
         """The user-facing line: λ_max = 2 n1 T and θi,min = asin(λ/(n1 T) − 1) (51.3° at 450 nm)."""
         import re
