@@ -13,7 +13,8 @@ mean luminance in air over that in water (same light, same units: the
 "no colour in air" figure of the ``periodic-190`` band).  A negative dominant
 wavelength is colour-science's complementary (purple) one.
 
-Usage: ``.venv/bin/python bench/flank_hue.py [--band egg-sac|periodic-190] [--samples 16] [--resolution 240x180]``.
+Usage: ``.venv/bin/python bench/flank_hue.py [--band egg-sac|periodic-190] [--units relative|physical] [--light W]
+[--samples 16] [--resolution 240x180] | tail -1``.
 """
 
 from __future__ import annotations
@@ -64,13 +65,14 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--resolution", default="240x180")
     p.add_argument("--band", default="egg-sac", choices=list(BANDS), help="model_images.py's band (egg-sac)")
     p.add_argument("--light", type=float, help="point light at the camera, W (default: the band's, model_images.BANDS)")
+    p.add_argument("--units", choices=("relative", "physical"), help="override the band's units (model_images.BANDS)")
     args = p.parse_args(argv)
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         for medium in MEDIA:
             for model in MODELS:
                 exr = Path(tmp) / f"{medium}-{model}.exr"
-                render_panel(exr, medium, model, args.samples, args.resolution, args.band, args.light)
+                render_panel(exr, medium, model, args.samples, args.resolution, args.band, args.light, args.units)
                 w, h = (int(x) for x in args.resolution.split("x"))
                 rgb = render_cli._read_exr_rgb(str(exr)).reshape(h, w, 3).astype(np.float64)
                 flank, peak = flank_pixels(rgb)

@@ -55,13 +55,16 @@ BANDS: dict[str, dict[str, str]] = {
 
 
 def render_panel(out: Path, medium: str, model: str, samples: int, resolution: str, band: str = "egg-sac",
-                 light_w: float | None = None) -> None:
-    """One panel: the tube in ``medium`` with ``model`` and ``band``, point light at the camera, written to ``out``."""
+                 light_w: float | None = None, units: str | None = None) -> None:
+    """One panel: the tube in ``medium`` with ``model`` and ``band``, point light at the camera, written to ``out``.
+
+    ``light_w`` and ``units`` override the band's (:data:`BANDS`)."""
     b = BANDS[band]
     light = b["light"] if light_w is None else str(light_w)
+    units = units or b["units"]
     rc = render_cli.main(["-o", str(out), "--mesh", "tube", "--medium", medium, "--point-at-camera", light,
                           "--samples", str(samples), "--resolution", resolution, "--model", model,
-                          "--period-mean", b["period_mean"], "--period-std", b["period_std"], "--units", b["units"],
+                          "--period-mean", b["period_mean"], "--period-std", b["period_std"], "--units", units,
                           "--json"])
     if rc != 0:
         raise SystemExit(f"render failed: {band} {medium} {model}")

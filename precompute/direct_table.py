@@ -40,7 +40,9 @@ RELATIVE_RULE = (
     "Strength scales it from there. Energy wins over that rule: the scale is capped where the glossy's "
     "total integrated scatter (4 pi n1 sigma / lambda)^2 reaches 1 at normal incidence and 380 nm, so glossy + "
     "diffraction stay within the Fresnel reflectance (the manifest's relative_peak says whether the cap "
-    "applied and the diffraction peak over the planar peak it leaves: peak_over_planar)"
+    "applied and the diffraction peak over the planar peak it leaves: peak_over_planar). Where by the grating "
+    "equation no visible wavelength reaches retro-reflection within 60 deg (a 190 nm band in air), the band's "
+    "heights are scaled to reference_rms_m instead (relative_peak.rule: fallback)"
 )
 #: Spectral step of the direct-light table's λ sum: bench/direct_table.py measured
 #: mean ΔE2000 0.034 (1 nm), 0.038 (2 nm), 0.053 (3 nm), 0.089 (10 nm), 0.75 (50 nm)

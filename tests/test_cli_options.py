@@ -121,6 +121,10 @@ RENDER_CASES = [
     (["-o", "{tmp}"], "must end in .png or .exr"),
     (["-o", "{tmp}/dir.png"], "is a folder"),
     (["--medium", "oil"], "medium: 'oil'"),
+    (["--period-mean", "190"], "--period-mean: 190 m is outside the valid range 1 nm … 1 mm; a bare number is metres: did you mean 190nm?"),
+    (["--period-mean", "190nm", "--period-std", "200nm"], "--period-std: σ = 200 nm must be below the period mean μ = 190 nm"),
+    (["--period-std", "-3nm"], "--period-std: -3 nm is outside the valid range"),
+    (["--period-mean", "190nm"], "holds built tables; give the scan file to band-pass it"),
     (["--bogus"], "unrecognized arguments: --bogus"),
 ]
 
@@ -248,3 +252,17 @@ def test_a_refusing_system_is_one_line(capsys, tables, tmp_path, monkeypatch):
     assert main(["slice", str(tables), "--wi", "60,180", "-o", str(tmp_path / "s.png"), "--size", "8"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "No space left on device" in err and "s.png" in err
+
+
+def test_render_band_options_build_the_embedded_scan_at_that_band(tmp_path):
+    """``render --period-mean/--period-std`` band-pass the embedded scan (bench/model_images.py's 190 nm
+    band); μ alone takes σ = 30 % of μ, as for any scan whose μ alone is known."""
+    from structcolor.addon import render_cli
+    from structcolor.precompute.tables import verify_tables
+
+    cache = str(tmp_path / "cache")
+    both = verify_tables(render_cli.prepare_tables(None, "air", cache, "paper", 190e-9, 19e-9))
+    assert both["band"]["period_mean_m"] == 190e-9 and both["band"]["period_std_m"] == 19e-9
+    assert both["params"]["model"] == "paper" and both["shading"]["n1"] == 1.0
+    alone = verify_tables(render_cli.prepare_tables(None, "air", cache, "paper", 190e-9))
+    assert alone["band"]["period_std_m"] == pytest.approx(57e-9)
