@@ -605,8 +605,8 @@ def direct_rgb_per_sr(
 #: Elements (texel subsamples × wavelengths) the lobes' expectation evaluates at once (memory bound).
 _LOBE_CHUNK = 1 << 19
 #: Radius (in lobe roughness α, + 10⁻³) about wi in the projected disk inside which the lobes'
-#: expectation subsamples texels; beyond it a lobe varies by < 20 % over a texel's image and each
-#: texel counts once at its centre.  Nothing is cut off: a GGX lobe's tail holds ≈ 4α²/r² of its
+#: expectation subsamples texels; beyond it a lobe (∝ r⁻⁴) varies by about 4·(texel image)/r over a
+#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  Nothing is cut off: a GGX lobe's tail holds ≈ 4α²/r² of its
 #: energy beyond r (1 % beyond 20α), and on a sharp spectrum those tails are what colours the skirts.
 LOBE_NEAR_ALPHAS = 20.0
 
