@@ -434,7 +434,7 @@ def add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--denoise", action="store_true", help="OpenImageDenoise on the final image")
     p.add_argument("--direct-spectral-step", metavar="NM",
                    help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
-    p.add_argument("--lobe-roughness", help="override the diffraction lobes' GGX α, in (0, 1] (default: the glossy α)")
+    p.add_argument("--lobe-roughness", help="override the diffraction lobes' Beckmann α, in (0, 1] (default: the glossy α)")
     for field in ("model", "units"):
         d = PARAMS[field]
         p.add_argument(d.flag, choices=d.choices, help=f"{d.description} (default: the tables' own)")

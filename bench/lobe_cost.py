@@ -37,7 +37,7 @@ from structcolor.precompute.tables import build_tables, write_tables  # noqa: E4
 
 _DRAW = "int n_draws = (k_lobes + 1) / 2;"
 _READ = "color at = sc_texel(AliasTable, row, col, res);"
-_LOBE = 'acc = w * microfacet("ggx", h, LobeRoughness, 0.0, 0) + acc;'
+_LOBE = 'acc = w * microfacet("beckmann", h, LobeRoughness, 0.0, 0) + acc;'
 _CHECK = ('color probe = (color)texture(need, 0.5, 0.5, "interp", "closest", "width", 0.0, '
           '"missingcolor", color(-1));')
 #: variant → list of (text in the shipped shader, replacement).

@@ -17,6 +17,7 @@ light: its noise grows about as 1/α.  Writes ``bench/results/lobe_roughness.jso
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -54,6 +55,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--alphas", default="0.01,0.005")
     ap.add_argument("--samples", type=int, default=64)
     ap.add_argument("--resolution", type=int, default=32)
+    ap.add_argument("--dists", default=brdf.LOBE_DISTRIBUTION,
+                    help="lobe distributions to compare, e.g. beckmann,ggx (the shader and its NumPy twin)")
     args = ap.parse_args(argv)
     alphas = [float(a) for a in args.alphas.split(",")]
     file, params = pa.SCANS["bipm grating (water)"]
@@ -66,35 +69,59 @@ def main(argv: list[str] | None = None) -> list[dict]:
             wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
             ref = shader_helpers.reference(tmp / "tables", wi_deg, wo_deg, SUN)
             mat_d = brdf.material_rgb_per_sr(t, wi, wo) - brdf.glossy_rgb_per_sr(t, wi, wo)
-            for a in alphas:
-                lobes_d = brdf.rendered_diffraction_rgb_per_sr(t, wi, wo, pa.LOBE_LAM_STEP_NM, lobe_alpha=a,
-                                                               texel_subsamples=pa.lobe_subsamples(a))
-                scene = ss.new_scene()
-                ss.configure_render(scene, args.samples, (args.resolution, args.resolution))
-                ob = ss.add_mesh(scene, "plane")
-                ss.add_camera(scene, *wo_deg)
-                ss.add_sun(scene, *wi_deg, SUN)
-                mat = scm.apply_material(ob, str(tmp / "tables"), mode="lobes", lobes=8)
-                scm.script_node(mat).inputs["LobeRoughness"].default_value = a
-                t0 = time.perf_counter()
-                _, img = shader_helpers.render(scene, tmp, "r.exr")
-                secs = time.perf_counter() - t0
-                pix = img.reshape(-1, 3)
-                mean = pix.mean(axis=0)
-                lum = pix @ LUMA
-                row = {
-                    "wi_deg": wi_deg, "wo_deg": wo_deg, "lobe_alpha": a, "samples": args.samples,
-                    "pixels": int(pix.shape[0]),
-                    "render_over_material": (mean / ref).tolist(),
-                    "rel_se_of_mean": (pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0]) / mean).tolist(),
-                    "pixel_rel_std_luminance": float(lum.std(ddof=1) / lum.mean()),
-                    "numpy_lobes_vs_material_dE2000": pa.delta_e2000(lobes_d, mat_d, mat_d),
-                    "render_seconds": secs,
-                }
+            for dist, a in [(d, a) for d in args.dists.split(",") for a in alphas]:
+                with _lobe_distribution(dist, tmp):
+                    lobes_d = brdf.rendered_diffraction_rgb_per_sr(t, wi, wo, pa.LOBE_LAM_STEP_NM, lobe_alpha=a,
+                                                                   texel_subsamples=pa.lobe_subsamples(a))
+                    row = _render_row(args, tmp, wi_deg, wo_deg, a, ref, lobes_d, mat_d)
+                row["lobe_distribution"] = dist
                 print(json.dumps(row), flush=True)
                 out.append(row)
     (ROOT / "bench" / "results" / "lobe_roughness.json").write_text(json.dumps(out, indent=2))
     return out
+
+
+@contextlib.contextmanager
+def _lobe_distribution(dist: str, tmp: Path):
+    """The shader and brdf's expectation with lobes of ``dist`` (a variant of the shipped shader)."""
+    shipped_src, shipped_path, shipped_dist = scm.shader_source(), scm.SHADER_PATH, brdf.LOBE_DISTRIBUTION
+    call = f'microfacet("{shipped_dist}", h, LobeRoughness'
+    if call not in shipped_src:
+        raise SystemExit(f"lobe_roughness: the shader no longer contains {call!r}")
+    path = tmp / f"lobes_{dist}.osl"
+    path.write_text(shipped_src.replace(call, f'microfacet("{dist}", h, LobeRoughness'))
+    scm.SHADER_PATH, brdf.LOBE_DISTRIBUTION = path, dist
+    try:
+        yield
+    finally:
+        scm.SHADER_PATH, brdf.LOBE_DISTRIBUTION = shipped_path, shipped_dist
+
+
+def _render_row(args, tmp: Path, wi_deg, wo_deg, a: float, ref, lobes_d, mat_d) -> dict:
+    """Render the bipm patch in lobes mode at roughness ``a``: its mean, noise and the NumPy ΔE."""
+    scene = ss.new_scene()
+    ss.configure_render(scene, args.samples, (args.resolution, args.resolution))
+    ob = ss.add_mesh(scene, "plane")
+    ss.add_camera(scene, *wo_deg)
+    ss.add_sun(scene, *wi_deg, SUN)
+    mat = scm.apply_material(ob, str(tmp / "tables"), mode="lobes", lobes=8)
+    scm.script_node(mat).inputs["LobeRoughness"].default_value = a
+    t0 = time.perf_counter()
+    _, img = shader_helpers.render(scene, tmp, "r.exr")
+    secs = time.perf_counter() - t0
+    pix = img.reshape(-1, 3)
+    mean = pix.mean(axis=0)
+    lum = pix @ LUMA
+    row = {
+        "wi_deg": wi_deg, "wo_deg": wo_deg, "lobe_alpha": a, "samples": args.samples,
+        "pixels": int(pix.shape[0]),
+        "render_over_material": (mean / ref).tolist(),
+        "rel_se_of_mean": (pix.std(axis=0, ddof=1) / math.sqrt(pix.shape[0]) / mean).tolist(),
+        "pixel_rel_std_luminance": float(lum.std(ddof=1) / lum.mean()),
+        "numpy_lobes_vs_material_dE2000": pa.delta_e2000(lobes_d, mat_d, mat_d),
+        "render_seconds": secs,
+    }
+    return row
 
 
 if __name__ == "__main__":

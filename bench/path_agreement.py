@@ -2,7 +2,7 @@
 
 Both paths estimate one BRDF, ``brdf.material_rgb_per_sr``: the spectrum
 carries the incoherent-scattering blur once (in frequency space), the direct
-path reads L(s) built from it, the lobes are near-delta GGX lobes about
+path reads L(s) built from it, the lobes are near-delta Beckmann lobes about
 directions drawn from its alias table.  Over random visible (ωi, ωo) pairs
 on two real scans in water this prints, per scan, the CIEDE2000 difference of
 the diffraction colours (both scaled so that the material's colour has
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--lobe-alpha", type=float, default=None, help="lobes' GGX roughness (default: the tables', LOBE_ALPHA)")
+    ap.add_argument("--lobe-alpha", type=float, default=None, help="lobes' Beckmann roughness (default: the tables', LOBE_ALPHA)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "path_agreement.json")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()

@@ -141,6 +141,12 @@ DEFAULT_MODEL = MODELS[0]
 
 #: Smallest cosine used in divisions (grazing directions stay finite).
 COS_EPS = 1e-6
+#: Microfacet distribution of the diffraction lobes (the shader's ``microfacet("beckmann", ...)``;
+#: tests/test_shader_formulas.py holds the two equal).  Beckmann, not GGX: a GGX lobe keeps
+#: ≈ 4α²/r² of its energy beyond r, and on a sharp spectrum those heavy tails colour the dark
+#: skirts of a grating's peaks (bipm in water, α = 0.01: lobes vs material ΔE2000 median 0.67 with
+#: GGX, 0.16 with Beckmann; bench/path_agreement.py); Beckmann falls off as exp(−tan²θ/α²).
+LOBE_DISTRIBUTION = "beckmann"
 #: Reference wavelength (nm, in vacuum) of the ``paper`` model's λ⁻² weight
 #: ``4π²(n1/λ)²(n1/λ_ref)²`` (:func:`spectral_prefactor`; the OSL's SC_PAPER_REF_NM).
 PAPER_REF_NM = 550.0
@@ -606,8 +612,9 @@ def direct_rgb_per_sr(
 _LOBE_CHUNK = 1 << 19
 #: Radius (in lobe roughness α, + 10⁻³) about wi in the projected disk inside which the lobes'
 #: expectation subsamples texels; beyond it a lobe (∝ r⁻⁴) varies by about 4·(texel image)/r over a
-#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  Nothing is cut off: a GGX lobe's tail holds ≈ 4α²/r² of its
-#: energy beyond r (1 % beyond 20α), and on a sharp spectrum those tails are what colours the skirts.
+#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  Nothing is cut off
+#: (a GGX lobe's tail would hold ≈ 4α²/r² of its energy beyond r; :data:`LOBE_DISTRIBUTION`'s Beckmann
+#: lobe holds nothing there, so the far texels cost time but add nothing).
 LOBE_NEAR_ALPHAS = 20.0
 
 
@@ -629,7 +636,7 @@ def _lobe_energy_sum(
     energy = rho * sc * sc * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
     hv = wi_k + wo
     hv /= np.linalg.norm(hv, axis=1, keepdims=True)
-    return np.bincount(li, weights=energy * microfacet_eval(wi, wo, hv, alpha, "ggx"), minlength=minlength)
+    return np.bincount(li, weights=energy * microfacet_eval(wi, wo, hv, alpha, LOBE_DISTRIBUTION), minlength=minlength)
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -646,7 +653,8 @@ def rendered_diffraction_rgb_per_sr(
     """Expected value of the shader's diffraction lobes for one (wi, wo) pair (1/sr, RGB).
 
     The shader samples (λ, f) with f from the alias table, maps each pair to
-    the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a GGX lobe
+    the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a lobe
+    (:data:`LOBE_DISTRIBUTION`)
     of roughness ``lobe_alpha`` about the half vector of (wi_k, wo), weighted
     by the energy ρ_d(wi_k) cos θi_k dω_k.  This sums the same over every
     texel and every λ (rectangle rule, ``lam_step_nm``), then divides by
@@ -739,7 +747,7 @@ def material_rgb_per_sr(
     on the tables' spectrum, which carries the incoherent-scattering blur,
     plus the glossy highlight.  The direct-light path approximates it by its
     table L(s) (bilinear, :data:`.tables.DIRECT_LAM_STEP_NM`), the lobes by
-    near-delta GGX lobes about sampled directions; tests of both compare with
+    near-delta Beckmann lobes about sampled directions; tests of both compare with
     this function.  ``period_scale`` c and ``orientation_deg`` ψ: the
     structure scaled laterally by c and turned by ψ (the shader's Period
     Scale and Orientation inputs; module docstring).

@@ -53,7 +53,7 @@ UNITS = ("relative", "physical")
 TABLES_FORMAT = 10
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
-#: GGX roughness of each diffraction lobe: near-delta, because the spectrum already
+#: Roughness of each diffraction lobe (Beckmann, brdf.LOBE_DISTRIBUTION): near-delta, because the spectrum already
 #: carries the incoherent-scattering blur (spectrum.scattering_blur).  Wider lobes
 #: blur a second time, anisotropically and with heavy tails, which is what made the
 #: lobes and the direct table disagree (DESIGN.md §1, measured 2026-12-16).

@@ -284,3 +284,12 @@ def test_direct_spot_matches_cycles_spot(tmp_path):
     peak = cycles.max()
     assert peak > 0 and (cycles < 0.02 * peak).mean() > 0.1 and ((cycles > 0.1 * peak) & (cycles < 0.9 * peak)).mean() > 0.05
     np.testing.assert_allclose(ours, cycles, rtol=0.02, atol=0.01 * peak)
+
+
+def test_lobe_closure_is_the_expectations_distribution():
+    """The shader emits its diffraction lobes with the microfacet distribution that
+    brdf.rendered_diffraction_rgb_per_sr sums (brdf.LOBE_DISTRIBUTION), once."""
+    import re
+
+    calls = re.findall(r'microfacet\("(\w+)",\s*h,\s*LobeRoughness', scm.shader_source())
+    assert calls == [brdf.LOBE_DISTRIBUTION]

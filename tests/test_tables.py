@@ -189,7 +189,7 @@ class TestReferenceValues:
 
     def test_rendered_expectation_converges_in_its_quadrature(self, egg_tables, monkeypatch):
         """The lobes' expectation is a quadrature of what the shader integrates (λ continuous, f
-        jittered in the texel, every lobe's whole GGX tail): 4 nm with 2² points per texel near wi
+        jittered in the texel, every lobe whole): 4 nm with 2² points per texel near wi
         (bench/path_agreement.py's) within 2 % of 1 nm with 6² on these coarse 256² tables (measured
         1.1 %, green), and the texels far from wi taken at their centre within 0.1 % of subsampling
         every texel."""
@@ -201,10 +201,12 @@ class TestReferenceValues:
         every = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=4.0, texel_subsamples=2)
         np.testing.assert_allclose(base, every, rtol=1e-3)
 
-    def test_rendered_expectation_keeps_the_lobe_tails(self):
+    def test_rendered_expectation_has_no_heavy_lobe_tail(self, monkeypatch):
         """One texel of power: at wi 40α from its lobe (outside any near-wi window) the expectation
-        is the lobe's tail, not 0 — Cycles evaluates the GGX closure everywhere, and those tails
-        (≈ 4α²/r² of a lobe's energy beyond r) are what fills a grating's dark skirts."""
+        sums every lobe whole, as Cycles evaluates the closure everywhere.  The shader's Beckmann
+        lobes (brdf.LOBE_DISTRIBUTION) leave nothing there; GGX lobes, whose tails (≈ 4α²/r² of a
+        lobe's energy beyond r) coloured a grating's dark skirts, leave 1.6e-3 of the peak — the
+        control that shows the sum reaches the far texels."""
         t = build_tables(egg_sac_like(size_px=256, extent_m=12e-6), EGG.replace(resolution=64))
         spec = np.zeros_like(t.spectrum)
         i, j = np.unravel_index(np.argmax(t.spectrum), spec.shape)
@@ -218,11 +220,18 @@ class TestReferenceValues:
         centre = -wo[:2] - lam * 1e-9 / one.n1 * f
         away = centre + 40 * one.lobe_alpha * np.array([-u[1], u[0]])  # across the line the lobes sweep over λ
         wi = np.array([*away, math.sqrt(1 - away @ away)])
-        tail = brdf.rendered_diffraction_rgb_per_sr(one, wi, wo, lam_step_nm=1.0)
         peak_wi = np.array([*centre, math.sqrt(1 - centre @ centre)])
-        peak = brdf.rendered_diffraction_rgb_per_sr(one, peak_wi, wo, lam_step_nm=1.0)
-        assert tail.sum() > 0
-        assert tail.sum() < 1e-2 * peak.sum()  # measured 1.6e-3: the lines of lobes over λ, seen 40α off
+
+        def tail_over_peak() -> float:
+            tail = brdf.rendered_diffraction_rgb_per_sr(one, wi, wo, lam_step_nm=1.0)
+            peak = brdf.rendered_diffraction_rgb_per_sr(one, peak_wi, wo, lam_step_nm=1.0)
+            assert peak.sum() > 0
+            return float(tail.sum() / peak.sum())
+
+        assert brdf.LOBE_DISTRIBUTION == "beckmann"
+        assert tail_over_peak() < 1e-9
+        monkeypatch.setattr(brdf, "LOBE_DISTRIBUTION", "ggx")
+        assert 1e-4 < tail_over_peak() < 1e-2  # measured 1.6e-3: the lines of GGX lobes over λ, seen 40α off
 
 
 def _afm_files(afm_dir: Path) -> list[Path]:
