@@ -40,15 +40,50 @@ _READ = "color at = sc_texel(AliasTable, row, col, res);"
 _LOBE = 'acc = w * microfacet("ggx", h, LobeRoughness, 0.0, 0) + acc;'
 _CHECK = ('color probe = (color)texture(need, 0.5, 0.5, "interp", "closest", "width", 0.0, '
           '"missingcolor", color(-1));')
+_IDX = "int idx = min((int)floor(rd[0] * texels), res * res - 1);"
+_IDX_CONSEC = "int idx = (min((int)floor(sc_rand(P, Seed, 0, 1) * texels), res * res - 1) + k) % (res * res);"
+_TEXEL = ('return (color)texture(path, ((float)col + 0.5) / (float)res, ((float)(res - row) - 0.5) / (float)res,\n'
+          '                        "interp", "closest", "width", 0.0, "wrap", "clamp", "missingcolor", color(-1));')
 #: variant → list of (text in the shipped shader, replacement).
 VARIANTS: dict[str, list[tuple[str, str]]] = {
     "shipped": [],
     "unshared": [(_DRAW, "int n_draws = k_lobes;")],
     "extra-read": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, col, row, res);"
                            "\n          at[2] += 1e-30 * extra[2];")],
+    "extra-read-same": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, row, col, res);"
+                                "\n          at[2] += 1e-30 * extra[2];")],
+    "extra-hash": [(_READ, _READ + "\n          vector extra = sc_rand3(P, Seed, k, 7);"
+                           "\n          at[2] += 1e-30 * extra[2];")],
     "no-closures": [(_LOBE, "acc = (1e-30 * w * h[2]) * emission() + acc;")],
     "no-table-check": [(_CHECK, "color probe = color(0);")],
+    "no-alias-read": [(_READ, "color at = color(0.5, 3, 0);")],
+    # Cost only (the draws of a shade are then neighbours in the table, correlated as it is laid out):
+    # consecutive buckets from one random start, mostly one OIIO tile.
+    "consecutive": [(_IDX, _IDX_CONSEC)],
+    "consecutive-unshared": [(_IDX, _IDX_CONSEC), (_DRAW, "int n_draws = k_lobes;")],
+    "min-options": [(_TEXEL, 'return (color)texture(path, ((float)col + 0.5) / (float)res, '
+                             '((float)(res - row) - 0.5) / (float)res, "interp", "closest", "missingcolor", color(-1));')],
+    "shared4": [(_DRAW, "int n_draws = (k_lobes + 3) / 4;")],
+    "tiled-one": [],
+    "tiled-64": [],
 }
+#: variant → alias.exr rewritten as a tiled OpenEXR with tiles of this many texels a side
+#: (0: the whole table in one tile); the shader is the shipped one.
+TILED: dict[str, int] = {"tiled-one": 0, "tiled-64": 64}
+
+
+def _tiled_alias(src: Path, dst: Path, tile: int) -> Path:
+    """Copy of the alias table ``src`` as a tiled OpenEXR (same texels, same channels)."""
+    import OpenEXR
+
+    with OpenEXR.File(str(src)) as f:
+        rgb = f.channels()["RGB"].pixels.copy()
+    td = OpenEXR.TileDescription()
+    td.xSize = td.ySize = tile or rgb.shape[0]
+    td.mode = OpenEXR.ONE_LEVEL
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.tiledimage, "tiles": td},
+                 {"RGB": rgb}).write(str(dst))
+    return dst
 
 
 def variant_source(name: str) -> str:
@@ -77,20 +112,29 @@ def main(argv: list[str] | None = None) -> dict:
     for name in args.variants.split(","):
         path = tmp / f"{name}.osl"
         path.write_text(variant_source(name))
-        base_t, lobe_t = [], []
+        if name in TILED:
+            alias_file = _tiled_alias(egg / "alias.exr", tmp / f"{name}.exr", TILED[name])
+        base_t, lobe_t, base_c, lobe_c = [], [], [], []
         for _ in range(args.pairs):
             scene, ob = sc._patch_scene(args, (60, 0), (60, 0))
             ss.principled_glossy(ob, sh["glossy_alpha"], sh["n1"], sh["n2"])
-            base_t.append(min(sc.render_scene(scene, out)["seconds"] for _ in range(2)))
+            t = [sc.timed_render(scene, out) for _ in range(2)]
+            base_t.append(min(x[0] for x in t))
+            base_c.append(min(x[1] for x in t))
             scm.SHADER_PATH = path
             try:
                 scene, ob = sc._patch_scene(args, (60, 0), (60, 0))
-                scm.apply_material(ob, str(egg), mode="lobes", lobes=8)
-                lobe_t.append(min(sc.render_scene(scene, out)["seconds"] for _ in range(2)))
+                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8)
+                if name in TILED:
+                    scm.script_node(mat).inputs["AliasTable"].default_value = str(alias_file)
+                t = [sc.timed_render(scene, out) for _ in range(2)]
+                lobe_t.append(min(x[0] for x in t))
+                lobe_c.append(min(x[1] for x in t))
             finally:
                 scm.SHADER_PATH = shipped_path
         result[name] = {"baseline_s": statistics.median(base_t), "lobes_s": statistics.median(lobe_t),
-                        "ratio": statistics.median(lobe_t) / statistics.median(base_t)}
+                        "ratio": statistics.median(lobe_t) / statistics.median(base_t),
+                        "ratio_cpu": statistics.median(lobe_c) / statistics.median(base_c)}
         print(json.dumps({name: result[name]}), flush=True)
     return result
 
