@@ -3,15 +3,26 @@
 Each variant is the shipped ``osl/structcolor.osl`` with one textual edit,
 written to a temporary file that ``addon.material`` compiles instead:
 
-* ``shipped``     — as is (lobes k and k + ⌈K/2⌉ share one alias-table draw);
+* ``shipped``     — as is (lobes k and k + ⌈K/2⌉ share one alias-table draw; the
+  draws of a shade read consecutive shuffled buckets);
+* ``random-buckets`` — each draw reads its own uniform bucket (the access pattern
+  before the shuffled buckets: one cache miss per draw);
 * ``unshared``    — one alias-table draw per lobe (the shader before the sharing);
-* ``extra-read``  — shipped plus one more random alias-table read per lobe, result unused;
+* ``extra-read``  — shipped plus one more random alias-table read per draw, result unused;
+* ``extra-read-same`` — the same, re-reading the draw's own bucket (call cost without the miss);
+* ``extra-hash``  — shipped plus one more ``noise("hash")`` call per draw;
+* ``shared4``     — four lobes share one draw instead of two (cost only; more noise);
+* ``no-alias-read`` — a constant bucket instead of the read (note: half the draws then land
+  on a corner texel, evanescent, so it also skips lobes: a lower bound, not the read's cost);
+* ``min-options`` — ``sc_texel`` without the "width" and "wrap" options;
+* ``tiled-one`` / ``tiled-64`` — alias.exr rewritten as a tiled OpenEXR (one tile; 64² tiles);
 * ``no-closures`` — every per-lobe computation kept, but no GGX closure emitted.
 * ``no-table-check`` — without the texel probe that detects a missing table file (issue 15;
   since issue 12's cost pass it runs only where no table read of the shade already told).
 
 Renders alternate baseline and variant (flat patch, sun at 60°, 64², 256 spp),
-best of 2 per pair, median over pairs; prints the ratio per variant.  Usage::
+best of 2 per pair, median over pairs; prints the ratio per variant (wall and
+CPU seconds) and the lobe image's pixel noise (std/mean per channel) and mean.  Usage::
 
     .venv/bin/python bench/lobe_cost.py [--variants shipped,unshared] [--pairs 5]
 """
@@ -36,34 +47,33 @@ from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
 from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
 
 _DRAW = "int n_draws = (k_lobes + 1) / 2;"
-_READ = "color at = sc_texel(AliasTable, row, col, res);"
+_READ = "color at = sc_texel(AliasTable, brow, bucket - brow * res, res);"
+_BUCKET = "int bucket = (first_bucket + k) % (res * res);"
 _LOBE = 'acc = w * microfacet("ggx", h, LobeRoughness, 0.0, 0) + acc;'
 _CHECK = ('color probe = (color)texture(need, 0.5, 0.5, "interp", "closest", "width", 0.0, '
           '"missingcolor", color(-1));')
-_IDX = "int idx = min((int)floor(rd[0] * texels), res * res - 1);"
-_IDX_CONSEC = "int idx = (min((int)floor(sc_rand(P, Seed, 0, 1) * texels), res * res - 1) + k) % (res * res);"
 _TEXEL = ('return (color)texture(path, ((float)col + 0.5) / (float)res, ((float)(res - row) - 0.5) / (float)res,\n'
           '                        "interp", "closest", "width", 0.0, "wrap", "clamp", "missingcolor", color(-1));')
 #: variant → list of (text in the shipped shader, replacement).
 VARIANTS: dict[str, list[tuple[str, str]]] = {
     "shipped": [],
     "unshared": [(_DRAW, "int n_draws = k_lobes;")],
-    "extra-read": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, col, row, res);"
+    "extra-read": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, bucket - brow * res, brow, res);"
                            "\n          at[2] += 1e-30 * extra[2];")],
-    "extra-read-same": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, row, col, res);"
+    "extra-read-same": [(_READ, _READ + "\n          color extra = sc_texel(AliasTable, brow, bucket - brow * res, res);"
                                 "\n          at[2] += 1e-30 * extra[2];")],
     "extra-hash": [(_READ, _READ + "\n          vector extra = sc_rand3(P, Seed, k, 7);"
                            "\n          at[2] += 1e-30 * extra[2];")],
     "no-closures": [(_LOBE, "acc = (1e-30 * w * h[2]) * emission() + acc;")],
     "no-table-check": [(_CHECK, "color probe = color(0);")],
     "no-alias-read": [(_READ, "color at = color(0.5, 3, 0);")],
-    # Cost only (the draws of a shade are then neighbours in the table, correlated as it is laid out):
-    # consecutive buckets from one random start, mostly one OIIO tile.
-    "consecutive": [(_IDX, _IDX_CONSEC)],
-    "consecutive-unshared": [(_IDX, _IDX_CONSEC), (_DRAW, "int n_draws = k_lobes;")],
+    # Each draw its own uniform bucket (the layout before the shuffled buckets; as unbiased).
+    "random-buckets": [(_BUCKET, "int bucket = min((int)floor(rd[0] * texels), res * res - 1);")],
     "min-options": [(_TEXEL, 'return (color)texture(path, ((float)col + 0.5) / (float)res, '
                              '((float)(res - row) - 0.5) / (float)res, "interp", "closest", "missingcolor", color(-1));')],
     "shared4": [(_DRAW, "int n_draws = (k_lobes + 3) / 4;")],
+    # Fixed per-render cost: the direct-light block removed from the source (lobes mode never runs it).
+    "no-direct-code": [("  if (Mode == 1 || Mode == 2) {\n    float hs", "  if (0) {\n    float hs")],
     "tiled-one": [],
     "tiled-64": [],
 }
@@ -130,11 +140,15 @@ def main(argv: list[str] | None = None) -> dict:
                 t = [sc.timed_render(scene, out) for _ in range(2)]
                 lobe_t.append(min(x[0] for x in t))
                 lobe_c.append(min(x[1] for x in t))
+                stats = sc.render_stats[-1]
             finally:
                 scm.SHADER_PATH = shipped_path
         result[name] = {"baseline_s": statistics.median(base_t), "lobes_s": statistics.median(lobe_t),
                         "ratio": statistics.median(lobe_t) / statistics.median(base_t),
-                        "ratio_cpu": statistics.median(lobe_c) / statistics.median(base_c)}
+                        "ratio_cpu": statistics.median(lobe_c) / statistics.median(base_c),
+                        # Pixel noise of the flat patch (std/mean per channel; the render is deterministic).
+                        "noise_rel": [sd / m if m > 0 else 0.0 for sd, m in zip(stats["std_rgb"], stats["mean_rgb"])],
+                        "mean_rgb": stats["mean_rgb"]}
         print(json.dumps({name: result[name]}), flush=True)
     return result
 

@@ -1,11 +1,21 @@
-"""Walker/Vose alias table: sampling the spectrum's texels in proportion to their power (the lobe path)."""
+"""Walker/Vose alias table: sampling the spectrum's texels in proportion to their power (the lobe path).
+
+:func:`build_alias_table` gives the table per texel; :func:`alias_buckets` lays it
+out as the shader reads it (``alias.exr``): buckets in a fixed shuffled order, so
+that the few draws of one shading point, taken from consecutive buckets, sit in
+one or two cache lines and are still independent texels of the spectrum.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["build_alias_table"]
+__all__ = ["build_alias_table", "alias_buckets", "ALIAS_SHUFFLE_SEED"]
+
+
+#: Seed of the fixed bucket order of :func:`alias_buckets` (a build is reproducible byte for byte).
+ALIAS_SHUFFLE_SEED = 0x5C12
 
 
 #: Rounds of bulk pairing before the few texels left go through Vose's loop.
@@ -94,3 +104,38 @@ def build_alias_table(weights: NDArray[np.float64]) -> NDArray[np.float32]:
     out[:, 1] = alias
     out[:, 2] = prob
     return out.reshape(n_rows, n_cols, 3).astype(np.float32)
+
+
+def alias_buckets(table: NDArray[np.float32]) -> NDArray[np.float32]:
+    """The alias table as ``alias.exr`` holds it: ``(N, N, 3)`` float32 buckets in a shuffled order.
+
+    Bucket ``b`` (flat index, row-major) holds ``(keep threshold, texel, alias
+    texel)`` of texel ``π(b)``, ``π`` a fixed pseudo-random permutation
+    (:data:`ALIAS_SHUFFLE_SEED`).  Sampling: pick a bucket ``b`` uniformly,
+    keep its texel if ``u < threshold`` else take its alias texel: since ``π(b)``
+    is then uniform too, the outcome probabilities are those of ``table``
+    exactly.  The shader reads a shading point's draws from consecutive buckets
+    ``b₀, b₀ + 1, …`` (mod N²), ``b₀`` uniform: each draw has the right
+    distribution (the sum of the lobes stays unbiased), the texels of one point
+    are those of a random permutation (as good as independent), and the reads
+    share cache lines — a random read into a 4 MB table is a cache miss, the
+    dearest step of a lobe (bench/lobe_cost.py).  The texel probability (channel
+    2 of ``table``) is not stored: the lobe weights do not need it.  An empty
+    ``table`` (all zeros, nothing to sample) gives all zeros.
+
+    Parameters
+    ----------
+    table : ndarray, shape (N, N, 3)
+        :func:`build_alias_table`'s output.
+    """
+    n_rows, n_cols, _ = table.shape
+    flat = table.reshape(-1, 3)
+    m = flat.shape[0]
+    out = np.zeros((m, 3), dtype=np.float32)
+    if not np.any(flat[:, 2] > 0):
+        return out.reshape(n_rows, n_cols, 3)
+    perm = np.random.default_rng(ALIAS_SHUFFLE_SEED).permutation(m).astype(np.int32)
+    out[:, 0] = flat[perm, 0]
+    out[:, 1] = perm  # exact in float32 for N ≤ 4096
+    out[:, 2] = flat[perm, 1]
+    return out.reshape(n_rows, n_cols, 3)

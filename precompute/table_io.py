@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .alias import build_alias_table
+from .alias import alias_buckets, build_alias_table
 from .atomic import fault_point, folder_lock, recover_folder, replace_folder
 from .brdf import DEFAULT_MODEL
 from .colour_tables import rgb_weights, wavelengths_nm
@@ -110,7 +110,7 @@ def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
     names = dict(tables.manifest.get("files") or {role: f"{role}.exr" for role in TABLE_FILES})
     arrays = {
         "spectrum": tables.spectrum,
-        "alias": tables.alias if tables.alias is not None else build_alias_table(tables.spectrum),
+        "alias": tables.alias if tables.alias is not None else alias_buckets(build_alias_table(tables.spectrum)),
         "rgb_weights": rgb_weights()[None, :, :],
         "direct": tables.direct,
     }

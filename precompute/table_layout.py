@@ -5,7 +5,8 @@ A table folder holds::
     manifest.json     inputs, scan hash, every parameter, units, grid, constants,
                       each file's size and SHA-256 ("integrity")
     spectrum.exr      Y: power spectrum T(f) in band-mean units (mean 1 over μ±σ)
-    alias.exr         RGB: (keep threshold, alias texel index, texel probability)
+    alias.exr         RGB: (keep threshold, texel index, alias texel index) per bucket,
+                      buckets in a fixed shuffled order (alias.alias_buckets)
     rgb_weights.exr   RGB: spectral weights per nm, 380-780 nm, 401 x 1
     direct.exr        RGB: L(s), the spectral integral of the direct-light path over |s| ≤ 2
 
@@ -47,8 +48,10 @@ UNITS = ("relative", "physical")
 #: taken by issues 12 and 14); 6: 5 plus issue 14's relative-units rule; 7: 6 plus issue 12's
 #: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s);
 #: 8: relative units capped by energy (direct_table.relative_energy_cap_m4, issue 12's furnace);
-#: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴.
-TABLES_FORMAT = 9
+#: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴;
+#: 10: alias.exr in shuffled buckets (threshold, texel, alias texel), read consecutively by the
+#: lobes (alias.alias_buckets; issue 12's lobe cost).
+TABLES_FORMAT = 10
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 #: GGX roughness of each diffraction lobe: near-delta, because the spectrum already

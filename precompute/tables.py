@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from . import __version__
-from .alias import build_alias_table
+from .alias import alias_buckets, build_alias_table
 from .brdf import blinn_phong_to_beckmann, direct_geometry, r0_from_ior, specular_per_sr
 from .detect import Periodicity, detect_period
 from .direct_table import (
@@ -56,6 +56,7 @@ from .table_layout import DEFAULT_GLOSSY_EXPONENT, LOBE_ALPHA, TABLES_FORMAT, UN
 __all__ = [
     "Tables",
     "build_alias_table",
+    "alias_buckets",
     "build_direct_table",
     "build_tables",
     "write_tables",
@@ -147,7 +148,7 @@ def build_tables(
         scales = {"physical": 0.0, "relative": 0.0}
     spectrum = np.where(np.isfinite(spectrum), spectrum, 0.0)
     report(0.8, "alias table")
-    alias = build_alias_table(spectrum)
+    alias = alias_buckets(build_alias_table(spectrum))
     report(0.9, "direct-light table")
     glossy_alpha = blinn_phong_to_beckmann(glossy_exponent)
     # L(s) is linear in the PSD scale: build it once at the band-RMS scale, then set the

@@ -281,10 +281,10 @@ def test_lobes_frame_handedness(tmp_path_factory, tmp_path):
     """A grating at 30°: its spectrum is not mirror-symmetric in f_y, so a flipped bitangent
     (or f_y axis) would put the colour at (55°, −30°) instead of (55°, 30°).
 
-    (The alias table's row order is checked by the direct-path test at an off-plane pair,
-    which uses the same texture() convention; for the alias table itself a flipped row
-    order is nearly invisible, because Vose's aliases of empty texels point to heavy texels
-    roughly in proportion to their weight.)"""
+    (The texture() row convention is checked by the direct-path test at an off-plane pair;
+    the alias table's buckets may be read in any order (precompute/alias.py alias_buckets:
+    a flipped row order reads another uniform bucket), and the texel they name is decoded
+    by the shader's own arithmetic, which this test checks.)"""
     d = tmp_path_factory.mktemp("g230") / "tables"
     hf = sinusoidal_grating(230e-9, 20e-9, size_px=512, orientation_deg=30.0)
     write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)

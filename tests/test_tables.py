@@ -18,6 +18,7 @@ from structcolor.precompute.params import BuildParams
 from structcolor.precompute.readers import read_scan
 from structcolor.precompute.synthetic import egg_sac_like
 from structcolor.precompute.tables import (
+    alias_buckets,
     build_alias_table,
     build_tables,
     cache_key,
@@ -57,23 +58,47 @@ class TestAliasTable:
         np.testing.assert_allclose(flat[:, 2], p, rtol=1e-6, atol=1e-12)
 
     def test_outcome_probabilities_are_exact(self, egg_tables):
-        """P(k) = (threshold_k + Σ_{j: alias_j = k} (1 − threshold_j)) / M equals w_k / Σw."""
+        """alias.exr's buckets (threshold, texel, alias texel): P(k) = (Σ_{b: texel_b = k} threshold_b
+        + Σ_{b: alias_b = k} (1 − threshold_b)) / M equals w_k / Σw."""
         flat = egg_tables.alias.reshape(-1, 3).astype(np.float64)
         m = flat.shape[0]
-        p = flat[:, 0].copy()
-        np.add.at(p, flat[:, 1].astype(np.int64), 1.0 - flat[:, 0])
+        p = np.zeros(m)
+        np.add.at(p, flat[:, 1].astype(np.int64), flat[:, 0])
+        np.add.at(p, flat[:, 2].astype(np.int64), 1.0 - flat[:, 0])
         p /= m
         w = egg_tables.spectrum.ravel() / egg_tables.spectrum.sum()
         np.testing.assert_allclose(p, w, atol=1e-7 * w.max() + 1e-12)
         assert p[w == 0].max() == 0.0
+
+    def test_buckets_are_a_shuffle_of_the_texel_table(self, egg_tables):
+        """Each texel owns one bucket, in an order with no trace of the grid: consecutive buckets
+        (one shading point's draws) are independent texels, not neighbours in frequency."""
+        per_texel = build_alias_table(egg_tables.spectrum).reshape(-1, 3)
+        flat = egg_tables.alias.reshape(-1, 3)
+        own = flat[:, 1].astype(np.int64)
+        assert np.array_equal(np.sort(own), np.arange(own.size))
+        np.testing.assert_array_equal(flat[:, 0], per_texel[own, 0])
+        np.testing.assert_array_equal(flat[:, 2], per_texel[own, 1])
+        # Texel distance between consecutive buckets: that of two independent uniform texels
+        # (mean |Δrow| = N/3 on an N grid), not the 0 or 1 of the grid order.
+        n = egg_tables.resolution
+        d_row = np.abs(np.diff(own // n))
+        assert abs(d_row.mean() / (n / 3) - 1.0) < 0.02
+        # Consecutive buckets' powers are uncorrelated (the grid order correlates them strongly).
+        w = egg_tables.spectrum.ravel()[own]
+        assert abs(np.corrcoef(w[:-1], w[1:])[0, 1]) < 0.01
+        assert np.corrcoef(egg_tables.spectrum.ravel()[:-1], egg_tables.spectrum.ravel()[1:])[0, 1] > 0.5
 
     def test_all_zero_weights_give_empty_table(self):
         table = build_alias_table(np.zeros((4, 4)))
         assert np.all(table == 0)
 
     def test_alias_indices_are_exact_in_float32(self, egg_tables):
-        idx = egg_tables.alias[..., 1]
+        idx = egg_tables.alias[..., 1:]
         assert np.all(idx == np.round(idx)) and idx.max() < egg_tables.resolution**2
+
+    def test_empty_table_gives_empty_buckets(self):
+        assert np.all(alias_buckets(build_alias_table(np.zeros((4, 4)))) == 0)
 
 
 class TestSpectralWeights:
