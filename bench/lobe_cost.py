@@ -24,13 +24,14 @@ Renders alternate baseline and variant (flat patch, sun at 60°, 64², 256 spp),
 best of 2 per pair, median over pairs; prints the ratio per variant (wall and
 CPU seconds) and the lobe image's pixel noise (std/mean per channel) and mean.  Usage::
 
-    .venv/bin/python bench/lobe_cost.py [--variants shipped,unshared] [--pairs 5]
+    .venv/bin/python bench/lobe_cost.py [--variants shipped,unshared] [--pairs 5] [--samples 256] [--out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--pairs", type=int, default=5)
     p.add_argument("--samples", type=int, default=256)
     p.add_argument("--resolution", type=int, default=64)
+    p.add_argument("--out", default="", help="write the results as JSON to this file")
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
     tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
@@ -118,7 +120,7 @@ def main(argv: list[str] | None = None) -> dict:
     sh = tables.manifest["shading"]
     out = str(tmp / "r.exr")
     shipped_path = scm.SHADER_PATH
-    result = {}
+    result: dict = {"load_average_before": list(os.getloadavg())}
     for name in args.variants.split(","):
         path = tmp / f"{name}.osl"
         path.write_text(variant_source(name))
@@ -150,6 +152,9 @@ def main(argv: list[str] | None = None) -> dict:
                         "noise_rel": [sd / m if m > 0 else 0.0 for sd, m in zip(stats["std_rgb"], stats["mean_rgb"])],
                         "mean_rgb": stats["mean_rgb"]}
         print(json.dumps({name: result[name]}), flush=True)
+    if args.out:
+        result["load_average_after"] = list(os.getloadavg())
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
     return result
 
 

@@ -346,7 +346,7 @@ def test_paper_tables_carry_the_paper_weight_on_both_paths():
     params = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256, direct_resolution=128, medium_ior=1.33)
     paper = build_tables(egg_sac_like(), params.replace(model="paper"))
     rr = build_tables(egg_sac_like(), params)
-    assert paper.manifest["structcolor_tables"] == 9
+    assert paper.manifest["structcolor_tables"] >= 9  # format 9 brought the paper weight
     for (ti, pi), (to, po) in [((45, 0), (45, 0)), ((60, 0), (60, 0)), ((70, 30), (70, 30)), ((55, 10), (50, -5))]:
         wi, wo = brdf.direction(ti, pi), brdf.direction(to, po)
         ref = brdf.material_rgb_per_sr(paper, wi, wo) - brdf.glossy_rgb_per_sr(paper, wi, wo)
