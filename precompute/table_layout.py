@@ -49,9 +49,11 @@ UNITS = ("relative", "physical")
 #: diffraction model, scattering blur in frequency space, area-weighted resampling, unblurred L(s);
 #: 8: relative units capped by energy (direct_table.relative_energy_cap_m4, issue 12's furnace);
 #: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴;
-#: 10: alias.exr in shuffled buckets (threshold, texel, alias texel), read consecutively by the
+#: 10: relative units fall back to band-RMS units where retro-reflection within 60° reaches no visible
+#: colour by the grating equation (reach.retro_reach_visible; the paper model's 190 nm band in air);
+#: 11: alias.exr in shuffled buckets (threshold, texel, alias texel), read consecutively by the
 #: lobes (alias.alias_buckets; issue 12's lobe cost).
-TABLES_FORMAT = 10
+TABLES_FORMAT = 11
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 #: GGX roughness of each diffraction lobe: near-delta, because the spectrum already
