@@ -69,8 +69,37 @@ def test_lobe_cost_bench_variants_still_apply():
     for line in r.stdout.splitlines():
         if line.startswith("{"):
             rows.update(json.loads(line))
-    assert set(rows) == {"shipped", "unshared", "extra-read", "no-closures", "no-table-check"}
-    assert all(v["ratio"] > 0 for v in rows.values())
+    names = subprocess.run([sys.executable, "-c", "import json, lobe_cost; print(json.dumps(list(lobe_cost.VARIANTS)))"],
+                           cwd=ROOT / "bench", capture_output=True, text=True, timeout=300)
+    assert set(rows) == set(json.loads(names.stdout.splitlines()[-1])) >= {"shipped", "random-buckets", "unshared", "extra-read", "no-closures"}
+    assert all(v["ratio"] > 0 and v["ratio_cpu"] > 0 and len(v["noise_rel"]) == 3 for v in rows.values())
+
+
+def test_shader_cost_bench_rounds(tmp_path):
+    """bench/shader_cost.py: the baseline in every round, per-round ratio ranges and the load average recorded."""
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "shader_cost.py"), "--rounds", "2", "--repeats", "1", "--samples", "2",
+                        "--resolution", "8", "--only", "skip_unreachable", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((tmp_path / "shader_cost.json").read_text())
+    assert len(res["load_average_before"]) == 3 and len(res["load_average_after"]) == 3
+    rows = res["skip_unreachable"]
+    assert set(rows) == {"principled-glossy", "SkipUnreachable=1", "SkipUnreachable=0"}
+    for name in ("SkipUnreachable=1", "SkipUnreachable=0"):
+        lo, hi = rows[name]["x_range"]
+        assert 0 < lo <= rows[name]["x_principled"] <= hi
+        assert rows[name]["x_principled_cpu"] > 0
+
+
+def test_lobe_noise_bench_quick(tmp_path):
+    """bench/lobe_noise.py: noise per variant over seeds, with its standard error (seeds differ: not zero)."""
+    out = tmp_path / "noise.json"
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "lobe_noise.py"), "--seeds", "2", "--samples", "4",
+                        "--resolution", "8", "--variants", "shipped", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    row = json.loads(out.read_text())["shipped"]
+    assert all(x > 0 for x in row["noise_rel"]) and all(x > 0 for x in row["noise_rel_sem"])
 
 
 def test_small_weights_bench_quick(tmp_path):
