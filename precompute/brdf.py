@@ -602,6 +602,36 @@ def direct_rgb_per_sr(
     return diff + glossy_rgb_per_sr(tables, wi, wo, period_scale=period_scale)
 
 
+#: Elements (texel subsamples × wavelengths) the lobes' expectation evaluates at once (memory bound).
+_LOBE_CHUNK = 1 << 19
+#: Radius (in lobe roughness α, + 10⁻³) about wi in the projected disk inside which the lobes'
+#: expectation subsamples texels; beyond it a lobe (∝ r⁻⁴) varies by about 4·(texel image)/r over a
+#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  Nothing is cut off: a GGX lobe's tail holds ≈ 4α²/r² of its
+#: energy beyond r (1 % beyond 20α), and on a sharp spectrum those tails are what colours the skirts.
+LOBE_NEAR_ALPHAS = 20.0
+
+
+def _lobe_energy_sum(
+    tables: "Tables", wi: NDArray, wo: NDArray, f_sub: NDArray, psd: NDArray, cell: float,
+    lam: NDArray, li: NDArray, alpha: float, minlength: int,
+) -> NDArray[np.float64]:
+    """Σ over (frequency, λ) points of the lobe's energy × its value at wi, per λ index (the shader's weight)."""
+    n1 = tables.n1
+    sc = lam[li] * 1e-9 / n1
+    xy = -wo[:2] - sc[:, None] * f_sub
+    r2 = np.sum(xy * xy, axis=1)
+    ok = r2 < 1.0  # evanescent otherwise
+    if not ok.any():
+        return np.zeros(minlength)
+    xy, r2, sc, li, psd = xy[ok], r2[ok], sc[ok], li[ok], psd[ok]
+    wi_k = np.concatenate([xy, np.sqrt(1.0 - r2)[:, None]], axis=1)
+    rho = direct_geometry(wi_k, wo, n1, tables.n2, tables.model) * spectral_prefactor(lam[li], n1, tables.model) * psd
+    energy = rho * sc * sc * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
+    hv = wi_k + wo
+    hv /= np.linalg.norm(hv, axis=1, keepdims=True)
+    return np.bincount(li, weights=energy * microfacet_eval(wi, wo, hv, alpha, "ggx"), minlength=minlength)
+
+
 def rendered_diffraction_rgb_per_sr(
     tables: "Tables",
     wi: ArrayLike,
@@ -619,10 +649,12 @@ def rendered_diffraction_rgb_per_sr(
     the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a GGX lobe
     of roughness ``lobe_alpha`` about the half vector of (wi_k, wo), weighted
     by the energy ρ_d(wi_k) cos θi_k dω_k.  This sums the same over every
-    texel (midpoint rule, or ``texel_subsamples``² points per texel: the
-    shader jitters inside the texel, and a near-delta lobe narrower than a
-    texel's image needs them) and every λ (rectangle rule, ``lam_step_nm``),
-    then divides by cos θi to give a BRDF value.
+    texel and every λ (rectangle rule, ``lam_step_nm``), then divides by
+    cos θi to give a BRDF value.  Texels whose image at λ lies within
+    :data:`LOBE_NEAR_ALPHAS` α of wi are sampled at ``texel_subsamples``²
+    points (the shader jitters inside the texel, and a near-delta lobe
+    narrower than a texel's image needs them), the rest at their centre;
+    every lobe's whole tail is summed, as Cycles evaluates it.
 
     ``period_scale`` c maps each drawn frequency f to f/c (its texel's area
     to 1/c², its PSD to c²: the energy per texel is unchanged), in the frame
@@ -639,35 +671,39 @@ def rendered_diffraction_rgb_per_sr(
     if fxy.shape[0] == 0:
         return np.zeros(3)
     n_sub = max(int(texel_subsamples), 1)
-    if n_sub > 1:
-        off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
-        oy, ox = np.meshgrid(off, off, indexing="ij")
-        fxy = (fxy[:, None, :] + np.stack([ox.ravel(), oy.ravel()], axis=1)[None, :, :]).reshape(-1, 2)
-        psd = np.repeat(psd, n_sub * n_sub)
-        cell = cell / (n_sub * n_sub)
-    fxy, psd, cell = fxy / c, psd * (c * c), cell / (c * c)
+    off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
+    oy, ox = np.meshgrid(off, off, indexing="ij")
+    off = np.stack([ox.ravel(), oy.ravel()], axis=1)  # (n_sub², 2)
+    g, psd, cell = fxy / c, psd * (c * c), cell / (c * c)
     lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
     w_rgb = rgb_weights(lam) * lam_step_nm
-    acc = np.zeros(3)
-    n1 = tables.n1
-    for li, lam_nm in enumerate(lam):
-        scale = lam_nm * 1e-9 / n1
-        xy = -wo[:2] - scale * fxy
-        r2 = np.sum(xy * xy, axis=1)
-        # Only lobes that can reach wi matter: a GGX lobe of roughness α falls
-        # off as (α²/(angle²))², so beyond 20α in the projected disk it is < 1e-5.
-        near = (r2 < 1.0) & (np.sum((xy - wi[:2]) ** 2, axis=1) < (20 * alpha + 1e-3) ** 2)
-        if not near.any():
-            continue
-        xy_k = xy[near]
-        wi_k = np.concatenate([xy_k, np.sqrt(1.0 - r2[near])[:, None]], axis=1)
-        rho = diffraction_factor(wi_k, wo, [lam_nm], n1, tables.n2, tables.model)[:, 0] * psd[near]
-        energy = rho * scale * scale * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
-        h = wi_k + wo
-        h /= np.linalg.norm(h, axis=1, keepdims=True)
-        lobe = microfacet_eval(wi, wo, h, alpha, "ggx")
-        acc += np.sum(energy * lobe) * w_rgb[li]
-    return acc / wi[2]
+    scale = lam * 1e-9 / tables.n1
+    near_r = LOBE_NEAR_ALPHAS * alpha + 1e-3
+    # A subsample's image lies within scale·h of its texel centre's (h: half the texel's diagonal, /c).
+    h = 0.5 * math.sqrt(2.0) * tables.texel_per_m / c
+    s = wi[:2] + wo[:2]
+    per_lam = np.zeros(lam.size)
+    block = max(1, _LOBE_CHUNK // g.shape[0])
+    for l0 in range(0, lam.size, block):
+        sc = scale[l0 : l0 + block]
+        xy = -wo[:2] - sc[None, :, None] * g[:, None, :]  # centre images (texel, λ, 2)
+        d2 = np.sum((xy - wi[:2]) ** 2, axis=2)
+        inside = np.sum(xy * xy, axis=2) < (1.0 + sc[None, :] * h) ** 2
+        near = d2 < (near_r + sc[None, :] * h) ** 2
+        # Far from wi: one point per texel, its centre.
+        kk, ll = np.nonzero(inside & ~near)
+        per_lam += _lobe_energy_sum(tables, wi, wo, g[kk], psd[kk], cell, lam, ll + l0, alpha, lam.size)
+        # Near wi: n_sub² points per texel (the texel's (centre + offset)/c).
+        kk, ll = np.nonzero(near)
+        step = max(1, _LOBE_CHUNK // off.shape[0])
+        for p0 in range(0, kk.size, step):
+            k, li = kk[p0 : p0 + step], ll[p0 : p0 + step] + l0
+            f_sub = (fxy[k][:, None, :] + off[None, :, :]).reshape(-1, 2) / c
+            per_lam += _lobe_energy_sum(
+                tables, wi, wo, f_sub, np.repeat(psd[k], off.shape[0]), cell / off.shape[0],
+                lam, np.repeat(li, off.shape[0]), alpha, lam.size,
+            )
+    return (per_lam @ w_rgb) / wi[2]
 
 
 def rendered_rgb_per_sr(
