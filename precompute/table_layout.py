@@ -5,7 +5,8 @@ A table folder holds::
     manifest.json     inputs, scan hash, every parameter, units, grid, constants,
                       each file's size and SHA-256 ("integrity")
     spectrum.exr      Y: power spectrum T(f) in band-mean units (mean 1 over μ±σ)
-    alias.exr         RGB: (keep threshold, alias texel index, texel probability)
+    alias.exr         RGB: (keep threshold, texel index, alias texel index) per bucket,
+                      buckets in a fixed shuffled order (alias.alias_buckets)
     rgb_weights.exr   RGB: spectral weights per nm, 380-780 nm, 401 x 1
     direct.exr        RGB: L(s), the spectral integral of the direct-light path over |s| ≤ 2
 
@@ -49,8 +50,10 @@ UNITS = ("relative", "physical")
 #: 8: relative units capped by energy (direct_table.relative_energy_cap_m4, issue 12's furnace);
 #: 9: the paper model's L(s) carries its own λ⁻² weight (brdf.spectral_prefactor), not λ⁻⁴;
 #: 10: relative units fall back to band-RMS units where retro-reflection within 60° reaches no visible
-#: colour by the grating equation (reach.retro_reach_visible; the paper model's 190 nm band in air).
-TABLES_FORMAT = 10
+#: colour by the grating equation (reach.retro_reach_visible; the paper model's 190 nm band in air);
+#: 11: alias.exr in shuffled buckets (threshold, texel, alias texel), read consecutively by the
+#: lobes (alias.alias_buckets; issue 12's lobe cost).
+TABLES_FORMAT = 11
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 #: Roughness of each diffraction lobe (Beckmann, brdf.LOBE_DISTRIBUTION): near-delta, because the spectrum already
