@@ -16,7 +16,8 @@ written to a temporary file that ``addon.material`` compiles instead:
   on a corner texel, evanescent, so it also skips lobes: a lower bound, not the read's cost);
 * ``min-options`` — ``sc_texel`` without the "width" and "wrap" options;
 * ``tiled-one`` / ``tiled-64`` — alias.exr rewritten as a tiled OpenEXR (one tile; 64² tiles);
-* ``no-closures`` — every per-lobe computation kept, but no GGX closure emitted.
+* ``no-closures`` — every per-lobe computation kept, but no lobe closure emitted;
+* ``ggx-lobes``   — the lobes as GGX closures (before issue 12's Beckmann lobes: their cost).
 * ``no-table-check`` — without the texel probe that detects a missing table file (issue 15;
   since issue 12's cost pass it runs only where no table read of the shade already told).
 
@@ -66,6 +67,7 @@ VARIANTS: dict[str, list[tuple[str, str]]] = {
     "extra-hash": [(_READ, _READ + "\n          vector extra = sc_rand3(P, Seed, k, 7);"
                            "\n          at[2] += 1e-30 * extra[2];")],
     "no-closures": [(_LOBE, "acc = (1e-30 * w * h[2]) * emission() + acc;")],
+    "ggx-lobes": [(_LOBE, _LOBE.replace('"beckmann"', '"ggx"'))],
     "no-table-check": [(_CHECK, "color probe = color(0);")],
     "no-alias-read": [(_READ, "color at = color(0.5, 3, 0);")],
     # Each draw its own uniform bucket (the layout before the shuffled buckets; as unbiased).

@@ -1,6 +1,6 @@
 """The lobes' roughness α: their bias against the material (NumPy) and their noise under a sun (rendered).
 
-    .venv/bin/python bench/lobe_roughness.py [--alphas 0.01,0.005] [--samples 64] [--resolution 32]
+    .venv/bin/python bench/lobe_roughness.py [--alphas 0.01,0.005] [--dists beckmann,ggx] [--samples 64] [--resolution 32] [--out JSON]
 
 The bipm grating in water (bench/path_agreement.py's first scan), a flat patch
 under a delta sun seen by an orthographic camera (tests/test_shader.py's set-up)
@@ -57,6 +57,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--resolution", type=int, default=32)
     ap.add_argument("--dists", default=brdf.LOBE_DISTRIBUTION,
                     help="lobe distributions to compare, e.g. beckmann,ggx (the shader and its NumPy twin)")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "lobe_roughness.json"), help="results JSON")
     args = ap.parse_args(argv)
     alphas = [float(a) for a in args.alphas.split(",")]
     file, params = pa.SCANS["bipm grating (water)"]
@@ -77,7 +78,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 row["lobe_distribution"] = dist
                 print(json.dumps(row), flush=True)
                 out.append(row)
-    (ROOT / "bench" / "results" / "lobe_roughness.json").write_text(json.dumps(out, indent=2))
+    Path(args.out).write_text(json.dumps(out, indent=2))
     return out
 
 
