@@ -337,7 +337,8 @@ def bipm_tables(afm_dir, tmp_path_factory):
     return d
 
 
-#: Lobes' own blur (α = 0.01 GGX about each sampled direction): measured 1–1.6 % low in NumPy.
+#: Lobes' own blur (Beckmann α = 0.01 about each sampled direction): the NumPy expectations of the
+#: two paths differ by 0.3 % (median) / 1.1 % (p90) per channel on this grating (bench/path_agreement.py).
 PATHS_SYSTEMATIC = 0.03
 
 
@@ -351,7 +352,8 @@ def test_direct_and_lobes_render_the_same_material(bipm_tables, tmp_path, wi_deg
     """Sun on a flat patch of a real grating in water, the path forced with Mode: every channel of
     the lobes' mean against the direct path's (channels under 5 % of the brightest compared at 5 %
     of it).  Tolerance: the lobes' systematic 3 % plus 3 standard errors from the render's pixel
-    spread (48² px × 384 spp, K = 16; at 64² the three pairs measured +1.0/+1.2/+1.1 %, −2.5/−8.0/+1.7 %
+    spread (48² px × 384 spp, K = 16; 512 spp at grazing, where the Beckmann lobes' green reached a
+    relative SE of 10.3 % at 384; at 64² with GGX lobes the three pairs measured +1.0/+1.2/+1.1 %, −2.5/−8.0/+1.7 %
     (SE 2.4/6.1/0.1 %) and −0.5/−1.0/+2.4 %; (45°, 0)/(45°, 0), green: −1.4/−1.3/−0.4 %);
     the direct path (deterministic) is itself within DIRECT_TABLE_TOL of material_rgb_per_sr."""
     scene, _ = _patch(bipm_tables, wi_deg, wo_deg, mode="direct", samples=4, res=16)
@@ -360,7 +362,8 @@ def test_direct_and_lobes_render_the_same_material(bipm_tables, tmp_path, wi_deg
     ref = _reference(bipm_tables, wi_deg, wo_deg)
     assert ref.max() > 1e-4
     np.testing.assert_allclose(direct, ref, rtol=DIRECT_TABLE_TOL, atol=DIRECT_TABLE_TOL * ref.max())
-    scene, _ = _patch(bipm_tables, wi_deg, wo_deg, mode="lobes", samples=384, res=48, lobes=16)
+    spp = 512 if wi_deg[0] >= 80 else 384
+    scene, _ = _patch(bipm_tables, wi_deg, wo_deg, mode="lobes", samples=spp, res=48, lobes=16)
     _, img = _render(scene, tmp_path, "l.exr")
     pix = img.reshape(-1, 3)
     lobes = pix.mean(axis=0)
