@@ -375,9 +375,11 @@ def _collinear_uvs(ob):
 @pytest.mark.parametrize("mode", ["lobes", "direct"])
 def test_degenerate_tangent_falls_back_finite(egg, tmp_path, spoil, mode):
     """UVs all zero / collapsed onto a line: the Tangent node gives no usable axis; the shader falls
-    back to dPdu (then to any axis ⟂ N) — finite, and on the patch the same colour as proper UVs."""
+    back to dPdu (then to any axis ⟂ N) — finite, and on the patch the same colour as proper UVs.
+    The lobes at 256 spp: under a delta sun the near-delta Beckmann lobes' mean is heavy-tailed (at
+    32 spp one render read 0.32× the material in red with a pixel SE of 8 %; 1024 spp: 0.95/0.96/0.92×)."""
     wi_deg, wo_deg = (60, 0), (60, 0)
-    scene, _, ob = _patch(egg, wi_deg, wo_deg, mode=mode, samples=32, res=16)
+    scene, _, ob = _patch(egg, wi_deg, wo_deg, mode=mode, samples=256 if mode == "lobes" else 32, res=16)
     spoil(ob)
     ob.data.update()
     stats, img = _render(scene, tmp_path)
