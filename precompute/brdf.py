@@ -612,10 +612,13 @@ def direct_rgb_per_sr(
 _LOBE_CHUNK = 1 << 19
 #: Radius (in lobe roughness α, + 10⁻³) about wi in the projected disk inside which the lobes'
 #: expectation subsamples texels; beyond it a lobe (∝ r⁻⁴) varies by about 4·(texel image)/r over a
-#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  Nothing is cut off
-#: (a GGX lobe's tail would hold ≈ 4α²/r² of its energy beyond r; :data:`LOBE_DISTRIBUTION`'s Beckmann
-#: lobe holds nothing there, so the far texels cost time but add nothing).
+#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  A GGX lobe's tail
+#: holds ≈ 4α²/r² of its energy beyond r, so for GGX every far texel is summed; a Beckmann lobe
+#: (:data:`LOBE_DISTRIBUTION`) is below exp(−(LOBE_NEAR_ALPHAS/2)²) ≈ 10⁻⁴³ of its peak there (the half
+#: vector is ≥ r/2 off), so the far texels are skipped (a third of the sum's time, nothing of its value).
 LOBE_NEAR_ALPHAS = 20.0
+#: Lobe distributions whose tail beyond :data:`LOBE_NEAR_ALPHAS` α counts.
+_HEAVY_TAILED = ("ggx",)
 
 
 def _lobe_energy_sum(
@@ -689,18 +692,18 @@ def rendered_diffraction_rgb_per_sr(
     near_r = LOBE_NEAR_ALPHAS * alpha + 1e-3
     # A subsample's image lies within scale·h of its texel centre's (h: half the texel's diagonal, /c).
     h = 0.5 * math.sqrt(2.0) * tables.texel_per_m / c
-    s = wi[:2] + wo[:2]
+    far_counts = LOBE_DISTRIBUTION in _HEAVY_TAILED
     per_lam = np.zeros(lam.size)
     block = max(1, _LOBE_CHUNK // g.shape[0])
     for l0 in range(0, lam.size, block):
         sc = scale[l0 : l0 + block]
         xy = -wo[:2] - sc[None, :, None] * g[:, None, :]  # centre images (texel, λ, 2)
         d2 = np.sum((xy - wi[:2]) ** 2, axis=2)
-        inside = np.sum(xy * xy, axis=2) < (1.0 + sc[None, :] * h) ** 2
         near = d2 < (near_r + sc[None, :] * h) ** 2
-        # Far from wi: one point per texel, its centre.
-        kk, ll = np.nonzero(inside & ~near)
-        per_lam += _lobe_energy_sum(tables, wi, wo, g[kk], psd[kk], cell, lam, ll + l0, alpha, lam.size)
+        if far_counts:  # far from wi: one point per texel, its centre
+            inside = np.sum(xy * xy, axis=2) < (1.0 + sc[None, :] * h) ** 2
+            kk, ll = np.nonzero(inside & ~near)
+            per_lam += _lobe_energy_sum(tables, wi, wo, g[kk], psd[kk], cell, lam, ll + l0, alpha, lam.size)
         # Near wi: n_sub² points per texel (the texel's (centre + offset)/c).
         kk, ll = np.nonzero(near)
         step = max(1, _LOBE_CHUNK // off.shape[0])
