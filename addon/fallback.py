@@ -35,6 +35,8 @@ KEY_SUN_NODE = "sc_key_is_sun"
 KEY_POINT_NODE = "sc_key_is_point"
 KEY_HEAD_NODE = "sc_key_is_headlight"
 DIRECT_IMAGE_NODE = "sc_direct_table"
+#: What the highlight loses at Strength 1 per channel (1 − brdf.specular_loss_rgb at normal view).
+LOSS_NODE = "sc_loss"
 FALLBACK_OUTPUT = "Eevee"
 
 
@@ -193,6 +195,11 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     group.links.new(m.math("MULTIPLY", m.math("MULTIPLY", gin.outputs["Glossy"], keep), 0.5),
                     bsdf.inputs["Specular IOR Level"])
     group.links.new(n, bsdf.inputs["Normal"])
+    # The highlight's tint: what it keeps of the specular reflection, 1 − min(Strength, 1) × its scatter
+    # loss at Strength 1 (sc_loss, set from the manifest): a Strength above 1 brightens the colour only.
+    loss = m.combine(0.0, 0.0, 0.0, LOSS_NODE)
+    share = m.math("MINIMUM", m.math("MAXIMUM", gin.outputs["Strength"], 0.0), 1.0)
+    group.links.new(m.vec("SUBTRACT", (1.0, 1.0, 1.0), m.vec("SCALE", loss, scale=share)), bsdf.inputs["Specular Tint"])
     add = m.new("ShaderNodeAddShader")
     group.links.new(emit.outputs[0], add.inputs[0])
     group.links.new(bsdf.outputs[0], add.inputs[1])
@@ -203,8 +210,9 @@ def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: fl
                specular_keep: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> None:
     """Point the fallback's Image Texture at the direct table (over |s| ≤ ``s_max``); copy the optics constants.
 
-    ``specular_keep``: the highlight's tint, what it keeps of the specular reflection at normal view
-    (the glossy's scatter loss, ``brdf.specular_loss_rgb``).
+    ``specular_keep``: the highlight's tint at Strength 1, what it keeps of the specular reflection at
+    normal view (the glossy's scatter loss, ``brdf.specular_loss_rgb``); the nodes scale its loss by
+    ``brdf.loss_strength`` of the Strength input.
     """
     img_node = group.nodes[DIRECT_IMAGE_NODE]
     img = bpy.data.images.load(str(direct_path), check_existing=True)
@@ -217,7 +225,9 @@ def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: fl
     bsdf = group.nodes["sc_principled"]
     bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
     bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])
-    bsdf.inputs["Specular Tint"].default_value = (*(min(max(float(c), 0.0), 1.0) for c in specular_keep), 1.0)
+    loss = group.nodes[LOSS_NODE]
+    for i, c in enumerate(specular_keep):
+        loss.inputs[i].default_value = 1.0 - min(max(float(c), 0.0), 1.0)
 
 
 def r0_of(n1: float, n2: float) -> float:

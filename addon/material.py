@@ -67,8 +67,10 @@ def check_direct_spectral_step(step_nm: float, name: str = "direct_spectral_step
 # Group sockets: (name, socket type, default, script input, min, max, description)
 _GROUP_INPUTS = (
     ("Strength", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 20.0,
-     "Brightness of the structural colour: 1 = the paper's normalisation (its peak just reaches the "
-     "highlight of the flat surface, or as far as energy allows); above 1 it reflects more than it receives; 0 turns it off"),
+     "Gain on the structural colour: 1 = the paper's normalisation (its peak just reaches the highlight of "
+     "the flat surface, or as far as energy allows). Below 1 the relief is made shallower and the highlight takes "
+     "back what the colour gives up (energy conserved); above 1 it brightens the colour alone, the highlight stays "
+     "as at 1, so the surface reflects more than it receives (an artistic gain, not energy-conserving); 0 turns it off"),
     ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight (1 = physical)"),
     ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None,
      "Diffuse colour under the structure (pigment)"),

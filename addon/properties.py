@@ -160,7 +160,7 @@ class StructcolorSettings(bpy.types.PropertyGroup):
                                                     update=_params_changed))  # type: ignore[valid-type]
 
     # -- optics -----------------------------------------------------------------
-    medium: EnumProperty(name="Medium", items=MEDIUMS, default="WATER", update=_params_changed,
+    medium: EnumProperty(name="Medium", items=MEDIUMS, default="AIR", update=_params_changed,
                          description="What surrounds the surface (sets n₁)")  # type: ignore[valid-type]
     medium_ior_custom: FloatProperty(name="Medium IOR", default=1.0, min=1.0, max=4.0, precision=3,
                                      update=_params_changed,

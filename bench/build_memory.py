@@ -35,7 +35,7 @@ n, res = {n}, {res}
 x = np.arange(n) * 10e-9
 hf = make_heightfield(np.tile(20e-9 * np.sin(2 * np.pi * x / 230e-9), (n, 1)), 10e-9)
 rss0, vm0 = int(open('/proc/self/statm').read().split()[1]) * 4096, status('VmSize:')
-build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=res))
+build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=res))
 print(json.dumps({{"scan": n, "resolution": res, "rss_growth_mib": (status('VmHWM:') - rss0) / 2**20,
                   "address_space_growth_mib": (status('VmPeak:') - vm0) / 2**20,
                   "estimate_mib": estimate_build_bytes((n, n), res, 256) / 2**20}}))

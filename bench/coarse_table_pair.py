@@ -29,7 +29,7 @@ def main() -> None:
     for resolution in (64, 256):
         with tempfile.TemporaryDirectory() as tmp:
             d = pathlib.Path(tmp) / "tables"
-            params = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=resolution)
+            params = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=resolution)
             write_tables(build_tables(hf, params), d)
             t = load_tables(d)
             for sun, cam in PAIRS:

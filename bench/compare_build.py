@@ -35,7 +35,7 @@ from structcolor.precompute.params import BuildParams
 from structcolor.precompute.tables import build_tables
 cases = []
 for n in sys.argv[3].split(","):
-    cases.append((f"bench scan {n}²", scan(int(n)), BuildParams(period_mean_m=230e-9, period_std_m=72e-9)))
+    cases.append((f"bench scan {n}²", scan(int(n)), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)))
 from structcolor.precompute.readers import read_scan
 for f in sys.argv[4].split(",") if sys.argv[4] else []:
     for medium in (1.0, 1.33):

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--resolutions", default="64,128,256,512")
     p.add_argument("--lam-steps", default="1,3,10,50", help="spectral steps (nm), 1 nm and the paper's, at resolution 256")
     args = p.parse_args(argv)
-    tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    tables = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))
     rows = []
     for r in (int(x) for x in args.resolutions.split(",")):
         t0 = time.perf_counter()

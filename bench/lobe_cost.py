@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", default="", help="write the results as JSON to this file")
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
-    tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    tables = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))
     egg = write_tables(tables, tmp / "egg")
     sh = tables.manifest["shading"]
     out = str(tmp / "r.exr")

@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", default="", help="write the results as JSON to this file")
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
-    egg = write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), tmp / "egg")
+    egg = write_tables(build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)), tmp / "egg")
     out = str(tmp / "r.exr")
     shipped_path = scm.SHADER_PATH
     result: dict = {"samples": args.samples, "seeds": args.seeds}

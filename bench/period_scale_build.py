@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> dict:
             best, t = None, None
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                t = build_tables(hf, BuildParams(period_scale_max=cm, **kw))
+                t = build_tables(hf, BuildParams(medium_ior=1.33, period_scale_max=cm, **kw))
                 dt = time.perf_counter() - t0
                 best = dt if best is None else min(best, dt)
             row[f"c_max={cm:g}"] = {"seconds": best, "spectrum_side": t.resolution, "direct_side": int(t.direct.shape[0]),

@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench17-"))
     egg = tmp / "egg"
     write_tables(build_tables(egg_sac_like(size_px=512 if args.quick else 1536, extent_m=24e-6 if args.quick else 72e-6),
-                              BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), egg)
+                              BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)), egg)
     g190 = tmp / "g190w"
     write_tables(build_tables(sinusoidal_grating(190e-9, 20e-9, size_px=256),
                               BuildParams(period_mean_m=190e-9, period_std_m=10e-9, medium_ior=1.33, resolution=256)), g190)

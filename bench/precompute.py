@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", default=str(ROOT / "bench" / "results"))
     args = p.parse_args(argv)
-    params = BuildParams(period_mean_m=230e-9, period_std_m=72e-9)
+    params = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)
     rows = []
     for n in (int(s) for s in args.sizes.split(",")):
         hf = scan(n)

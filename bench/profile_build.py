@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--top", type=int, default=25)
     args = p.parse_args(argv)
     hf = scan(args.size)
-    params = BuildParams(period_mean_m=230e-9, period_std_m=72e-9)
+    params = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)
     build_tables(hf, params)  # warm-up: imports, colour tables
     a = hf.heights_m.copy()
     t0 = time.perf_counter()

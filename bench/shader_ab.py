@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> dict:
         sizes = {name: oso_lines(path) for name, path in shaders.items()}
         print(json.dumps({"rev": args.rev, "oso_lines": sizes}))
         return sizes
-    tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    tables = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))
     egg = write_tables(tables, tmp / "egg")
     sh = tables.manifest["shading"]
     out = str(tmp / "r.exr")

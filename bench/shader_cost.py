@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
     egg = tmp / "egg"
-    t = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    t = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))
     write_tables(t, egg)
     g190 = tmp / "g190w"
     write_tables(build_tables(sinusoidal_grating(190e-9, 20e-9, size_px=256),

@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     tables = Path(args.tables)
     if not (tables / "manifest.json").exists():
-        write_tables(build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), tables)
+        write_tables(build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)), tables)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-small-weights-"))
     shader = scm.SHADER_PATH
     if args.rev:

@@ -33,7 +33,7 @@ except ImportError:
 with tempfile.TemporaryDirectory() as tmp:
     d = Path(tmp) / "tables"
     hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
                                               direct_resolution=32)), d)
     calls = []
     real = owner.sync_lights

@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> dict:
     work = Path(tempfile.mkdtemp(prefix="structcolor-bench-io-"))
     try:
         for res in (int(r) for r in args.resolutions.split(",")):
-            t = build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=res))
+            t = build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=res))
             arrays = {"spectrum.exr": t.spectrum, "alias.exr": t.alias, "rgb_weights.exr": rgb_weights()[None], "direct.exr": t.direct}
 
             def plain_write() -> None:

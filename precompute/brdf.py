@@ -116,6 +116,7 @@ __all__ = [
     "specular_loss",
     "specular_loss_rgb",
     "glossy_rgb_per_sr",
+    "loss_strength",
     "beckmann_D",
     "ggx_D",
     "smith_G",
@@ -502,19 +503,37 @@ def specular_loss_rgb(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.
     return np.clip(1.0 - a * inv_lambda2_rgb(), 0.0, 1.0)
 
 
+def loss_strength(strength: float) -> float:
+    """The share of the scatter loss the glossy takes at the shader's Strength (its ``Diffraction`` input).
+
+    Up to 1, Strength is the relief made shallower: σ² × Strength scales the
+    diffraction and the loss alike, so the highlight takes back what the
+    colour gives up (energy conserved).  Above 1 it is a gain on the colour
+    alone: the highlight keeps Strength 1's loss, and the surface reflects
+    more than it receives.  So ``clip(strength, 0, 1)``.
+    """
+    s = float(strength)
+    if not math.isfinite(s) or s < 0.0:
+        raise UserError(f"strength: {strength!r} is not a finite number ≥ 0")
+    return min(s, 1.0)
+
+
 def glossy_rgb_per_sr(
-    tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None, period_scale: float = 1.0
+    tables: "Tables", wi: ArrayLike, wo: ArrayLike, units: str | None = None, period_scale: float = 1.0,
+    strength: float = 1.0,
 ) -> NDArray[np.float64]:
     """The glossy highlight against a white D65 light (1/sr, RGB), less what the diffraction scatters.
 
     ``rayleigh-rice``: :func:`glossy_per_sr` × :func:`specular_loss_rgb` of
-    the tables' spectrum in ``units`` (energy: the furnace bound); ``paper``:
-    the paper's glossy as it is (no loss term), grey.
+    the tables' spectrum in ``units`` (energy: the furnace bound), its
+    variance times :func:`loss_strength` of ``strength``; ``paper``: the
+    paper's glossy as it is (no loss term), grey.
     """
     spec = np.asarray(glossy_per_sr(tables, wi, wo), dtype=np.float64)[..., None]
     if tables.model != "rayleigh-rice":
         return np.repeat(spec, 3, axis=-1)
-    return spec * specular_loss_rgb(scattered_variance_m2(tables, units, period_scale), wo, tables.n1)
+    sigma2 = loss_strength(strength) * scattered_variance_m2(tables, units, period_scale)
+    return spec * specular_loss_rgb(sigma2, wo, tables.n1)
 
 
 def integrate_rgb_diffraction(
@@ -538,10 +557,15 @@ def brdf_rgb_per_sr(
     units: str | None = None,
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
+    strength: float = 1.0,
 ) -> NDArray[np.float64]:
-    """Total BRDF (diffraction + glossy less its scatter loss) against a white D65 light, linear Rec.709 (1/sr)."""
+    """Total BRDF (diffraction + glossy less its scatter loss) against a white D65 light, linear Rec.709 (1/sr).
+
+    ``strength``: the shader's Strength, a gain on the diffraction; the glossy's loss follows
+    :func:`loss_strength`.
+    """
     diff = integrate_rgb_diffraction(tables, wi, wo, lam_nm, units, period_scale, orientation_deg)
-    return diff + glossy_rgb_per_sr(tables, wi, wo, units, period_scale)
+    return float(strength) * diff + glossy_rgb_per_sr(tables, wi, wo, units, period_scale, strength)
 
 
 def direct_table_lookup(table: NDArray, s_xy: ArrayLike, s_max: float = 2.0) -> NDArray[np.float64]:
@@ -743,6 +767,7 @@ def material_rgb_per_sr(
     units: str | None = None,
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
+    strength: float = 1.0,
 ) -> NDArray[np.float64]:
     """The material's BRDF against a white D65 light (1/sr, linear Rec.709): what both shading paths estimate.
 
@@ -753,9 +778,10 @@ def material_rgb_per_sr(
     near-delta Beckmann lobes about sampled directions; tests of both compare with
     this function.  ``period_scale`` c and ``orientation_deg`` ψ: the
     structure scaled laterally by c and turned by ψ (the shader's Period
-    Scale and Orientation inputs; module docstring).
+    Scale and Orientation inputs; module docstring).  ``strength``: the node's Strength, a gain on
+    the diffraction (the glossy's loss: :func:`loss_strength`).
     """
-    return brdf_rgb_per_sr(tables, wi, wo, wavelengths_nm(1.0), units, period_scale, orientation_deg)
+    return brdf_rgb_per_sr(tables, wi, wo, wavelengths_nm(1.0), units, period_scale, orientation_deg, strength)
 
 
 def diffraction_efficiency(

@@ -109,7 +109,7 @@ class BuildParams:
     filter: str = "ideal"
     layers_sigma_per_um: float = 0.41
     coherence_fwhm_m: float = 65e-6
-    medium_ior: float = 1.33
+    medium_ior: float = MEDIA["air"]
     material_ior: float = 1.56
     resolution: int = 512
     level: bool = True

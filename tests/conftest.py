@@ -162,7 +162,7 @@ def egg_1536_tables(egg_1536, tmp_path_factory: pytest.TempPathFactory) -> Path:
     from structcolor.precompute.tables import build_tables, write_tables
 
     d = tmp_path_factory.mktemp("egg1536") / "tables"
-    write_tables(build_tables(egg_1536, BuildParams(**EGG_BAND)), d)
+    write_tables(build_tables(egg_1536, BuildParams(**EGG_BAND, medium_ior=1.33)), d)
     return d
 
 
@@ -178,6 +178,6 @@ def small_egg_tables(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     d = tmp_path_factory.mktemp("small_egg") / "tables"
     hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
                                               direct_resolution=32)), d)
     return d

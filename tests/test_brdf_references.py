@@ -196,7 +196,7 @@ def test_glossy_is_reciprocal():
 def grating_400():
     """A 400 nm sinusoidal grating (k along x), a narrow band about it (σ = 4 nm), in water."""
     hf = sinusoidal_grating(400e-9, 20e-9, size_px=256)
-    return build_tables(hf, BuildParams(period_mean_m=400e-9, period_std_m=4e-9, resolution=256, direct_resolution=32))
+    return build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=400e-9, period_std_m=4e-9, resolution=256, direct_resolution=32))
 
 
 @pytest.mark.parametrize("theta_i", [20.0, 45.0, 70.0])

@@ -16,7 +16,7 @@ from structcolor.precompute.synthetic import egg_sac_like
 from structcolor.precompute.tables import build_tables, write_tables
 from structcolor.precompute.validate import check_folder_target, check_number, check_output_file
 
-TINY = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32, direct_resolution=16)
+TINY = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=32, direct_resolution=16)
 
 
 @pytest.fixture(scope="module")

@@ -269,7 +269,7 @@ class TestLimits:
             "hf = make_heightfield(np.tile(20e-9 * np.sin(2 * np.pi * x / 230e-9), (1024, 1)), 10e-9)\n"
             "sys.path.insert(0, %r); from fuzz import peak_rss_bytes\n"
             "before = int(open('/proc/self/statm').read().split()[1]) * 4096\n"
-            "build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9))\n"
+            "build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))\n"
             "print(peak_rss_bytes() - before)\n"
         ) % (str(ROOT), str(ROOT / "bench"))
         r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)

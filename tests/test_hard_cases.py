@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = str(ROOT / "structcolor")
 LAM = np.array([380.0, 450.0, 550.0, 650.0, 780.0])
 #: 400 nm grating, 128 px of 25 nm (8 whole periods), band 300..500 nm.
-P = BuildParams(period_mean_m=400e-9, period_std_m=100e-9, resolution=64, direct_resolution=32)
+P = BuildParams(medium_ior=1.33, period_mean_m=400e-9, period_std_m=100e-9, resolution=64, direct_resolution=32)
 FUZZ = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
@@ -294,7 +294,7 @@ class TestSpectraAndBands:
     def test_sigma_at_least_detected_mu_refused(self):
         """The same rule when μ is detected from the scan (grating of 400 nm)."""
         with pytest.raises(UserError, match=r"must be below the period mean μ = 40\d nm \(period-mean \(detected\)\)"):
-            build_tables(grating(), BuildParams(period_std_m=500e-9, resolution=64))
+            build_tables(grating(), BuildParams(medium_ior=1.33, period_std_m=500e-9, resolution=64))
 
     def test_band_limits_unbounded_edge_still_capped(self):
         """band_limits itself still returns inf for kσ ≥ μ (the caller caps it)."""

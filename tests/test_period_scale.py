@@ -29,7 +29,7 @@ DIRECT_TABLE_TOL = 0.02
 EGG = dict(size_px=512, extent_m=24e-6)
 # Physical units: the relative units normalise each scan by its own diffraction peak (issue 14),
 # so a scan resampled to cT gets a normalisation of its own; the measured heights do not.
-EGG_PARAMS = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256, units="physical")
+EGG_PARAMS = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=256, units="physical")
 
 
 def scaled_scan_params(hf, params: BuildParams, c: float):
@@ -107,7 +107,7 @@ def test_period_scale_lobes_equal_rescaled_scan(egg, c):
 
 @pytest.fixture(scope="module")
 def gratings():
-    p = BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=256)
+    p = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=20e-9, resolution=256)
     t0 = build_tables(sinusoidal_grating(230e-9, 20e-9, size_px=512), p)
     t30 = build_tables(sinusoidal_grating(230e-9, 20e-9, size_px=512, orientation_deg=30.0), p)
     return t0, t30
@@ -256,7 +256,7 @@ def test_tables_cover_the_scale_range():
     """period_scale_max sets the direct table's disk |s| ≤ 2 c_max at the same texel pitch."""
     hf = sinusoidal_grating(230e-9, 20e-9, size_px=256)
     for cm, n in ((1.0, 64), (2.0, 128), (1.5, 96)):
-        t = build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=64,
+        t = build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=20e-9, resolution=64,
                                          direct_resolution=64, period_scale_max=cm))
         assert t.direct.shape == (n, n, 3)
         assert t.direct_s_max == 2 * cm
@@ -273,7 +273,7 @@ def test_cli_build_and_brdf_take_the_scale(tmp_path, cli):
     from structcolor.precompute.tables import load_tables
 
     out = tmp_path / "t"
-    r = cli("build", "-o", str(out), "--period-mean", "230nm", "--period-std", "72nm", "--resolution", "128",
+    r = cli("build", "-o", str(out), "--medium", "water", "--period-mean", "230nm", "--period-std", "72nm", "--resolution", "128",
             "--period-scale-max", "1.5", "--json")
     assert r.returncode == 0, r.stderr
     t = load_tables(out)

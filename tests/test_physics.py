@@ -125,7 +125,7 @@ def test_bennett_porteus_total_integrated_scatter():
 
 @pytest.mark.parametrize("model", brdf.MODELS)
 def test_reciprocity_on_egg_sac_tables(model):
-    tables = build_tables(egg_sac_like(size_px=512, extent_m=24e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9), model=model)
+    tables = build_tables(egg_sac_like(size_px=512, extent_m=24e-6), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9), model=model)
     rng = np.random.default_rng(3)
     th = rng.uniform(0, 85, size=(200, 2))
     ph = rng.uniform(-180, 180, size=(200, 2))
@@ -330,7 +330,7 @@ def test_window_order_does_not_change_the_spectrum(layers_sigma):
     from structcolor.precompute.spectrum import compute_spectrum
 
     hf = egg_sac_like(size_px=768, extent_m=36e-6)
-    params = BuildParams(layers_sigma_per_um=layers_sigma, resolution=256)
+    params = BuildParams(medium_ior=1.33, layers_sigma_per_um=layers_sigma, resolution=256)
     fast = compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4
     exact = compute_spectrum(hf, params, 230e-9, 72e-9, exact_window_order=True).psd_m4
     assert exact.sum() > 0
@@ -345,7 +345,7 @@ def test_fft_backend_does_not_change_the_spectrum(monkeypatch):
     pytest.importorskip("scipy")
     assert spectrum._fft is not np.fft  # the default backend here is scipy's
     hf = egg_sac_like(size_px=384, extent_m=18e-6)
-    params = BuildParams(resolution=128)
+    params = BuildParams(medium_ior=1.33, resolution=128)
     with_default = spectrum.compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4
     monkeypatch.setattr(spectrum, "_fft", np.fft)
     with_numpy = spectrum.compute_spectrum(hf, params, 230e-9, 72e-9).psd_m4

@@ -79,7 +79,7 @@ def built_tables(tmp_path_factory) -> Path:
     """Small egg-sac tables (64² spectrum, 64² direct table): built once, copied per test."""
     d = tmp_path_factory.mktemp("portable_src") / "tables"
     hf = egg_sac_like(size_px=256, extent_m=20e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=64,
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=64,
                                               direct_resolution=64)), d)
     return d
 

@@ -287,7 +287,7 @@ def test_lobes_frame_handedness(tmp_path_factory, tmp_path):
     by the shader's own arithmetic, which this test checks.)"""
     d = tmp_path_factory.mktemp("g230") / "tables"
     hf = sinusoidal_grating(230e-9, 20e-9, size_px=512, orientation_deg=30.0)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)
     ref_on = _reference(d, (55, 30), (55, 30))
     ref_off = _reference(d, (55, -30), (55, -30))
     assert ref_on.max() > 20 * ref_off.max()

@@ -261,7 +261,7 @@ def test_direct_spot_matches_cycles_spot(tmp_path):
 
     d = tmp_path / "tables"
     write_tables(build_tables(sinusoidal_grating(230e-9, 20e-9, size_px=256),
-                              BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=128)), d)
+                              BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=20e-9, resolution=128)), d)
     out = []
     for mode in ("lobes", "direct"):
         scene = ss.new_scene()

@@ -53,7 +53,7 @@ def _small_egg():
 
 def _write(tmp_path_factory, name, hf, **kw):
     d = tmp_path_factory.mktemp(name) / "tables"
-    base = dict(period_mean_m=230e-9, period_std_m=72e-9, resolution=64)
+    base = dict(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=64)
     base.update(kw)
     write_tables(build_tables(hf, BuildParams(**base)), d)
     return d

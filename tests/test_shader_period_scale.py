@@ -34,7 +34,7 @@ DIRECT_TOL = 0.03
 def egg(tmp_path_factory):
     d = tmp_path_factory.mktemp("egg17") / "tables"
     write_tables(build_tables(egg_sac_like(size_px=512, extent_m=24e-6),
-                              BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256)), d)
+                              BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=256)), d)
     return d
 
 
@@ -42,7 +42,7 @@ def egg(tmp_path_factory):
 def grating(tmp_path_factory):
     d = tmp_path_factory.mktemp("g230_17") / "tables"
     write_tables(build_tables(sinusoidal_grating(230e-9, 20e-9, size_px=512),
-                              BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)
+                              BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=20e-9, resolution=256)), d)
     return d
 
 

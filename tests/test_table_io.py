@@ -31,7 +31,7 @@ from structcolor.precompute.tables import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32, direct_resolution=16)
+TINY = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=32, direct_resolution=16)
 FILE_STEPS = tuple(f"file:{role}.exr" for role in TABLE_FILES) + ("file:manifest.json",)
 #: Every point of write_tables / replace_folder where a kill is injected, in protocol order.
 ALL_STEPS = FOLDER_STEPS[:3] + FILE_STEPS + FOLDER_STEPS[3:]

@@ -30,7 +30,7 @@ from structcolor.precompute.tables import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-EGG = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256)
+EGG = BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=256)
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +164,7 @@ class TestWriteAndCache:
             "import structcolor.precompute.tables as t, structcolor.precompute.table_io as tio\n"
             "from structcolor.precompute.synthetic import egg_sac_like\n"
             "from structcolor.precompute.params import BuildParams\n"
-            "tab = t.build_tables(egg_sac_like(size_px=256, extent_m=12e-6), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=128))\n"
+            "tab = t.build_tables(egg_sac_like(size_px=256, extent_m=12e-6), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=128))\n"
             "orig = tio._write_exr\n"
             "def slow(path, data):\n"
             "    orig(path, data); print('wrote', path.name, flush=True); time.sleep(30)\n"
@@ -271,7 +271,7 @@ def test_every_real_file_builds_finite_tables(afm_dir, tmp_path):
             hf = read_scan(path, pixel_size_m=10e-9)
         except UserError:
             continue  # formats not supported are covered by test_readers
-        params = BuildParams(resolution=128, direct_resolution=64)
+        params = BuildParams(medium_ior=1.33, resolution=128, direct_resolution=64)
         try:
             tables = build_tables(hf, params)
         except UserError as exc:
@@ -332,7 +332,7 @@ class TestRelativeUnitsRule:
     @pytest.fixture(scope="class")
     @staticmethod
     def egg(egg_1536):
-        return build_tables(egg_1536, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+        return build_tables(egg_1536, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                         direct_resolution=128))
 
     def test_peak_equals_planar_specular_peak(self, egg) -> None:
@@ -340,7 +340,7 @@ class TestRelativeUnitsRule:
         the energy cap (issue 12) by the factor the manifest records (peak_over_planar)."""
         from structcolor.precompute.brdf import direct_diffraction_rgb_per_sr, direction, specular_per_sr
 
-        paper = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+        paper = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                           direct_resolution=128, model="paper"))
         # A finer retro-reflection grid than the rule's own, through the BRDF of the direct path.
         tt, pp = np.meshgrid(np.linspace(0.0, 60.0, 241), np.linspace(0.0, 360.0, 721), indexing="ij")
@@ -360,7 +360,7 @@ class TestRelativeUnitsRule:
         assert "Energy wins" in egg.manifest["normalisation"]["description"]["relative"]
 
     def test_physical_units_one_switch_away(self, egg, egg_1536) -> None:
-        phys = build_tables(egg_1536, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
+        phys = build_tables(egg_1536, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=256,
                                                         direct_resolution=128, units="physical"))
         s = egg.psd_scale_m4
         assert phys.psd_scale_m4 == pytest.approx(s)
@@ -379,7 +379,7 @@ def test_resampling_keeps_a_gratings_power(size_px, resolution):
     period, amplitude = 230e-9, 20e-9
     hf = sinusoidal_grating(period, amplitude, size_px=size_px, pixel_m=period / 16)
     # A band wide enough to hold the Blackman–Harris main lobe (±4 bins) of the smallest scan.
-    params = BuildParams(period_mean_m=period, period_std_m=0.3 * period, layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"),
+    params = BuildParams(medium_ior=1.33, period_mean_m=period, period_std_m=0.3 * period, layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"),
                          resolution=resolution, direct_resolution=64)
     for blur in (0.0, None):  # without and with the scattering blur (it keeps the power inside the grid)
         t = build_tables(hf, params.replace(scatter_blur=blur), units="physical")
