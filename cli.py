@@ -417,7 +417,8 @@ def add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--point-at-camera", metavar="STRENGTH", help="point light of STRENGTH W at the camera")
     p.add_argument("--hdri", help="equirectangular environment image")
     medium = PARAMS["medium_ior"]
-    p.add_argument(medium.flag, help=f"{medium.description}, for building tables (default: the tables' own, or water)")
+    p.add_argument(medium.flag, help=f"{medium.description}, for building tables (default: the tables' own, or air; "
+                                      "water for the embedded egg-sac scan)")
     for field, default in (("period_mean_m", "the scan's detected period; 230nm for the embedded scan"),
                            ("period_std_m", "30%% of μ; 72nm for the embedded scan")):
         d = PARAMS[field]
@@ -435,6 +436,8 @@ def add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--direct-spectral-step", metavar="NM",
                    help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
     p.add_argument("--lobe-roughness", help="override the diffraction lobes' Beckmann α, in (0, 1] (default: the glossy α)")
+    p.add_argument("--base-alpha", help="share of the diffuse base layer under the structure, 0..1 "
+                                        "(default: a new material's, 0.1; 0 = structural colour and highlight only)")
     for field in ("model", "units"):
         d = PARAMS[field]
         p.add_argument(d.flag, choices=d.choices, help=f"{d.description} (default: the tables' own)")

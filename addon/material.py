@@ -64,6 +64,13 @@ def check_direct_spectral_step(step_nm: float, name: str = "direct_spectral_step
         raise UserError(f"{name}: {step_nm:g} nm is neither 0 (the table) nor in {lo:g}..{hi:g}")
     return float(step_nm)
 
+#: The base layer a new material starts with: a diffuse neutral under the structure (the pigment
+#: light reaches through the transparent surface), mixed in at a small share, so a first render reads
+#: as a surface with structural colour on it, not as black glass.  Its albedo is their product, 0.04:
+#: the dark pigment of a beetle's or a butterfly's scale; 0.9 of the structural colour is kept.
+DEFAULT_BASE_COLOR = (0.2, 0.2, 0.2)
+DEFAULT_BASE_ALPHA = 0.1
+
 # Group sockets: (name, socket type, default, script input, min, max, description)
 _GROUP_INPUTS = (
     ("Strength", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 20.0,
@@ -72,10 +79,12 @@ _GROUP_INPUTS = (
      "back what the colour gives up (energy conserved); above 1 it brightens the colour alone, the highlight stays "
      "as at 1, so the surface reflects more than it receives (an artistic gain, not energy-conserving); 0 turns it off"),
     ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight (1 = physical)"),
-    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None,
-     "Diffuse colour under the structure (pigment)"),
-    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0,
-     "Mix of the base colour: 0 structural colour only, 1 base colour only"),
+    ("Base Color", "NodeSocketColor", (*DEFAULT_BASE_COLOR, 1.0), "BaseColor", None, None,
+     "The base layer: a diffuse colour under the structure, the pigment light reaches through the "
+     "transparent surface (default a dark neutral, so the body reads as a surface, not black glass)"),
+    ("Base Alpha", "NodeSocketFloat", DEFAULT_BASE_ALPHA, "BaseAlpha", 0.0, 1.0,
+     "Share of the base layer: the diffuse base takes this share of the reflection from the structural "
+     "colour and the highlight (energy conserved); 0 structural colour only, 1 base colour only"),
     ("Normal", "NodeSocketVector", None, "Normal", None, None,
      "Shading normal: link a Bump or Normal Map node here (unlinked: the surface normal)"),
     ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
@@ -290,7 +299,7 @@ def apply_material(
     lobes_diffuse: int = 2,
     mode: str = "auto",
     base_color: tuple[float, float, float] | None = None,
-    base_alpha: float = 0.0,
+    base_alpha: float | None = None,
     direct_spectral_step: float = 0.0,
     strength: float | None = None,
     slot: int | None = None,
@@ -308,7 +317,8 @@ def apply_material(
     ``direct_spectral_step`` (nm): 0 makes the direct path read the table L(s);
     0.5–100 makes it sum the spectrum at that fixed Δλ instead (the paper's
     pixel shader: a reference mode, slower).  ``strength`` sets the node's
-    Strength (the diffraction gain; None keeps it).  The material goes into
+    Strength (the diffraction gain; None keeps it); ``base_color`` and ``base_alpha`` the base
+    layer's (None keeps the node's: :data:`DEFAULT_BASE_COLOR`, :data:`DEFAULT_BASE_ALPHA` on a new material).  The material goes into
     material slot ``slot`` (default: the active slot; a new slot when the
     object has none).  ``setup_render`` switches the scene to Cycles + OSL
     (never the device).  ``model`` (``rayleigh-rice`` | ``paper``) must be
@@ -438,7 +448,8 @@ def apply_material(
     if base_color is not None:
         c = tuple(base_color)[:3]
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
-    gnode.inputs["Base Alpha"].default_value = float(base_alpha)
+    if base_alpha is not None:
+        gnode.inputs["Base Alpha"].default_value = float(base_alpha)
     gnode.inputs["Model"].default_value = model_index
     if strength is not None:
         gnode.inputs["Strength"].default_value = float(strength)

@@ -259,6 +259,8 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
         args.lobe_roughness = check_number(args.lobe_roughness, "--lobe-roughness", 0.0, 1.0, lo_open=True)
     if args.direct_spectral_step is not None:
         args.direct_spectral_step = check_number(args.direct_spectral_step, "--direct-spectral-step")
+    if getattr(args, "base_alpha", None) is not None:
+        args.base_alpha = check_number(args.base_alpha, "--base-alpha", 0.0, 1.0)
     check_output_file(args.output, "-o", (".png", ".exr"))
     if args.cache is not None:
         check_folder_target(args.cache, "--cache")
@@ -319,7 +321,7 @@ def _run(args: argparse.Namespace) -> int:
         step = check_direct_spectral_step(args.direct_spectral_step or 0.0, "--direct-spectral-step")
         mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
                              direct_spectral_step=step, report=report, model=args.model, units=args.units,
-                             sync=False)  # render_scene syncs, once
+                             base_alpha=getattr(args, "base_alpha", None), sync=False)  # render_scene syncs, once
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)

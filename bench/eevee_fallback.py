@@ -68,7 +68,7 @@ def run(resolution: tuple[int, int] = (240, 180), samples: int = 16, eevee: bool
         obj = ss.add_mesh(scene, "tube")
         cam = ss.add_camera(scene, 30.0, 180.0, "tube")
         ss.add_point(scene, cam.location.copy(), 18000.0)
-        mat = apply_material(obj, str(table_dir))
+        mat = apply_material(obj, str(table_dir), base_alpha=0.0)
         sync_lights(scene)
         if kind == "fallback_svm":
             _render_fallback_through(mat, scene)

@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> dict:
             scm.SHADER_PATH = path
             try:
                 scene, ob = sc._patch_scene(args, (60, 0), (60, 0))
-                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8)
+                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8, base_alpha=0.0)
                 if name in TILED:
                     scm.script_node(mat).inputs["AliasTable"].default_value = str(alias_file)
                 t = [sc.timed_render(scene, out) for _ in range(2)]

@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
         try:
             for seed in range(args.seeds):
                 scene, ob = sc._patch_scene(args, (60, 0), (60, 0))
-                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8)
+                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8, base_alpha=0.0)
                 for node in mat.node_tree.nodes:  # the group's Seed input drives the script node
                     if "Seed" in node.inputs:
                         node.inputs["Seed"].default_value = 7.31 * seed

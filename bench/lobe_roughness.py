@@ -105,7 +105,7 @@ def _render_row(args, tmp: Path, wi_deg, wo_deg, a: float, ref, lobes_d, mat_d) 
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, *wo_deg)
     ss.add_sun(scene, *wi_deg, SUN)
-    mat = scm.apply_material(ob, str(tmp / "tables"), mode="lobes", lobes=8)
+    mat = scm.apply_material(ob, str(tmp / "tables"), mode="lobes", lobes=8, base_alpha=0.0)
     scm.script_node(mat).inputs["LobeRoughness"].default_value = a
     t0 = time.perf_counter()
     _, img = shader_helpers.render(scene, tmp, "r.exr")

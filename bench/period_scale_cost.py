@@ -90,7 +90,7 @@ CONFIGS = (
 
 
 def _apply(ob, tables, mode, kind):
-    mat = scm.apply_material(ob, str(tables), mode=mode, lobes=8, period_scale=1.2 if kind == "const" else 1.0)
+    mat = scm.apply_material(ob, str(tables), mode=mode, lobes=8, period_scale=1.2 if kind == "const" else 1.0, base_alpha=0.0)
     if kind == "image":
         link_image(mat, "Period Scale", 1.0, 1.2)
     elif kind == "noise":
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     def skip_scene(kind, skip):
         scene, ob = _patch_scene(args, (70, 180), (10, 180))
-        mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8)
+        mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8, base_alpha=0.0)
         scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
         if kind == "image":
             link_image(mat, "Period Scale", 1.0, 1.6)

@@ -61,7 +61,7 @@ def render(tables: Path, painted: bool, size: tuple[int, int], samples: int, out
     ob = ss.add_mesh(scene, "tube")
     cam = ss.add_camera(scene, 30, 180, "tube")
     ss.add_point(scene, cam.location.copy(), DEMO_LIGHT_W)
-    mat = scm.apply_material(ob, str(tables), period_scale_range=(1.0, 1.2) if painted else None)
+    mat = scm.apply_material(ob, str(tables), period_scale_range=(1.0, 1.2) if painted else None, base_alpha=0.0)
     if painted:
         paint_period_scale(mat, 1.0, 1.2)
     stats = render_scene(scene, str(out))

@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> dict:
                 else:
                     scm.SHADER_PATH = shaders[name.rsplit(" ", 1)[1]]
                     try:
-                        scm.apply_material(ob, str(egg), mode=name.split()[0], lobes=8)
+                        scm.apply_material(ob, str(egg), mode=name.split()[0], lobes=8, base_alpha=0.0)
                     finally:
                         scm.SHADER_PATH = shipped
                 times.setdefault(name, []).append(min(sc.render_scene(scene, out)["seconds"] for _ in range(2)))

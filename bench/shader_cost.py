@@ -168,11 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     configs = {base: patch(glossy)}
     for name, mode, k in (("lobes K=8", "lobes", 8), ("lobes K=4", "lobes", 4), ("lobes K=16", "lobes", 16),
                           ("lobes K=32", "lobes", 32), ("direct", "direct", 8)):
-        configs[name] = patch(lambda ob, mode=mode, k=k: scm.apply_material(ob, str(egg), mode=mode, lobes=k))
+        configs[name] = patch(lambda ob, mode=mode, k=k: scm.apply_material(ob, str(egg), mode=mode, lobes=k, base_alpha=0.0))
     # The direct path's spectral-sum reference mode at the paper's steps (issue 9: the table replaces it).
     for step in (5.0, 10.0, 50.0):
         configs[f"direct spectral {step:g} nm"] = patch(
-            lambda ob, step=step: scm.apply_material(ob, str(egg), mode="direct", lobes=8, direct_spectral_step=step))
+            lambda ob, step=step: scm.apply_material(ob, str(egg), mode="direct", lobes=8, direct_spectral_step=step, base_alpha=0.0))
     if "patch" in sections:
         res["patch"] = _round_robin(configs, base, args.rounds, args.repeats, out)
 
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
 
     configs = {base: sphere(glossy)}
     for kd in (8, 2, 0):
-        configs[f"LobesDiffuse={kd}"] = sphere(lambda ob, kd=kd: scm.apply_material(ob, str(egg), mode="lobes", lobes=8, lobes_diffuse=kd))
+        configs[f"LobesDiffuse={kd}"] = sphere(lambda ob, kd=kd: scm.apply_material(ob, str(egg), mode="lobes", lobes=8, lobes_diffuse=kd, base_alpha=0.0))
     if "sphere" in sections:
         res["sphere"] = _round_robin(configs, base, args.rounds, args.repeats, out)
 
@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         return build
 
     def skipping(ob, skip):
-        mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8)
+        mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8, base_alpha=0.0)
         scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
 
     configs = {base: skip_scene(glossy)}

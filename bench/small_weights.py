@@ -64,7 +64,7 @@ def render_mean(tables: Path, shader: Path, strength: float, seed: int, samples:
     shipped = scm.SHADER_PATH
     scm.SHADER_PATH = shader
     try:
-        mat = scm.apply_material(ob, str(tables), mode="lobes", lobes=8)
+        mat = scm.apply_material(ob, str(tables), mode="lobes", lobes=8, base_alpha=0.0)
     finally:
         scm.SHADER_PATH = shipped
     g = shader_helpers.group(mat)

@@ -97,7 +97,7 @@ class TestVisibleByDefault:
         ss.add_camera(scene, 60, 0)
         ss.add_sun(scene, 60, 0, 3.0)
         tables = render_cli.prepare_tables(None, "water", str(tmp_path / "cache"))
-        mat = scm.apply_material(ob, str(tables), mode="direct")
+        mat = scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0)
         g = scm.group_node(mat)
         sock = g.inputs["Strength"]
         assert sock.default_value == 1.0
@@ -205,7 +205,7 @@ class TestLightLinking:
     def test_added_to_the_users_set_and_restored_exactly(self, blender, tmp_path) -> None:
         scene, ob, sun, other, mine, blockers, tables = self._scene(tmp_path)
         before = self._snapshot(mine)
-        scm.apply_material(ob, str(tables))
+        scm.apply_material(ob, str(tables), base_alpha=0.0)
         assert scm.sync_lights(scene)["mode"] == "hybrid"
         assert sun.light_linking.receiver_collection == mine  # the user's set stays
         assert sun.light_linking.blocker_collection == blockers
@@ -221,7 +221,7 @@ class TestLightLinking:
         mine.objects.link(ob)
         mine.collection_objects[-1].light_linking.link_state = "INCLUDE"
         before = self._snapshot(mine)
-        scm.apply_material(ob, str(tables))
+        scm.apply_material(ob, str(tables), base_alpha=0.0)
         scm.sync_lights(scene)
         assert (ob.name, "EXCLUDE") in self._snapshot(mine)
         structcolor.unregister()  # extension disabled
@@ -234,7 +234,7 @@ class TestLightLinking:
         scene, ob, sun, other, mine, blockers, tables = self._scene(tmp_path)
         sun.light_linking.receiver_collection = None
         n_coll = len(bpy.data.collections)
-        scm.apply_material(ob, str(tables))
+        scm.apply_material(ob, str(tables), base_alpha=0.0)
         scm.sync_lights(scene)
         coll = sun.light_linking.receiver_collection
         assert coll is not None and ob.name in coll.objects
@@ -307,7 +307,7 @@ class TestFallback:
     def test_material_has_an_eevee_output_from_the_group(self, blender, tmp_path) -> None:
         scene = ss.new_scene()
         ob = ss.add_mesh(scene, "plane")
-        mat = scm.apply_material(ob, render_cli.prepare_tables(None, "water", str(tmp_path / "cache")).as_posix())
+        mat = scm.apply_material(ob, render_cli.prepare_tables(None, "water", str(tmp_path / "cache")).as_posix(), base_alpha=0.0)
         outs = {n.target: n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL"}
         assert set(outs) == {"CYCLES", "EEVEE"}
         link = outs["EEVEE"].inputs["Surface"].links[0]
@@ -319,7 +319,7 @@ class TestFallback:
     def test_key_light_is_synced_and_headlight_without_one(self, blender, tmp_path) -> None:
         scene = ss.new_scene()
         ob = ss.add_mesh(scene, "plane")
-        mat = scm.apply_material(ob, render_cli.prepare_tables(None, "water", str(tmp_path / "cache")).as_posix())
+        mat = scm.apply_material(ob, render_cli.prepare_tables(None, "water", str(tmp_path / "cache")).as_posix(), base_alpha=0.0)
         nodes = scm.group_node(mat).node_tree.nodes
         assert nodes[scm.KEY_HEAD_NODE].outputs[0].default_value == 1.0
         sun = ss.add_sun(scene, 40, 90, 5.0)
@@ -359,7 +359,7 @@ class TestNormalInput:
         ss.add_camera(scene, 60, 0)
         ss.add_sun(scene, 60, 0, 3.0)
         mat = scm.apply_material(ob, render_cli.prepare_tables(None, "water", str(tmp_path / "cache")).as_posix(),
-                                 mode="direct")
+                                 mode="direct", base_alpha=0.0)
         flat = render_cli._read_exr_rgb(render_cli.render_scene(scene, str(tmp_path / "a.exr"))["output"])
         nt = mat.node_tree
         geo = nt.nodes.new("ShaderNodeNewGeometry")
@@ -464,6 +464,9 @@ class TestPresets:
         lamp = ss.add_point(scene, cam.location.copy(), 3000.0)
         _select_only(tube)
         assert bpy.ops.structcolor.apply() == {"FINISHED"}
+        # The structure alone: exposed for the colour's peak (up to 100x an ordinary light in water),
+        # any diffuse base layer would outshine it.
+        scm.group_node(tube.active_material).inputs["Base Alpha"].default_value = 0.0
         manifest = json.loads(Path(tube.active_material[operators.MATERIAL_MARKER], "manifest.json").read_text())
         rel = manifest["normalisation"]["relative_peak"]
         # Exposed for the colour: its peak (peak_over_planar × the flat surface's specular peak, issue 12's
@@ -488,7 +491,7 @@ def test_fallback_image_follows_moved_tables(blender, tmp_path) -> None:
     scene = ss.new_scene()
     ob = ss.add_mesh(scene, "plane")
     src = render_cli.prepare_tables(None, "water", str(tmp_path / "cache"))
-    mat = scm.apply_material(ob, str(src))
+    mat = scm.apply_material(ob, str(src), base_alpha=0.0)
     moved = tmp_path / "moved"
     shutil.copytree(src, moved)
     sn = scm.script_node(mat)
@@ -536,7 +539,7 @@ def test_two_structural_colours_render_in_one_scene(blender, tmp_path) -> None:
         params = BuildParams(medium_ior=1.0, period_mean_m=period, period_std_m=0.2 * period, resolution=256,
                              filter="gaussian", layers_sigma_per_um=0.0)
         write_tables(build_tables(sinusoidal_grating(period, 50e-9, size_px=512), params), d)
-        mats.append(scm.apply_material(ob, str(d), name=f"grating {period * 1e9:.0f}", mode="direct"))
+        mats.append(scm.apply_material(ob, str(d), name=f"grating {period * 1e9:.0f}", mode="direct", base_alpha=0.0))
         scm.group_node(mats[-1]).inputs["Glossy"].default_value = 0.0
     assert mats[0] != mats[1]
     img = render_cli._read_exr_rgb(render_cli.render_scene(scene, str(tmp_path / "two.exr"))["output"])

@@ -56,7 +56,7 @@ def test_material_reads_the_band_from_the_manifest(tables, tmp_path):
     scene = ss.new_scene()
     ob = ss.add_mesh(scene, "plane")
     m = json.loads((tables / "manifest.json").read_text())
-    sn = scm.script_node(scm.apply_material(ob, str(tables), mode="lobes"))
+    sn = scm.script_node(scm.apply_material(ob, str(tables), mode="lobes", base_alpha=0.0))
     got = (sn.inputs["BandLow"].default_value, sn.inputs["BandHigh"].default_value)
     assert got == pytest.approx(m["grid"]["power_band_per_m"], rel=1e-6)
     # A table folder written before the field (same format otherwise): the add-on gets the same band.
@@ -66,6 +66,6 @@ def test_material_reads_the_band_from_the_manifest(tables, tmp_path):
         (old / f.name).write_bytes(f.read_bytes())
     del m["grid"]["power_band_per_m"]
     (old / "manifest.json").write_text(json.dumps(m))
-    sn = scm.script_node(scm.apply_material(ob, str(old), name="old", mode="lobes"))
+    sn = scm.script_node(scm.apply_material(ob, str(old), name="old", mode="lobes", base_alpha=0.0))
     assert (sn.inputs["BandLow"].default_value, sn.inputs["BandHigh"].default_value) == pytest.approx(got, rel=1e-6)
     assert bpy.data.materials.get("old") is not None

@@ -53,7 +53,7 @@ def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
         spot.data.keyframe_insert("spot_size", frame=f)
         spot.data.keyframe_insert("energy", frame=f)
     point = ss.add_point(scene, ss.direction(30, 10) * 3.0, 100.0)
-    mat = scm.apply_material(ob, str(tables), mode="direct")
+    mat = scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0)
     sn = scm.script_node(mat)
     assert lights.all_simple(sn.id_data)
     slots = {lights.slot_driver_light(sn, i): i for i in range(2)}
@@ -78,7 +78,7 @@ def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
     assert len(sn.id_data.animation_data.drivers) == n - 9
     assert sn.inputs["Light1Type"].default_value == 0
     # Re-applying rebuilds the script node: the drivers (by socket name) still drive it.
-    scm.apply_material(ob, str(tables), mode="direct")
+    scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0)
     sn = scm.script_node(mat)
     drivers = sn.id_data.animation_data.drivers
     assert len(drivers) == n - 9 and all(fc.driver.is_valid for fc in drivers)
@@ -96,7 +96,7 @@ def test_sync_lights_runs_once_per_render(tables, tmp_path, monkeypatch):
     monkeypatch.setattr(lights, "sync_lights", lambda *a, **k: calls.append(1) or real(*a, **k))
     scm.register_handlers()  # the UI's handlers too: render_pre must not sync a second time
     try:
-        rc = render_cli.main([str(tables), "-o", str(tmp_path / "r.exr"), "--sun", "45,0,3", "--mode", "direct",
+        rc = render_cli.main([str(tables), "-o", str(tmp_path / "r.exr"), "--base-alpha", "0", "--sun", "45,0,3", "--mode", "direct",
                               "--samples", "1", "--resolution", "4x4"])
     finally:
         scm.unregister_handlers()
@@ -158,7 +158,7 @@ def test_spot_is_a_point_light_times_blenders_cone(tables, tmp_path, off_axis_de
             ss.add_point(scene, where, 1000.0)
         else:
             _spot(scene, where, 1000.0, size_deg, blend, off_axis_deg)
-        scm.apply_material(ob, str(tables), mode="direct", sync=False)
+        scm.apply_material(ob, str(tables), mode="direct", sync=False, base_alpha=0.0)
         path = str(tmp_path / f"{kind}.exr")
         render_scene(scene, path)
         out.append(_centre(_read_exr_rgb(path)))
@@ -181,7 +181,7 @@ def test_spot_cone_matches_cycles_own(tables, tmp_path):
         ob = ss.add_mesh(scene, "plane")
         ss.add_camera(scene, 30, 180)
         _spot(scene, ss.direction(32, 0) * 3.0, 100.0, 30.0, 0.6, 12.0)  # half angle 15°: the edge crosses the patch
-        mat = scm.apply_material(ob, str(tables), mode=mode, sync=False)
+        mat = scm.apply_material(ob, str(tables), mode=mode, sync=False, base_alpha=0.0)
         next(n for n in mat.node_tree.nodes if n.type == "GROUP").inputs["Strength"].default_value = 0.0
         path = str(tmp_path / f"{mode}.exr")
         render_scene(scene, path)

@@ -110,7 +110,7 @@ def _scene(tables: Path, turntable: bool = False):
     ob = ss.add_mesh(scene, kind)
     ss.add_camera(scene, 50, 0, kind)
     ss.add_sun(scene, 50, 0, 3.0)
-    mat = scm.apply_material(ob, str(tables), mode="direct")
+    mat = scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0)
     if turntable:  # a sphere with its pole tilted 60°, one turn in 8 frames: 45° a frame about the vertical axis
         scene.frame_start, scene.frame_end = 1, 8
         ob.rotation_euler.x = math.radians(60)

@@ -23,7 +23,7 @@ def tables(egg_1536_tables):
 
 
 def _cli(capsys, *args):
-    rc = render_cli.main([str(a) for a in args])
+    rc = render_cli.main(["--base-alpha", "0", *(str(a) for a in args)])  # no base layer: the material alone
     out, err = capsys.readouterr()
     return rc, out, err
 
@@ -87,17 +87,17 @@ def test_no_uv_map_is_a_user_error(tables):
     scene = ss.new_scene()
     ob = ss.add_mesh(scene, "plane", with_uv=False)
     with pytest.raises(UserError, match="no UV map"):
-        scm.apply_material(ob, str(tables))
+        scm.apply_material(ob, str(tables), base_alpha=0.0)
     with pytest.raises(UserError, match="not a structcolor table folder"):
-        scm.apply_material(ss.add_mesh(scene, "plane"), str(tables.parent))
+        scm.apply_material(ss.add_mesh(scene, "plane"), str(tables.parent), base_alpha=0.0)
 
 
 def test_apply_twice_does_not_duplicate(tables):
     scene = ss.new_scene()
     ob = ss.add_mesh(scene, "plane")
-    m1 = scm.apply_material(ob, str(tables), lobes=4)
+    m1 = scm.apply_material(ob, str(tables), lobes=4, base_alpha=0.0)
     n_mat, n_grp, n_txt = len(bpy.data.materials), len(bpy.data.node_groups), len(bpy.data.texts)
-    m2 = scm.apply_material(ob, str(tables), lobes=6)
+    m2 = scm.apply_material(ob, str(tables), lobes=6, base_alpha=0.0)
     assert m1 == m2 and len(ob.data.materials) == 1
     assert (len(bpy.data.materials), len(bpy.data.node_groups), len(bpy.data.texts)) == (n_mat, n_grp, n_txt)
     g = next(n for n in m2.node_tree.nodes if n.type == "GROUP")
@@ -114,7 +114,7 @@ def test_auto_mode_and_light_linking(tables, tmp_path):
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, 60, 0)
     sun = ss.add_sun(scene, 60, 0, 3.0)
-    mat = scm.apply_material(ob, str(tables))
+    mat = scm.apply_material(ob, str(tables), base_alpha=0.0)
     assert scm.sync_lights(scene)["mode"] == "direct"
     direct = render_cli.render_scene(scene, str(tmp_path / "d.exr"))["mean_rgb"]
     area = bpy.data.objects.new("area", bpy.data.lights.new("area", "AREA"))
@@ -141,7 +141,7 @@ def test_sync_follows_animated_light(tables, tmp_path):
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, 60, 0)
     sun = ss.add_sun(scene, 60, 0, 3.0)
-    mat = scm.apply_material(ob, str(tables), mode="direct")
+    mat = scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0)
     sun.data.energy = 6.0
     scm.register_handlers()
     try:

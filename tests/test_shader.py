@@ -57,7 +57,7 @@ def _patch(tables_dir, wi_deg, wo_deg, *, mode="lobes", samples=128, res=48, lob
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, *wo_deg)
     ss.add_sun(scene, *wi_deg, sun)
-    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, report=report)
+    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, report=report, base_alpha=0.0)
     return scene, mat
 
 
@@ -234,7 +234,7 @@ def test_direct_point_light_matches_mirror(egg_tables, tmp_path):
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, 60, 0)
     ss.add_point(scene, ss.direction(60, 0) * 50.0, 1000.0)
-    scm.apply_material(ob, str(egg_tables), mode="direct")
+    scm.apply_material(ob, str(egg_tables), mode="direct", base_alpha=0.0)
     _, img = _render(scene, tmp_path)
     t = load_tables(egg_tables)
     wi = brdf.direction(60, 0)
@@ -270,7 +270,7 @@ def test_point_intensity_matches_cycles(egg_tables, tmp_path):
         ob = ss.add_mesh(scene, "plane")
         ss.add_camera(scene, 30, 180)
         ss.add_point(scene, ss.direction(32, 0) * 3.0, 100.0)
-        mat = scm.apply_material(ob, str(egg_tables), mode=mode)
+        mat = scm.apply_material(ob, str(egg_tables), mode=mode, base_alpha=0.0)
         _group(mat).inputs["Strength"].default_value = 0.0
         _, img = _render(scene, tmp_path)
         out.append(img.reshape(-1, 3).mean(axis=0))
@@ -310,7 +310,7 @@ def test_direct_spectral_sum_mode_matches_numpy(request, tmp_path, wi_deg, wo_de
 
     tables_dir = request.getfixturevalue("paper_tables" if model == "paper" else "egg_tables")
     out = tmp_path / "d.exr"
-    rc = render_cli.main([str(tables_dir), "-o", str(out), "--mesh", "plane", "--sun", f"{wi_deg[0]},{wi_deg[1]},{SUN}",
+    rc = render_cli.main([str(tables_dir), "-o", str(out), "--base-alpha", "0", "--mesh", "plane", "--sun", f"{wi_deg[0]},{wi_deg[1]},{SUN}",
                           "--camera", f"{wo_deg[0]},{wo_deg[1]}", "--samples", "4", "--resolution", "16x16",
                           "--mode", "direct", "--direct-spectral-step", "5", "--model", model])
     assert rc == 0
@@ -394,7 +394,7 @@ def test_rendered_white_furnace_within_fresnel(egg_tables, tmp_path, theta):
     bg.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     bg.inputs["Strength"].default_value = 1.0
     scene.world = world
-    scm.apply_material(ob, str(egg_tables), mode="lobes", lobes=8)
+    scm.apply_material(ob, str(egg_tables), mode="lobes", lobes=8, base_alpha=0.0)
     stats, img = _render(scene, tmp_path)
     assert stats["nan_count"] == 0 and stats["inf_count"] == 0
     t = load_tables(egg_tables)

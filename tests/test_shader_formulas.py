@@ -277,7 +277,7 @@ def test_direct_spot_matches_cycles_spot(tmp_path):
         scene.collection.objects.link(lo)
         lo.location = ss.direction(32, 0) * 3.0
         ss._aim(lo, ss.Vector((0.25, 0.0, 0.0)) - lo.location)  # the cone's edge crosses the 1 × 1 view
-        mat = scm.apply_material(ob, str(d), mode=mode)
+        mat = scm.apply_material(ob, str(d), mode=mode, base_alpha=0.0)
         next(n for n in mat.node_tree.nodes if n.type == "GROUP").inputs["Strength"].default_value = 0.0
         out.append(_read_exr_rgb(render_scene(scene, str(tmp_path / f"{mode}.exr"))["output"])[..., 1])
     cycles, ours = out

@@ -121,7 +121,7 @@ def _patch(tables_dir, wi_deg, wo_deg, *, mode="lobes", samples=32, res=16, lobe
     ob = ss.add_mesh(scene, mesh, with_uv=with_uv)
     ss.add_camera(scene, *wo_deg, mesh)
     ss.add_sun(scene, *wi_deg, sun)
-    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes)
+    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, base_alpha=0.0)
     _set_direct_resolution(mat, tables_dir)
     return scene, mat, ob
 
@@ -234,7 +234,7 @@ def test_lobes_at_and_above_closure_limit_are_clamped(egg, tmp_path):
         _check_mean(imgs[k], ref)
     with pytest.raises(UserError, match="48"):
         scene, _, ob = _patch(egg, wi_deg, wo_deg, samples=1, res=4)
-        scm.apply_material(ob, str(egg), lobes=63)
+        scm.apply_material(ob, str(egg), lobes=63, base_alpha=0.0)
 
 
 def test_glossy_survives_max_lobes(egg, tmp_path):
@@ -347,7 +347,7 @@ def test_mesh_without_uv_user_error(egg):
     scene = ss.new_scene()
     ob = ss.add_mesh(scene, "plane", with_uv=False)
     with pytest.raises(UserError, match="no UV map"):
-        scm.apply_material(ob, str(egg))
+        scm.apply_material(ob, str(egg), base_alpha=0.0)
 
 
 def test_render_cli_mesh_without_uv_exit_2_one_line(egg, tmp_path, monkeypatch, capsys):

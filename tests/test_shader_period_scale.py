@@ -52,7 +52,7 @@ def _patch(tables_dir, wi_deg, wo_deg, *, mode, samples, res, period_scale=1.0, 
     ob = ss.add_mesh(scene, "plane")
     ss.add_camera(scene, *wo_deg)
     ss.add_sun(scene, *wi_deg, sun)
-    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, period_scale=period_scale, orientation_deg=orientation)
+    mat = scm.apply_material(ob, str(tables_dir), mode=mode, lobes=lobes, period_scale=period_scale, orientation_deg=orientation, base_alpha=0.0)
     return scene, mat
 
 
@@ -213,11 +213,11 @@ def test_glossy_only_judged_over_the_scale_range(tmp_path_factory):
         msgs = []
         scene = ss.new_scene()
         ob = ss.add_mesh(scene, "plane")
-        mat = scm.apply_material(ob, str(d), period_scale_range=rng, report=lambda lvl, m: msgs.append((lvl, m)))
+        mat = scm.apply_material(ob, str(d), period_scale_range=rng, report=lambda lvl, m: msgs.append((lvl, m)), base_alpha=0.0)
         assert (_group(mat).inputs["Strength"].default_value > 0) == diffracts, rng
         assert any("glossy only" in m for _, m in msgs) == (not diffracts)
     msgs = []
-    scm.apply_material(ob, str(d), period_scale_range=(1.0, 3.0), report=lambda lvl, m: msgs.append((lvl, m)))
+    scm.apply_material(ob, str(d), period_scale_range=(1.0, 3.0), report=lambda lvl, m: msgs.append((lvl, m)), base_alpha=0.0)
     assert any(lvl == "WARNING" and "tables serve up to 2" in m for lvl, m in msgs)
 
 
