@@ -35,6 +35,8 @@ from .fallback import (  # noqa: F401  (re-exported: the group's fallback output
 
 __all__ = [
     "apply_material",
+    "set_tangent",
+    "TANGENT_MODES",
     "ensure_cycles_osl",
     "sync_lights",
     "resolve_mode",
@@ -66,8 +68,9 @@ def check_direct_spectral_step(step_nm: float, name: str = "direct_spectral_step
 
 #: The base layer a new material starts with: a diffuse neutral under the structure (the pigment
 #: light reaches through the transparent surface), mixed in at a small share, so a first render reads
-#: as a surface with structural colour on it, not as black glass.  Its albedo is their product, 0.04:
-#: the dark pigment of a beetle's or a butterfly's scale; 0.9 of the structural colour is kept.
+#: as a surface with structural colour on it, not as black glass.  Its albedo is their product, 0.02,
+#: a dark pigment (the melanin under a beetle's or a butterfly's structure is darker still); 0.9 of the
+#: structural colour and the highlight is kept.
 DEFAULT_BASE_COLOR = (0.2, 0.2, 0.2)
 DEFAULT_BASE_ALPHA = 0.1
 
@@ -145,13 +148,15 @@ def osl_support(scene: bpy.types.Scene) -> str | None:
         return (f"{name} cannot run OSL: it shows the preview fallback (colour from the key light's table, "
                 "no shadows on the colour, no environment diffraction); render in Cycles for the full shader")
     if not scene.cycles.shading_system:
-        return ("Open Shading Language is off: Cycles renders the shader black; tick Render Properties ▸ "
-                "Open Shading Language")
+        return ("Open Shading Language is off: Cycles renders the preview fallback (colour from the key light's "
+                "table, no shadows on the colour, no environment diffraction); tick Render Properties ▸ "
+                "Open Shading Language for the full shader")
     if scene.cycles.device == "GPU":
         backend = compute_backend()
         if backend in NO_OSL_BACKENDS:
-            return (f"Cycles cannot run OSL on {backend} (CPU and OptiX only): the structural colour will not "
-                    "render; set Render Properties ▸ Device to CPU (or use OptiX)")
+            return (f"Cycles cannot run OSL on {backend} (CPU and OptiX only): it renders the preview fallback "
+                    "(colour from the key light's table, no environment diffraction); set Render Properties ▸ "
+                    "Device to CPU (or use OptiX) for the full shader")
         if backend == "OPTIX":
             return ("OptiX runs OSL without trace(): the direct lights cast no shadows onto the material "
                     "(CPU renders them)")
@@ -290,6 +295,69 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
     return group
 
 
+#: Where the grating's X axis comes from: the UV map's tangent, or around an object axis.
+TANGENT_MODES = ("uv", "x", "y", "z")
+UV_TANGENT_NODE = "structcolor tangent"
+AXIS_NODE = "structcolor axis"
+AXIS_TANGENT_NODE = "structcolor axis tangent"
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def check_tangent(mode: str) -> str:
+    """``mode`` if it is one of :data:`TANGENT_MODES`, else a UserError naming ``tangent``."""
+    if mode not in TANGENT_MODES:
+        raise UserError(f"tangent: '{mode}' is not one of {', '.join(TANGENT_MODES)}")
+    return mode
+
+
+def set_tangent(mat: bpy.types.Material, mode: str) -> None:
+    """Wire the group's Tangent input from the UV map (``uv``) or around the object's ``x``/``y``/``z`` axis.
+
+    Around an axis a the tangent is ``a × N`` (a in world space, N the shading normal): the grating's
+    X axis runs along the circles about a, so a sphere or a tube needs no careful UVs (at the poles,
+    where a ∥ N, the shader falls back to the surface's own parametric direction).  Both shading
+    paths and the fallback read the one Tangent input.
+    """
+    check_tangent(mode)
+    nt = mat.node_tree
+    gnode = nt.nodes.get(GROUP_NODE)
+    if gnode is None:
+        return
+    if mode == "uv":
+        src = nt.nodes.get(UV_TANGENT_NODE)
+        if src is None:
+            src = nt.nodes.new("ShaderNodeTangent")
+            src.name = UV_TANGENT_NODE
+            src.direction_type = "UV_MAP"
+            src.location = (-300, 0)
+        out = src.outputs["Tangent"]
+    else:
+        axis = nt.nodes.get(AXIS_NODE)
+        if axis is None:
+            axis = nt.nodes.new("ShaderNodeVectorTransform")
+            axis.name = axis.label = AXIS_NODE
+            axis.vector_type = "VECTOR"
+            axis.convert_from = "OBJECT"
+            axis.convert_to = "WORLD"
+            axis.location = (-500, -200)
+        axis.inputs["Vector"].default_value = _AXES[mode]
+        cross = nt.nodes.get(AXIS_TANGENT_NODE)
+        if cross is None:
+            geo = nt.nodes.new("ShaderNodeNewGeometry")
+            geo.location = (-500, -350)
+            cross = nt.nodes.new("ShaderNodeVectorMath")
+            cross.name = cross.label = AXIS_TANGENT_NODE
+            cross.operation = "CROSS_PRODUCT"
+            cross.location = (-300, -250)
+            nt.links.new(axis.outputs["Vector"], cross.inputs[0])
+            nt.links.new(geo.outputs["Normal"], cross.inputs[1])
+        out = cross.outputs["Vector"]
+    sock = gnode.inputs["Tangent"]
+    if not (sock.is_linked and sock.links[0].from_socket == out):
+        nt.links.new(out, sock)
+    mat["structcolor_tangent"] = mode
+
+
 def apply_material(
     obj: bpy.types.Object,
     table_dir: str,
@@ -311,6 +379,7 @@ def apply_material(
     orientation_deg: float = 0.0,
     period_scale_range: tuple[float, float] | None = None,
     sync: bool = True,
+    tangent: str | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
@@ -333,7 +402,10 @@ def apply_material(
     (default: ``period_scale`` alone).  The shader also skips unreachable
     lobes per shading point at its own scale.  ``sync`` hands the scene's
     lights to the material now (:func:`.lights.sync_lights`); a caller that
-    renders next and syncs there passes False.
+    renders next and syncs there passes False.  ``tangent``: the grating's X
+    axis from the UV map (``uv``) or around the object's ``x``, ``y`` or
+    ``z`` axis (:func:`set_tangent`; no UV map needed); None keeps the
+    material's choice (a new material: ``uv``).
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -347,9 +419,14 @@ def apply_material(
     direct_spectral_step = check_direct_spectral_step(direct_spectral_step)
     if obj is None or obj.type != "MESH":
         raise UserError(f"{getattr(obj, 'name', obj)}: not a mesh object")
+    if tangent is not None:
+        check_tangent(tangent)
     uv = obj.data.uv_layers.active
-    if uv is None:
-        raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction")
+    existing = bpy.data.materials.get(name)
+    chosen = tangent or (existing.get("structcolor_tangent", "uv") if existing is not None else "uv")
+    if uv is None and chosen == "uv":
+        raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction, "
+                        "or set the tangent around an object axis (tangent='z')")
     d, manifest = _read_manifest(table_dir)
     scene = bpy.context.scene
     if hasattr(bpy.utils, "expose_bundled_modules"):
@@ -420,7 +497,7 @@ def apply_material(
         # user's links into the group (a bump map, a base colour texture) survive.
         nt.nodes.clear()
         out = nt.nodes.new("ShaderNodeOutputMaterial")
-        out.name = "Output (Cycles)"
+        out.name = CYCLES_OUTPUT
         out.target = "CYCLES"
         out.location = (300, 100)
         out_e = nt.nodes.new("ShaderNodeOutputMaterial")
@@ -431,17 +508,13 @@ def apply_material(
         gnode.name = GROUP_NODE
         gnode.node_tree = group
         gnode.label = "Structural Colour"
-        tan = nt.nodes.new("ShaderNodeTangent")
-        tan.name = "structcolor tangent"
-        tan.direction_type = "UV_MAP"
-        tan.location = (-300, 0)
-        nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
         nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
         nt.links.new(gnode.outputs[FALLBACK_OUTPUT], out_e.inputs["Surface"])
     else:
         gnode.node_tree = group
-    tan = nt.nodes.get("structcolor tangent")
-    if tan is not None and tan.uv_map != uv.name:
+    set_tangent(mat, chosen)
+    tan = nt.nodes.get(UV_TANGENT_NODE)
+    if tan is not None and uv is not None and tan.uv_map != uv.name:
         tan.uv_map = uv.name
     gnode.inputs["Lobes"].default_value = int(lobes)
     gnode.inputs["Lobes Diffuse"].default_value = int(lobes_diffuse)
@@ -492,9 +565,63 @@ def apply_material(
     warn = osl_support(scene)
     if warn:
         _report(report, "WARNING", warn)
+    sync_surface(scene)
     if sync:
         lights.sync_lights(scene, report=report)
     return mat
+
+
+CYCLES_OUTPUT = "Output (Cycles)"
+
+
+def cycles_runs_osl(scene: bpy.types.Scene) -> bool:
+    """Whether Cycles would run OSL for ``scene``: the setting on, and a device that runs it (CPU, OptiX)."""
+    if not scene.cycles.shading_system:
+        return False
+    return not (scene.cycles.device == "GPU" and compute_backend() in NO_OSL_BACKENDS)
+
+
+def _scene_materials(scene: bpy.types.Scene) -> list[bpy.types.Material]:
+    seen: dict[str, bpy.types.Material] = {}
+    for ob in scene.objects:
+        for slot in getattr(ob, "material_slots", ()):
+            m = slot.material
+            if m is not None and _PROP in m.keys() and m.node_tree is not None:
+                seen.setdefault(m.name, m)
+    return list(seen.values())
+
+
+def sync_surface(scene: bpy.types.Scene) -> int:
+    """Wire each structcolor material's Cycles output to the shader, or to the node fallback without OSL.
+
+    Cycles without OSL (the setting off, or a GPU backend that cannot run it) gives the script node no
+    closure, so the material's surface would render black; the group's second output, the plain-node
+    fallback (``fallback.py``), renders there instead, and the OSL shader again once OSL is on.  Only
+    links that differ are changed (a depsgraph handler calls this on every update).  Returns how many
+    materials were rewired.
+    """
+    if scene is None or scene.render.engine != "CYCLES":
+        return 0
+    want = GROUP_OUTPUT_OSL if cycles_runs_osl(scene) else FALLBACK_OUTPUT
+    changed = 0
+    for mat in _scene_materials(scene):
+        nt = mat.node_tree
+        gnode, out = nt.nodes.get(GROUP_NODE), nt.nodes.get(CYCLES_OUTPUT)
+        if gnode is None or out is None or want not in gnode.outputs:
+            continue
+        sock = out.inputs["Surface"]
+        src = gnode.outputs[want]
+        if sock.is_linked and sock.links[0].from_socket == src:
+            continue
+        if sock.is_linked and sock.links[0].from_node != gnode:
+            continue  # the user wired something else into the output: theirs
+        nt.links.new(src, sock)
+        changed += 1
+    return changed
+
+
+#: The group's OSL output (the full shader).
+GROUP_OUTPUT_OSL = "BSDF"
 
 
 def render_warning(scene: bpy.types.Scene) -> str | None:
@@ -507,6 +634,7 @@ def render_warning(scene: bpy.types.Scene) -> str | None:
 
 @bpy.app.handlers.persistent
 def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
+    sync_surface(scene)
     msg = render_warning(scene)
     if msg:
         import sys
@@ -514,11 +642,36 @@ def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
+_in_surface_sync = False
+
+
+@bpy.app.handlers.persistent
+def _surface_handler(scene: bpy.types.Scene | None = None, *_args: object) -> None:
+    """Follow the OSL setting and the device as the user changes them (viewport renders included)."""
+    global _in_surface_sync
+    if _in_surface_sync:
+        return
+    _in_surface_sync = True
+    try:
+        scene = scene if isinstance(scene, bpy.types.Scene) else getattr(bpy.context, "scene", None)
+        sync_surface(scene)
+    finally:
+        _in_surface_sync = False
+
+
+_SURFACE_HANDLERS = ("depsgraph_update_post", "load_post")
+
+
 def register_handlers() -> None:
-    """Keep the shader's light parameters in sync (:func:`.lights.register_handlers`); warn at render time."""
+    """Keep the shader's light parameters in sync (:func:`.lights.register_handlers`); warn at render time;
+    wire the surface to the node fallback while Cycles cannot run OSL (:func:`sync_surface`)."""
     lights.register_handlers()
     if _render_init not in bpy.app.handlers.render_init:
         bpy.app.handlers.render_init.append(_render_init)
+    for name in _SURFACE_HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        if _surface_handler not in lst:
+            lst.append(_surface_handler)
 
 
 def unregister_handlers() -> None:
@@ -526,3 +679,7 @@ def unregister_handlers() -> None:
     lights.unregister_handlers()
     while _render_init in bpy.app.handlers.render_init:
         bpy.app.handlers.render_init.remove(_render_init)
+    for name in _SURFACE_HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        while _surface_handler in lst:
+            lst.remove(_surface_handler)

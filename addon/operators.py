@@ -323,9 +323,10 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
             self.report({"ERROR"}, "no mesh selected: select the meshes to give the structcolor material")
             return False
         no_uv = [o.name for o in meshes if not o.data.uv_layers]
-        if len(no_uv) == len(meshes):
+        if len(no_uv) == len(meshes) and settings_for(context).tangent == "UV":
             self.report({"ERROR"}, f"{', '.join(no_uv)}: no UV map (the diffraction direction follows the UVs); "
-                        "add one with Edit Mode ▸ UV ▸ Unwrap or Object Data Properties ▸ UV Maps ▸ +")
+                        "add one with Edit Mode ▸ UV ▸ Unwrap or Object Data Properties ▸ UV Maps ▸ +, "
+                        "or set Grating Direction around an object axis")
             return False
         return _ensure_render(context.scene, self.setup_render, self.report)
 
@@ -337,7 +338,7 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
             return {"CANCELLED"}
         settings = settings_for(context)
         meshes = _selected_meshes(context)
-        skipped = [o.name for o in meshes if not o.data.uv_layers]
+        skipped = [o.name for o in meshes if not o.data.uv_layers and settings.tangent == "UV"]
         current = active_material(context)
         if is_structcolor(current):
             name = current.name  # edit the active structcolor material in place
@@ -360,6 +361,7 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
                 direct_spectral_step=_direct_step(settings.direct_step_nm),
                 setup_render=self.setup_render,
                 report=lambda level, msg: self.report({level}, msg),
+                tangent=settings.tangent.lower(),
             )
             mat[MATERIAL_MARKER] = str(folder)  # also set by apply_material; ours either way
             name = mat.name

@@ -72,6 +72,9 @@ def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
             sock = gnode.inputs.get(name)
             if sock is not None and not sock.is_linked:
                 col.prop(sock, "default_value", text=name)
+        col.label(text="Base: diffuse pigment under the clear surface", icon="INFO")
+        col.label(text="Strength above one: brighter colour, no longer energy-conserving")
+    layout.prop(s, "tangent")
     from .material import osl_support
 
     scene = context.scene

@@ -41,6 +41,12 @@ MODELS = (
     ("rayleigh-rice", "Rayleigh–Rice", "Small-perturbation theory, exact Fresnel glossy: matches RCWA within 1–7 % on shallow gratings (default)"),
     ("paper", "Paper (Kirchhoff)", "The paper's Kirchhoff/Stam factor and Schlick Fresnel, to reproduce its figures (too bright at grazing)"),
 )
+TANGENTS = (
+    ("UV", "UV Map", "The scan's X axis follows the UV map's U direction"),
+    ("X", "Around X", "Around the object's X axis (tangent = X × normal): no UVs needed"),
+    ("Y", "Around Y", "Around the object's Y axis (tangent = Y × normal): no UVs needed"),
+    ("Z", "Around Z", "Around the object's Z axis (tangent = Z × normal), e.g. a sphere's latitude circles"),
+)
 MEDIUMS = (
     ("AIR", "Air", f"Surrounding medium air, n₁ = {MEDIA['air']:g}"),
     ("WATER", "Water", f"Surrounding medium water, n₁ = {MEDIA['water']:g}"),
@@ -102,6 +108,15 @@ def _channels(self: "StructcolorSettings", context: bpy.types.Context | None) ->
 def _params_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
     """Any table-shaping change: refresh the previews if cached tables already match."""
     state.refresh_from_cache(self)
+
+
+def _tangent_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
+    """A material's own settings: rewire its Tangent input at once (no rebuild: the tables do not change)."""
+    mat = self.id_data
+    if isinstance(mat, bpy.types.Material) and is_structcolor(mat):
+        from .material import set_tangent
+
+        set_tangent(mat, self.tangent.lower())
 
 
 def _channel_changed(self: "StructcolorSettings", context: bpy.types.Context | None) -> None:
@@ -178,6 +193,9 @@ class StructcolorSettings(bpy.types.PropertyGroup):
                        "noise, slower (8 is a good start; exact lamps need none)")  # type: ignore[valid-type]
     lobes_diffuse: IntProperty(name="Bounce Samples", default=2, min=0, max=int(LIMITS["lobes"].hi),
                                description="As Colour Samples, for light bounced off other surfaces (cheaper, less visible)")  # type: ignore[valid-type]
+    tangent: EnumProperty(name="Grating Direction", items=TANGENTS, default="UV", update=_tangent_changed,
+                          description="Which way the scan's X axis runs on the surface: along the UV map, or around "
+                          "an object axis (spheres and tubes need no careful UVs)")  # type: ignore[valid-type]
     spectral_mode: EnumProperty(name="Light Paths", items=SPECTRAL_MODES, default="auto",
                                 description="Which lights the structural colour is computed for, and how: exactly "
                                 "for sun/point/spot lights, by sampling for environment and area light")  # type: ignore[valid-type]

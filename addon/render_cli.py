@@ -161,11 +161,13 @@ def render_scene(scene, output: str, report=None) -> dict[str, object]:
     import bpy
 
     from . import lights
+    from .material import sync_surface
 
     out = Path(output).resolve()
     if out.suffix.lower() not in (".png", ".exr"):
         raise UserError(f"output: '{output}' must end in .png or .exr")
     out.parent.mkdir(parents=True, exist_ok=True)
+    sync_surface(scene)  # without OSL the node fallback renders (also done at render_init by the add-on)
     with tempfile.TemporaryDirectory(prefix="structcolor-render-") as tmp, lights.rendering(scene, report) as info:
         exr = str(Path(tmp) / "render.exr")
         scene.render.image_settings.file_format = "OPEN_EXR"

@@ -81,3 +81,121 @@ class TestStrength:
             ref = brdf.glossy_rgb_per_sr(t, wi, wo, strength=strength) * SUN * wi[2]
             shader_helpers.check_mean(imgs[strength], ref, 0.03, 1e-6)
         assert imgs[0.5].mean(axis=(0, 1))[2] > 1.2 * imgs[1.0].mean(axis=(0, 1))[2]  # the blue taken back
+
+
+@pytest.fixture(scope="module")
+def grating_tables(tmp_path_factory):
+    """A 1 µm sinusoidal grating in air (ridges along the scan's Y: its grating vector is the X axis)."""
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.synthetic import sinusoidal_grating
+    from structcolor.precompute.tables import build_tables, write_tables
+
+    d = tmp_path_factory.mktemp("grating") / "tables"
+    hf = sinusoidal_grating(1000e-9, 20e-9, size_px=256)
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.0, period_mean_m=1000e-9, period_std_m=100e-9,
+                                              resolution=64, direct_resolution=64)), d)
+    return d
+
+
+def _grating_patch(tables, tangent: str, orientation: float = 0.0, mesh: str = "plane", camera=(40.0, 180.0),
+                   sun=(40.0, 0.0), res: int = 8):
+    """Direct path (noise-free): the sun's first orders at an off-specular camera."""
+    scene = ss.new_scene()
+    ss.configure_render(scene, 4, (res, res))
+    ob = ss.add_mesh(scene, mesh)
+    ss.add_camera(scene, *camera, mesh)
+    ss.add_sun(scene, *sun, SUN)
+    mat = scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0, tangent=tangent,
+                             orientation_deg=orientation)
+    return scene, ob, mat
+
+
+class TestTangent:
+    def test_axis_tangent_on_a_patch_is_the_turned_uv_tangent(self, grating_tables, tmp_path) -> None:
+        """On the patch (normal +Z, UV tangent +X) the tangent around the object's X axis is X × Z = −Y:
+        the render equals the UV tangent turned by 90° (the grating is symmetric under f → −f) and
+        differs from the unturned one; around Z it is undefined (Z ∥ N) and falls back to the patch's
+        own parametric direction, +X."""
+        # Camera out of the sun's plane, on the first order of the grating turned to Y: s = (0, 0.55) at 600 nm.
+        cam = (40.0, 120.0)
+        imgs = {}
+        for key, tangent, psi in (("x", "x", 0.0), ("uv90", "uv", 90.0), ("uv", "uv", 0.0)):
+            scene, _ob, _mat = _grating_patch(grating_tables, tangent, psi, camera=cam, sun=(35.0, -90.0))
+            _, img = shader_helpers.render(scene, tmp_path, f"{key}.exr")
+            imgs[key] = img.reshape(-1, 3).mean(axis=0)
+        np.testing.assert_allclose(imgs["x"], imgs["uv90"], rtol=1e-3, atol=1e-7)
+        assert np.abs(imgs["x"] - imgs["uv"]).max() > 0.2 * imgs["x"].max() > 0
+
+    def test_a_sphere_without_uvs_renders_around_its_axis_as_with_uvs(self, grating_tables, tmp_path) -> None:
+        """A UV sphere's U tangent runs along the circles about its Z axis: the sphere without any UV map,
+        tangent around Z, renders the same colour as the UV-mapped sphere (mean within 3 %, per pixel
+        90 % within 10 % of the brightest), and a UV map is not needed."""
+        from structcolor.precompute.errors import UserError
+
+        scene, ob, mat = _grating_patch(grating_tables, "uv", mesh="sphere", camera=(60.0, 180.0), sun=(30.0, 0.0),
+                                        res=48)
+        _, with_uv = shader_helpers.render(scene, tmp_path, "uv.exr")
+        scene2 = ss.new_scene()
+        ss.configure_render(scene2, 4, (48, 48))
+        ob2 = ss.add_mesh(scene2, "sphere", with_uv=False)
+        ss.add_camera(scene2, 60.0, 180.0, "sphere")
+        ss.add_sun(scene2, 30.0, 0.0, SUN)
+        with pytest.raises(UserError, match="UV map"):
+            scm.apply_material(ob2, str(grating_tables), mode="direct", base_alpha=0.0)
+        mat2 = scm.apply_material(ob2, str(grating_tables), mode="direct", base_alpha=0.0, tangent="z")
+        _, axis = shader_helpers.render(scene2, tmp_path, "z.exr")
+        assert with_uv.max() > 0.01  # the orders show on the sphere
+        np.testing.assert_allclose(axis.mean(axis=(0, 1)), with_uv.mean(axis=(0, 1)), rtol=0.03)
+        close = np.abs(axis - with_uv).max(axis=-1) <= 0.1 * with_uv.max()
+        assert close.mean() > 0.9, close.mean()
+        # Back to the UV tangent and around Z again: the links change, the nodes are reused.
+        scm.set_tangent(mat2, "uv")
+        assert scm.group_node(mat2).inputs["Tangent"].links[0].from_node.name == scm.UV_TANGENT_NODE
+        n_nodes = len(mat2.node_tree.nodes)
+        scm.set_tangent(mat2, "z")
+        assert scm.group_node(mat2).inputs["Tangent"].links[0].from_node.name == scm.AXIS_TANGENT_NODE
+        assert len(mat2.node_tree.nodes) == n_nodes
+
+
+class TestWithoutOSL:
+    def test_osl_off_renders_the_fallback_and_back(self, tmp_path, capfd) -> None:
+        """A scene rendered with OSL, then with the setting off (the material's surface switches to the
+        group's node fallback: the same direct-table colour for the sun, not black, one warning line),
+        then on again (the OSL render, exactly).  Retro-reflection at 60° on the egg sac in water: the
+        colour is diffraction only, which the fallback computes as the direct path does."""
+        from structcolor.addon import render_cli
+
+        scene = ss.new_scene()
+        structcolor.register()
+        try:
+            ss.configure_render(scene, 1, (6, 6))
+            ob = ss.add_mesh(scene, "plane")
+            ss.add_camera(scene, 60.0, 0.0)
+            ss.add_sun(scene, 60.0, 0.0, SUN)
+            tables = render_cli.prepare_tables(None, "water", str(tmp_path / "cache"))
+            mat = scm.apply_material(ob, str(tables), mode="direct", base_alpha=0.0)
+            out = mat.node_tree.nodes[scm.CYCLES_OUTPUT].inputs["Surface"]
+
+            def render(name: str) -> np.ndarray:
+                scene.render.image_settings.file_format = "OPEN_EXR"
+                scene.render.image_settings.color_depth = "32"
+                scene.render.filepath = str(tmp_path / name)
+                bpy.ops.render.render(write_still=True)
+                return render_cli._read_exr_rgb(str(tmp_path / name)).reshape(-1, 3).mean(axis=0)
+
+            with_osl = render("osl.exr")
+            assert with_osl.max() > 0.005 and out.links[0].from_socket.name == "BSDF"
+            capfd.readouterr()
+            scene.cycles.shading_system = False
+            without = render("fallback.exr")
+            err = capfd.readouterr().err
+            assert out.links[0].from_socket.name == scm.FALLBACK_OUTPUT
+            assert [ln for ln in err.splitlines() if ln.startswith("structcolor: warning:")] == [
+                "structcolor: warning: " + scm.osl_support(scene)]
+            np.testing.assert_allclose(without, with_osl, rtol=0.05)
+            scene.cycles.shading_system = True
+            again = render("again.exr")
+            assert out.links[0].from_socket.name == "BSDF"
+            np.testing.assert_array_equal(again, with_osl)
+        finally:
+            structcolor.unregister()
