@@ -9,6 +9,13 @@ last.
 
 from __future__ import annotations
 
+import warnings
+
+#: colour-science warns that its optional SciPy / Matplotlib features are missing (Blender ships
+#: neither); structcolor uses none of them, so the artist is not shown those lines.
+QUIET_WARNINGS = r'.*"(SciPy|Matplotlib|NetworkX|Imageio|OpenImageIO|Pandas|TQDM|Trimesh)" related API features'
+warnings.filterwarnings("ignore", message=QUIET_WARNINGS)
+
 from . import operators, panels, portable, presets, previews, properties  # noqa: F401  (presets: imported for users)
 
 classes: tuple = operators.classes + panels.classes

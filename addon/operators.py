@@ -103,7 +103,9 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
             settings.channel = chosen
         if not load_scan_into(settings, report=self.report):
             return {"CANCELLED"}
-        self.report({"INFO"}, f"structcolor: {settings.status}, period {settings.detected_period_nm:.0f} nm")
+        found = (f"detected period {settings.detected_period_nm:.0f} nm" if settings.detected_period_nm > 0
+                 else "no clear period, so the band stays as set")
+        self.report({"INFO"}, f"structcolor: {settings.status}; {found}")
         return {"FINISHED"}
 
 

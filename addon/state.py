@@ -205,6 +205,10 @@ def load_scan_into(settings, report: Report | None = None) -> bool:
 def _read_scan(settings, detect_period, report: Report | None) -> bool:
     try:
         hf = jobs.load_scan(scan_spec(settings))
+        if settings.source == "FILE":
+            from ..precompute.readers import check_heights
+
+            check_heights(hf, [c for c in settings.channels_csv.split("\t") if c])
         period = detect_period(hf)
     except UserError as exc:
         settings.scan_loaded = False

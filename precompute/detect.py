@@ -323,6 +323,13 @@ def _peak_share(power: NDArray[np.float64], background: NDArray[np.float64], fr:
     return max(excess, 0.0) / total if total > 0 else 0.0
 
 
+def _times(ratio: float) -> str:
+    """A ratio for a message in words: "1.8 times", "35 times", "over a thousand times" (no 10²² figures)."""
+    if not math.isfinite(ratio) or ratio >= 1000.0:
+        return "over a thousand times"
+    return f"{ratio:.2g} times" if ratio < 10.0 else f"{ratio:.0f} times"
+
+
 def _length(m: float) -> str:
     """A length for a message: nm below 10 µm, µm below 10 mm, else mm."""
     if m < 1e-5:
@@ -495,7 +502,8 @@ def detect_period(hf: HeightField, max_pixels: int = 1024) -> Periodicity:
     best = max(g_conf, r_conf)
     return _none(
         f"no clear period between {_length(1.0 / f_hi)} and {_length(1.0 / f_lo)} "
-        f"(strongest 2-D peak {g_prom:.1f}x its background, radial bump {r_prom:.2f}x, "
-        f"profile autocorrelation {max(g_acf, r_acf):.2f} at that period; confidence {best:.2f})",
+        f"(the strongest peak of the spectrum stands {_times(g_prom)} above its background and a ring "
+        f"{_times(r_prom)}, the profile repeats with a correlation of {max(g_acf, r_acf):.2f} at that period; "
+        f"confidence {best:.2f} of the 0.5 needed)",
         prominence=g_prom, confidence=best,
     )

@@ -199,3 +199,39 @@ class TestWithoutOSL:
             np.testing.assert_array_equal(again, with_osl)
         finally:
             structcolor.unregister()
+
+
+class TestQuiet:
+    def test_colour_sciences_optional_dependency_warnings_are_filtered(self) -> None:
+        import warnings
+
+        import structcolor.addon as addon
+
+        warnings.filterwarnings("ignore", message=addon.QUIET_WARNINGS)  # as the add-on's import does
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.warn('"SciPy" related API features are not available: "No module named \'scipy\'".', UserWarning)
+            warnings.warn('"Matplotlib" related API features are not available.', UserWarning)
+            warnings.warn("something else", UserWarning)
+        assert [str(w.message) for w in seen] == ["something else"]
+
+    def test_detection_reason_reads_as_a_sentence(self) -> None:
+        from structcolor.precompute.detect import _times
+
+        assert _times(5.5e22) == "over a thousand times" and _times(1.84) == "1.8 times" and _times(35.2) == "35 times"
+        assert _times(float("inf")) == "over a thousand times"
+
+    def test_a_phase_channel_is_refused_naming_the_height_channels(self, afm_dir) -> None:
+        from structcolor.precompute.errors import UserError
+        from structcolor.precompute.readers import check_heights, list_channels, read_scan
+
+        for name, channel in (("SciFiDatasets__PTO_110_Virgin0001.gwy", "PhaseRetrace"),
+                              ("SciFiDatasets__IgorIBWReader_P0089OP0027.ibw", "PhaseRetrace"),
+                              ("nanoscopeAFM__NanoSurf_20160301.nid", "Amplitude (Scan forward)")):
+            path = afm_dir / name
+            channels = list_channels(path)
+            with pytest.raises(UserError) as exc:
+                check_heights(read_scan(path, channel=channel), channels)
+            msg = str(exc.value)
+            assert "\n" not in msg and channel in msg and "holds no heights" in msg
+            assert ("HeightRetrace" in msg) or ("Z-Axis (Scan forward)" in msg)
+            check_heights(read_scan(path), channels)  # the default channel holds heights

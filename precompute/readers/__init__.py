@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import stat
 import warnings
 from collections.abc import Callable
@@ -28,7 +29,8 @@ from ..heightfield import HeightField
 #: Loggers of the reader libraries: their warnings about damaged files are captured, not printed.
 THIRD_PARTY_LOGGERS = ("tifffile", "h5py", "igor2", "gwyfile")
 
-__all__ = ["Reader", "register", "read_scan", "READERS", "supported_suffixes", "list_channels"]
+__all__ = ["Reader", "register", "read_scan", "READERS", "supported_suffixes", "list_channels", "check_heights",
+           "height_channels", "not_heights", "NOT_HEIGHT_WORDS"]
 
 ReadFunc = Callable[..., HeightField]
 
@@ -182,6 +184,62 @@ def read_scan(
     p = _check_path(path)
     reader = _find_reader(p)
     return _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
+
+
+#: Words in a channel's name that say it holds no heights, whatever unit its file gives it (an Igor
+#: wave's layers share one unit tag, metres for the phase too).
+NOT_HEIGHT_WORDS: tuple[str, ...] = ("phase", "amplitude", "deflection", "error", "friction", "current",
+                                     "userin", "potential", "adhesion", "stiffness")
+
+
+def _words(name: str) -> list[str]:
+    return re.findall(r"[a-z]+", name.lower())
+
+
+def not_heights(hf: HeightField) -> str | None:
+    """Why the channel read into ``hf`` holds no heights (its unit, or what its name says), else None."""
+    from ._common import length_unit_m
+
+    unit = (hf.metadata or {}).get("z_unit")
+    if unit and length_unit_m(str(unit)) is None:
+        return f"its unit is '{unit}', not a length"
+    words = _words(hf.channel or "")
+    for w in NOT_HEIGHT_WORDS:
+        if any(x == w or (x.startswith(w) and x[len(w):] in ("retrace", "trace")) for x in words):
+            return f"it is {'an' if w[0] in 'aeiou' else 'a'} {w} channel"
+    return None
+
+
+def height_channels(names: list[str]) -> list[str]:
+    """The names among ``names`` that read as height channels (:data:`._common.HEIGHT_NAMES`, by prefix)."""
+    from ._common import HEIGHT_NAMES
+
+    out = []
+    for n in names:
+        low = " ".join(n.lower().replace("_", " ").split())
+        if any(w.startswith(x) for x in NOT_HEIGHT_WORDS for w in _words(low)):
+            continue
+        if any(low == c or (low.startswith(c) and (len(c) > 1 or not low[1:2].isalpha())) for c in HEIGHT_NAMES):
+            out.append(n)
+    return out
+
+
+def check_heights(hf: HeightField, channels: list[str] | None = None) -> None:
+    """Refuse a channel that holds no heights, in one line naming the file's height channels.
+
+    Raises
+    ------
+    UserError
+        ``"<file>: channel '<name>' holds no heights (<why>); its height channels: <names>"``.
+    """
+    why = not_heights(hf)
+    if why is None:
+        return
+    name = Path(hf.source).name if hf.source else hf.format
+    heights = height_channels(list(channels or []))
+    tail = (f"pick one of its height channels: {', '.join(heights)}" if heights
+            else "the file names no height channel; pick the channel that holds the topography")
+    raise UserError(f"{name}: channel '{hf.channel}' holds no heights ({why}); {tail}")
 
 
 def list_channels(path: str | os.PathLike) -> list[str]:
