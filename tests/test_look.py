@@ -235,3 +235,31 @@ class TestQuiet:
             assert "\n" not in msg and channel in msg and "holds no heights" in msg
             assert ("HeightRetrace" in msg) or ("Z-Axis (Scan forward)" in msg)
             check_heights(read_scan(path), channels)  # the default channel holds heights
+
+
+@pytest.fixture(scope="module")
+def first_look(tmp_path_factory, afm_dir):
+    """bench/first_look.py's scene: the bipm grating with the defaults (air) on a sphere, sun 3 + forest HDRI, 32 spp."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import first_look as fl
+
+    tmp = tmp_path_factory.mktemp("look")
+    tables = fl.build_default_tables(tmp / "cache")
+    assert load_tables(tables).n1 == 1.0  # built with the defaults: air
+    s1, cov = fl.render_look(tables, tmp / "s1.exr", "structcolor", 1.0)
+    s3, _ = fl.render_look(tables, tmp / "s3.exr", "structcolor", 3.0)
+    pg, _ = fl.render_look(tables, tmp / "pg.exr", "principled", 1.0)
+    return fl.measure(s1, s3, pg, cov)
+
+
+class TestFirstLook:
+    def test_strength_3_keeps_the_highlights_colour(self, first_look) -> None:
+        """The unfixed shader turned this highlight yellow at Strength 3 (its blue lost 3 × the scatter)."""
+        assert first_look["highlight_pixels"] >= 4
+        assert first_look["highlight_chromaticity_difference"] < 0.01, first_look
+
+    @pytest.mark.xfail(strict=True, reason="0.96 % measured: in air the 287 nm grating diffracts violet-blue "
+                       "only near grazing, and the glossy's scatter loss (which counts evanescent orders) "
+                       "takes blue from every reflection, so the difference is mostly HDRI noise")
+    def test_the_diffraction_adds_visible_colour_on_3_percent(self, first_look) -> None:
+        assert first_look["added_colour_share"] >= 0.03, first_look
