@@ -111,18 +111,22 @@ def _grating_patch(tables, tangent: str, orientation: float = 0.0, mesh: str = "
 
 
 class TestTangent:
-    def test_axis_tangent_on_a_patch_is_the_turned_uv_tangent(self, grating_tables, tmp_path) -> None:
+    @pytest.mark.parametrize("osl", [True, False], ids=["osl", "fallback"])
+    def test_axis_tangent_on_a_patch_is_the_turned_uv_tangent(self, grating_tables, tmp_path, osl) -> None:
         """On the patch (normal +Z, UV tangent +X) the tangent around the object's X axis is X × Z = −Y:
         the render equals the UV tangent turned by 90° (the grating is symmetric under f → −f) and
         differs from the unturned one; around Z it is undefined (Z ∥ N) and falls back to the patch's
-        own parametric direction, +X."""
+        own parametric direction, +X.  Both on the OSL shader and on the node fallback (OSL off)."""
         # Camera out of the sun's plane, on the first order of the grating turned to Y: s = (0, 0.55) at 600 nm.
         cam = (40.0, 120.0)
         imgs = {}
         for key, tangent, psi in (("x", "x", 0.0), ("uv90", "uv", 90.0), ("uv", "uv", 0.0)):
-            scene, _ob, _mat = _grating_patch(grating_tables, tangent, psi, camera=cam, sun=(35.0, -90.0))
+            scene, _ob, mat = _grating_patch(grating_tables, tangent, psi, camera=cam, sun=(35.0, -90.0))
+            scene.cycles.shading_system = osl
             _, img = shader_helpers.render(scene, tmp_path, f"{key}.exr")
             imgs[key] = img.reshape(-1, 3).mean(axis=0)
+        if not osl:
+            assert mat.node_tree.nodes[scm.CYCLES_OUTPUT].inputs["Surface"].links[0].from_socket.name == scm.FALLBACK_OUTPUT
         np.testing.assert_allclose(imgs["x"], imgs["uv90"], rtol=1e-3, atol=1e-7)
         assert np.abs(imgs["x"] - imgs["uv"]).max() > 0.2 * imgs["x"].max() > 0
 
@@ -263,3 +267,32 @@ class TestFirstLook:
                        "takes blue from every reflection, so the difference is mostly HDRI noise")
     def test_the_diffraction_adds_visible_colour_on_3_percent(self, first_look) -> None:
         assert first_look["added_colour_share"] >= 0.03, first_look
+
+
+class TestImport:
+    @pytest.fixture()
+    def addon(self):
+        bpy.ops.wm.read_homefile(use_factory_startup=True)
+        structcolor.register()
+        yield bpy
+        structcolor.unregister()
+        bpy.ops.wm.read_homefile(use_factory_startup=True)
+
+    def test_import_refuses_a_phase_channel_and_defaults_to_air(self, addon, afm_dir, user_dir) -> None:
+        """Import, not Apply, refuses the phase channel (it was read as a 360 m height range at Apply),
+        in one line naming the height channel; the height channel imports, and the scene's settings
+        (what a new material is built from) say air."""
+        from structcolor.addon.properties import settings_for
+
+        path = afm_dir / "SciFiDatasets__PTO_110_Virgin0001.gwy"
+        with pytest.raises(RuntimeError) as exc:
+            bpy.ops.structcolor.import_scan(filepath=str(path), channel="PhaseRetrace")
+        msg = str(exc.value)
+        assert "PhaseRetrace" in msg and "holds no heights" in msg and "HeightRetrace" in msg
+        s = settings_for(bpy.context)
+        assert not s.scan_loaded
+        assert bpy.ops.structcolor.import_scan(filepath=str(path)) == {"FINISHED"}
+        assert s.scan_loaded and s.channel == "HeightRetrace" and s.medium == "AIR"
+        from structcolor.addon.state import build_params
+
+        assert build_params(s).medium_ior == 1.0
