@@ -206,17 +206,27 @@ class TestWithoutOSL:
 
 
 class TestQuiet:
-    def test_colour_sciences_optional_dependency_warnings_are_filtered(self) -> None:
-        import warnings
+    @pytest.mark.parametrize("addon_first", [True, False], ids=["with the add-on", "without"])
+    def test_colour_sciences_optional_dependency_warnings_are_filtered(self, addon_first) -> None:
+        """As in Blender (no SciPy, no Matplotlib): colour-science warns at its import that their features are
+        missing; once the add-on is imported those lines are not shown, other warnings still are."""
+        import subprocess
 
-        import structcolor.addon as addon
-
-        warnings.filterwarnings("ignore", message=addon.QUIET_WARNINGS)  # as the add-on's import does
-        with warnings.catch_warnings(record=True) as seen:
-            warnings.warn('"SciPy" related API features are not available: "No module named \'scipy\'".', UserWarning)
-            warnings.warn('"Matplotlib" related API features are not available.', UserWarning)
-            warnings.warn("something else", UserWarning)
-        assert [str(w.message) for w in seen] == ["something else"]
+        code = (
+            "import sys, warnings\n"
+            "for m in ('scipy', 'matplotlib'): sys.modules[m] = None\n"
+            "warnings.simplefilter('default')\n"
+            f"sys.path.insert(0, {str(ROOT)!r})\n"
+            "import _bootstrap; _bootstrap.load()\n"
+            + ("import structcolor.addon\n" if addon_first else "")
+            + "from structcolor.precompute.colour_tables import rgb_weights; rgb_weights()\n"
+            "warnings.warn('another warning')\n"
+        )
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        shown = "related API features are not available" in r.stderr
+        assert shown != addon_first, r.stderr[-2000:]
+        assert "another warning" in r.stderr
 
     def test_detection_reason_reads_as_a_sentence(self) -> None:
         from structcolor.precompute.detect import _times
