@@ -660,6 +660,23 @@ def _surface_handler(scene: bpy.types.Scene | None = None, *_args: object) -> No
 
 
 _SURFACE_HANDLERS = ("depsgraph_update_post", "load_post")
+#: Owner of the message-bus subscriptions: ticking Open Shading Language or changing the device in the
+#: UI tags no depsgraph update (measured on bpy 5.3), so the viewport would keep the old surface.
+_MSGBUS_OWNER = object()
+
+
+def _subscribe_osl_settings() -> None:
+    settings = getattr(bpy.types, "CyclesRenderSettings", None)
+    if settings is None:
+        return
+    bpy.msgbus.clear_by_owner(_MSGBUS_OWNER)
+    for prop in ("shading_system", "device"):
+        bpy.msgbus.subscribe_rna(key=(settings, prop), owner=_MSGBUS_OWNER, args=(), notify=_surface_handler)
+
+
+@bpy.app.handlers.persistent
+def _load_post(*_args: object) -> None:
+    _subscribe_osl_settings()  # a file load clears the message bus
 
 
 def register_handlers() -> None:
@@ -672,6 +689,9 @@ def register_handlers() -> None:
         lst = getattr(bpy.app.handlers, name)
         if _surface_handler not in lst:
             lst.append(_surface_handler)
+    if _load_post not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(_load_post)
+    _subscribe_osl_settings()
 
 
 def unregister_handlers() -> None:
@@ -683,3 +703,6 @@ def unregister_handlers() -> None:
         lst = getattr(bpy.app.handlers, name)
         while _surface_handler in lst:
             lst.remove(_surface_handler)
+    while _load_post in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_load_post)
+    bpy.msgbus.clear_by_owner(_MSGBUS_OWNER)

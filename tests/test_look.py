@@ -162,7 +162,7 @@ class TestTangent:
 
 
 class TestWithoutOSL:
-    def test_osl_off_renders_the_fallback_and_back(self, tmp_path, capfd) -> None:
+    def test_osl_off_renders_the_fallback_and_back(self, tmp_path, capfd, monkeypatch) -> None:
         """A scene rendered with OSL, then with the setting off (the material's surface switches to the
         group's node fallback: the same direct-table colour for the sun, not black, one warning line),
         then on again (the OSL render, exactly).  Retro-reflection at 60° on the egg sac in water: the
@@ -201,6 +201,12 @@ class TestWithoutOSL:
             again = render("again.exr")
             assert out.links[0].from_socket.name == "BSDF"
             np.testing.assert_array_equal(again, with_osl)
+            # A GPU backend without OSL gets the fallback too; OptiX runs OSL.
+            scene.cycles.device = "GPU"
+            for backend, want in (("CUDA", scm.FALLBACK_OUTPUT), ("OPTIX", "BSDF"), ("HIP", scm.FALLBACK_OUTPUT)):
+                monkeypatch.setattr(scm, "compute_backend", lambda b=backend: b)
+                scm.sync_surface(scene)
+                assert out.links[0].from_socket.name == want, backend
         finally:
             structcolor.unregister()
 
