@@ -42,9 +42,11 @@ def run(output: str, hf, user_file: bool = False, samples: int = 32, resolution:
     # Relative units put the diffraction peak at the highlight's level, capped by energy
     # (issue 12: for the egg sac in water the colour's peak is 0.052 of the highlight's), so
     # the lamp is exposed for the colour: 18 kW at 7 m (~29 W/m²) shows the blue flanks and
-    # the highlight just clips.
+    # the highlight just clips.  The structure alone, as the paper renders it: under a lamp exposed
+    # for the colour a diffuse base layer would outshine it.
     rc = render_cli.main(
-        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--point-at-camera", "18000",
+        [str(tdir), "-o", str(demo_png), "--mesh", "tube", "--medium", "water", "--base-alpha", "0",
+         "--point-at-camera", "18000",
          "--samples", str(samples), "--resolution", resolution, "--json"]
     )
     if rc == 0:

@@ -62,7 +62,7 @@ def render_panel(out: Path, medium: str, model: str, samples: int, resolution: s
     b = BANDS[band]
     light = b["light"] if light_w is None else str(light_w)
     units = units or b["units"]
-    rc = render_cli.main(["-o", str(out), "--mesh", "tube", "--medium", medium, "--point-at-camera", light,
+    rc = render_cli.main(["-o", str(out), "--base-alpha", "0", "--mesh", "tube", "--medium", medium, "--point-at-camera", light,
                           "--samples", str(samples), "--resolution", resolution, "--model", model,
                           "--period-mean", b["period_mean"], "--period-std", b["period_std"], "--units", units,
                           "--json"])

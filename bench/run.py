@@ -86,7 +86,7 @@ class Renderer:
         out = self.work / f"r{self.count}.exr"
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
-            rc = self.cli.main([*args, "-o", str(out), "--json"])
+            rc = self.cli.main([*args, "--base-alpha", "0", "-o", str(out), "--json"])  # the material alone
         if rc != 0:
             raise RuntimeError(f"render failed ({rc}): {args}")
         info = json.loads(buf.getvalue().strip().splitlines()[-1])

@@ -39,7 +39,7 @@ with tempfile.TemporaryDirectory() as tmp:
     real = owner.sync_lights
     owner.sync_lights = lambda *a, **k: calls.append(1) or real(*a, **k)
     material.register_handlers()
-    rc = render_cli.main([str(d), "-o", str(Path(tmp) / "r.exr"), "--sun", "45,0,3", "--mode", "direct",
+    rc = render_cli.main([str(d), "-o", str(Path(tmp) / "r.exr"), "--base-alpha", "0", "--sun", "45,0,3", "--mode", "direct",
                           "--samples", "1", "--resolution", "4x4"])
     material.unregister_handlers()
     print(f"light syncs per render: {len(calls)} (exit {rc}; sync in {owner.__name__})")
