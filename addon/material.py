@@ -611,10 +611,10 @@ def sync_surface(scene: bpy.types.Scene) -> int:
             continue
         sock = out.inputs["Surface"]
         src = gnode.outputs[want]
-        if sock.is_linked and sock.links[0].from_socket == src:
+        if not sock.is_linked or sock.links[0].from_socket == src:
             continue
-        if sock.is_linked and sock.links[0].from_node != gnode:
-            continue  # the user wired something else into the output: theirs
+        if sock.links[0].from_node != gnode:
+            continue  # the user wired something else into the output (or nothing): theirs
         nt.links.new(src, sock)
         changed += 1
     return changed
