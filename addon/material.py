@@ -91,7 +91,8 @@ _GROUP_INPUTS = (
     ("Normal", "NodeSocketVector", None, "Normal", None, None,
      "Shading normal: link a Bump or Normal Map node here (unlinked: the surface normal)"),
     ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
-     "Direction of the scan's X axis on the surface (UV tangent)"),
+     "Direction of the scan's X axis on the surface: the UV tangent, or around an object axis "
+     "(the panel's Grating Direction)"),
     ("Lobes", "NodeSocketInt", 8, "Lobes", 0, int(LIMITS["lobes"].hi),
      "Noise vs speed under environment and area light: directions sampled per shading point"),
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, int(LIMITS["lobes"].hi),
@@ -102,7 +103,7 @@ _GROUP_INPUTS = (
     ("Period Scale", "NodeSocketFloat", 1.0, "PeriodScale", 0.5, 2.0,
      "Lateral scale c of the structure (period T → cT), per shading point; tables serve c up to their period_scale_max"),
     ("Orientation", "NodeSocketFloat", 0.0, "Orientation", -360.0, 360.0,
-     "Turn of the grating about the normal (degrees), added to the UV tangent's direction"),
+     "Turn of the grating about the normal (degrees), added to the tangent's direction"),
 )
 #: Shader's Model input per diffraction model name (precompute.brdf.MODELS).
 MODEL_INDEX = {"rayleigh-rice": 0, "paper": 1}
