@@ -82,6 +82,25 @@ class TestStrength:
             shader_helpers.check_mean(imgs[strength], ref, 0.03, 1e-6)
         assert imgs[0.5].mean(axis=(0, 1))[2] > 1.2 * imgs[1.0].mean(axis=(0, 1))[2]  # the blue taken back
 
+    def test_fallback_highlight_follows_the_same_rule(self, small_egg_tables, tmp_path) -> None:
+        """The node fallback (OSL off) at the mirror direction, where the band has no diffraction: its
+        Principled highlight is the same at Strength 3 as at 1, and at 0.5 takes back half its tint's
+        loss (the blue of ``specular_loss_rgb`` at normal view: 2.2x here; Principled fades the tint
+        towards grazing, so more than 1.5x)."""
+        scene, mat = _mirror_patch(small_egg_tables, "direct", samples=4, res=8)
+        scene.cycles.shading_system = False
+        means = {}
+        for strength in (1.0, 3.0, 0.5):
+            shader_helpers.group(mat).inputs["Strength"].default_value = strength
+            _, img = shader_helpers.render(scene, tmp_path, f"f{strength:g}.exr")
+            means[strength] = img.reshape(-1, 3).mean(axis=0)
+        assert mat.node_tree.nodes[scm.CYCLES_OUTPUT].inputs["Surface"].links[0].from_socket.name == scm.FALLBACK_OUTPUT
+        np.testing.assert_array_equal(means[3.0], means[1.0])
+        t = load_tables(small_egg_tables)
+        keep = brdf.specular_loss_rgb(brdf.scattered_variance_m2(t), (0.0, 0.0, 1.0), t.n1)
+        assert keep[2] < 0.6  # a loss worth taking back
+        assert means[0.5][2] > 1.5 * means[1.0][2]
+
 
 @pytest.fixture(scope="module")
 def grating_tables(tmp_path_factory):
