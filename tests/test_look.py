@@ -297,7 +297,7 @@ class TestFirstLook:
         assert first_look["highlight_pixels"] >= 4
         assert first_look["highlight_chromaticity_difference"] < 0.01, first_look
 
-    @pytest.mark.xfail(strict=True, reason="0.96 % measured: in air the 287 nm grating diffracts violet-blue "
+    @pytest.mark.xfail(strict=True, reason="0.5-1 % measured (0.07 % at 256 spp): in air the 287 nm grating diffracts violet-blue "
                        "only near grazing, and the glossy's scatter loss (which counts evanescent orders) "
                        "takes blue from every reflection, so the difference is mostly HDRI noise")
     def test_the_diffraction_adds_visible_colour_on_3_percent(self, first_look) -> None:
