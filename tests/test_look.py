@@ -331,3 +331,20 @@ class TestImport:
         from structcolor.addon.state import build_params
 
         assert build_params(s).medium_ior == 1.0
+
+
+def test_readme_sun_example_shows_visible_colour(tmp_path, afm_dir) -> None:
+    """``render FILE --mesh sphere --sun 45,180,3`` on the README's scan (the erma0x grooves), as the
+    README gives it (320x320, 16 spp) and with the defaults: visible colour (linear luminance ≥ 0.03,
+    chroma ≥ 0.25) on ≥ 0.3 % of the image.  With water as the default it was none (0.000 %)."""
+    from structcolor.addon import render_cli
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    import first_look as fl
+
+    exr = tmp_path / "sun.exr"
+    rc = render_cli.main([str(afm_dir / "erma0x__topography_in_nanometers.txt"), "-o", str(exr), "--mesh", "sphere",
+                          "--sun", "45,180,3", "--resolution", "320x320", "--samples", "16", "--cache", str(tmp_path / "c")])
+    assert rc == 0
+    share = float(fl.visible_colour(render_cli._read_exr_rgb(str(exr))).mean())
+    assert share >= 0.003, share
