@@ -366,6 +366,10 @@ def apply_material(
     _set_input(sn, "Resolution", grid["resolution"])
     _set_input(sn, "DirectResolution", manifest["direct"]["resolution"])
     _set_input(sn, "DirectSMax", manifest["direct"]["s_max"])
+    levels = manifest["direct"]["blur_levels"]
+    _set_input(sn, "DirectLevels", len(levels))
+    _set_input(sn, "DirectLevelMin", levels[0])
+    _set_input(sn, "ScatterBlur", manifest["shading"]["scatter_blur_s"])
     if model is not None and model not in MODEL_INDEX:
         raise UserError(f"model: '{model}' is not one of {', '.join(MODEL_INDEX)}")
     if units is not None and units not in norm["psd_scale_m4"]:

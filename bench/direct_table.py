@@ -37,7 +37,7 @@ def disk_directions(n: int = 96) -> np.ndarray:
 
 def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0), lam_step_nm: float = DIRECT_LAM_STEP_NM) -> dict[str, float]:
     """ΔE2000 of the L(s) table (``resolution``², λ summed at ``lam_step_nm``) against the 1 nm spectral sum."""
-    lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1, resolution, 0.0, lam_step_nm,
+    lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1, resolution, lam_step_nm,
                              model=tables.model)
     wo = disk_directions()
     errs = []

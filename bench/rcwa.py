@@ -13,6 +13,14 @@ no coherence window, no scattering blur) for both diffraction models.
 Usage: ``.venv/bin/python bench/rcwa.py`` (≈ 1 min on 2 cores); writes
 ``results/rcwa.json`` and prints a Markdown table.  ``tests/test_rcwa.py``
 runs a few of these cases.
+
+``--defaults`` measures what a user gets instead: sinusoids built with the
+default options of ``structcolor build`` (only the period given: layer blur,
+coherence window, scattering blur and resolution as shipped) beside the
+ideal-grating build, in water (T 190–230 nm, θi 45–88°) and in air
+(T 300–600 nm, θi 0–80°), every first order that propagates up to
+|sin θo| = 0.97 and some that do not (RCWA gives them nothing); writes
+``results/rcwa_defaults.json`` (≈ 10 min on 2 cores).
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from structcolor.precompute.params import BuildParams  # noqa: E402
 from structcolor.precompute.tables import build_tables  # noqa: E402
 
 N1, N2 = 1.33, 1.56
+AIR = 1.0
 #: RCWA truncation (Fourier orders) and staircase slices of a sinusoidal profile (DESIGN.md §1 used 31 / 16).
 N_ORDERS, N_SLICES, N_GRID = 31, 16, 512
 
@@ -51,8 +60,9 @@ def profile(kind: str, x: np.ndarray, period_m: float, depth_m: float) -> np.nda
     raise ValueError(f"profile: '{kind}' is not sinusoid or lamellar")
 
 
-def rcwa_diffracted_fraction(kind: str, period_m: float, depth_m: float, theta_deg: float, lam_nm: float) -> float:
-    """Reflected power in all orders but the specular (TE/TM mean), per unit incident power: grcwa."""
+def rcwa_diffracted_fraction(kind: str, period_m: float, depth_m: float, theta_deg: float, lam_nm: float,
+                             n1: float = N1) -> float:
+    """Reflected power in all orders but the specular (TE/TM mean), per unit incident power: grcwa (medium ``n1``)."""
     import grcwa
 
     grcwa.set_backend("numpy")
@@ -65,7 +75,7 @@ def rcwa_diffracted_fraction(kind: str, period_m: float, depth_m: float, theta_d
     for pol in ("te", "tm"):
         # A 1-D grating in a 2-D lattice: the second period is short, so its orders are far evanescent.
         obj = grcwa.obj(N_ORDERS, [t_um, 0.0], [0.0, 0.05 * t_um], 1.0 / lam_um, np.radians(theta_deg), 0.0, verbose=0)
-        obj.Add_LayerUniform(0.1, N1**2)
+        obj.Add_LayerUniform(0.1, n1**2)
         for _ in range(n_layers):
             obj.Add_LayerGrid(d_um / n_layers, N_GRID, 1)
         obj.Add_LayerUniform(0.1, N2**2)
@@ -75,7 +85,7 @@ def rcwa_diffracted_fraction(kind: str, period_m: float, depth_m: float, theta_d
         eps = []
         for z, _k in slices:
             solid = h > z if kind != "lamellar" else h > 0
-            eps.append(np.where(solid, N2**2, N1**2).reshape(N_GRID, 1))
+            eps.append(np.where(solid, N2**2, n1**2).reshape(N_GRID, 1))
         obj.GridLayer_geteps(np.concatenate([e.ravel() for e in eps]))
         r, _t = obj.RT_Solve(normalize=1, byorder=1)
         g = np.asarray(obj.G)
@@ -85,19 +95,106 @@ def rcwa_diffracted_fraction(kind: str, period_m: float, depth_m: float, theta_d
 
 
 @functools.lru_cache(maxsize=None)
-def grating_tables(kind: str, period_m: float, depth_m: float):
-    """Tables of the profile as a scan (64 periods, 16 px each), ideal-grating spectrum, physical units."""
+def grating_tables(kind: str, period_m: float, depth_m: float, n1: float = N1, build: str = "ideal"):
+    """Tables of the profile as a scan (64 periods, 16 px each) in physical units.
+
+    ``build="ideal"``: the ideal-grating spectrum (no layer blur, no coherence
+    window, no scattering blur, 1024² texels); ``"default"``: what
+    ``structcolor build SCAN --period-mean T --medium n1`` builds (every other
+    option as shipped).
+    """
     n, px = 1024, period_m / 16
     y, x = np.meshgrid(np.arange(n) * px, np.arange(n) * px, indexing="ij")
     hf = make_heightfield(profile(kind, x, period_m, depth_m), (px, px), format="synthetic", source=f"{kind} T={period_m:g}")
-    params = BuildParams(period_mean_m=period_m, period_std_m=0.1 * period_m, medium_ior=N1, material_ior=N2,
-                         layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"), scatter_blur=0.0, resolution=1024)
+    if build == "ideal":
+        params = BuildParams(period_mean_m=period_m, period_std_m=0.1 * period_m, medium_ior=n1, material_ior=N2,
+                             layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"), scatter_blur=0.0, resolution=1024)
+    elif build == "default":
+        params = BuildParams(period_mean_m=period_m, medium_ior=n1, material_ior=N2)
+    else:
+        raise ValueError(f"build: '{build}' is not ideal or default")
     return build_tables(hf, params, units="physical")
 
 
-def structcolor_fraction(kind: str, period_m: float, depth_m: float, theta_deg: float, lam_nm: float, model: str) -> float:
-    t = grating_tables(kind, period_m, depth_m).with_model(model)
+def structcolor_fraction(kind: str, period_m: float, depth_m: float, theta_deg: float, lam_nm: float, model: str,
+                         n1: float = N1, build: str = "ideal") -> float:
+    t = grating_tables(kind, period_m, depth_m, n1, build).with_model(model)
     return float(brdf.diffraction_efficiency(t, brdf.direction(theta_deg, 0.0), [lam_nm])[0])
+
+
+def first_order_sin(theta_deg: float, lam_nm: float, period_nm: float, n1: float) -> float:
+    """sin θo of the order m = −1 in the plane of incidence (the grating equation): > 1 in size is evanescent."""
+    return float(np.sin(np.radians(theta_deg)) - lam_nm / (n1 * period_nm))
+
+
+#: The user's default build against RCWA: (medium, n1, T nm, θi) × depth × λ, sinusoids.
+DEFAULT_SETS = [("water", N1, t, th) for t in (190.0, 230.0) for th in (45.0, 60.0, 75.0, 88.0)] + \
+               [("air", AIR, t, th) for t in (300.0, 450.0, 600.0) for th in (0.0, 30.0, 60.0, 80.0)]
+DEFAULT_DEPTHS_NM = (10.0, 30.0)
+DEFAULT_LAMBDAS_NM = (400.0, 450.0, 500.0, 550.0, 600.0, 650.0, 700.0)
+
+
+def default_cases() -> list[tuple]:
+    """Cases whose order −1 propagates with |sin θo| ≤ 0.97, plus per set the first λ past the horizon."""
+    out = []
+    for medium, n1, t_nm, theta in DEFAULT_SETS:
+        for d_nm in DEFAULT_DEPTHS_NM:
+            past = False
+            for lam in DEFAULT_LAMBDAS_NM:
+                so = first_order_sin(theta, lam, t_nm, n1)
+                # order +1 must not propagate either, or RCWA's non-specular power is two orders
+                plus = abs(np.sin(np.radians(theta)) + lam / (n1 * t_nm)) < 1.0
+                if plus:
+                    continue
+                if abs(so) <= 0.97:
+                    out.append((medium, n1, t_nm, d_nm, theta, lam))
+                elif abs(so) > 1.0 and not past:
+                    out.append((medium, n1, t_nm, d_nm, theta, lam))
+                    past = True
+    return out
+
+
+def run_defaults(cases: list[tuple] | None = None) -> list[dict]:
+    """Default and ideal builds against RCWA on :func:`default_cases`."""
+    rows = []
+    for medium, n1, t_nm, d_nm, theta, lam in (default_cases() if cases is None else cases):
+        ref = rcwa_diffracted_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, n1)
+        ideal = structcolor_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, "rayleigh-rice", n1, "ideal")
+        dflt = structcolor_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, "rayleigh-rice", n1, "default")
+        so = first_order_sin(theta, lam, t_nm, n1)
+        rows.append({"medium": medium, "n1": n1, "period_nm": t_nm, "depth_nm": d_nm, "theta_i_deg": theta,
+                     "lambda_nm": lam, "sin_theta_o": so, "propagating": abs(so) < 1.0, "rcwa": ref,
+                     "ideal": ideal, "default": dflt,
+                     "ideal_over_rcwa": ideal / ref if abs(so) < 1.0 else None,
+                     "default_over_rcwa": dflt / ref if abs(so) < 1.0 else None})
+    return rows
+
+
+def main_defaults() -> None:
+    t0 = time.perf_counter()
+    rows = run_defaults()
+    prop = [r for r in rows if r["propagating"]]
+    evan = [r for r in rows if not r["propagating"]]
+
+    def span(key: str, sel: list[dict]) -> list[float]:
+        v = np.array([r[key] for r in sel])
+        return [float(v.min()), float(np.median(v)), float(v.max())] if v.size else []
+
+    within = sum(abs(r["default_over_rcwa"] - 1.0) <= 0.10 for r in prop)
+    summary = {"cases": len(rows), "propagating": len(prop), "default_within_10pct": within,
+               "default_over_rcwa": span("default_over_rcwa", prop), "ideal_over_rcwa": span("ideal_over_rcwa", prop),
+               "evanescent_rcwa_max": max((r["rcwa"] for r in evan), default=0.0),
+               "evanescent_default_max": max((r["default"] for r in evan), default=0.0),
+               "seconds": time.perf_counter() - t0}
+    (ROOT / "bench" / "results" / "rcwa_defaults.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=2))
+    print("| medium | T nm | depth nm | θi | λ nm | sin θo | RCWA | ideal/RCWA | default/RCWA | default |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        ratio = (lambda k: f"{r[k]:.3f}" if r[k] is not None else "—")
+        print(f"| {r['medium']} | {r['period_nm']:.0f} | {r['depth_nm']:.0f} | {r['theta_i_deg']:.0f}° | {r['lambda_nm']:.0f} | "
+              f"{r['sin_theta_o']:+.3f} | {r['rcwa']:.2e} | {ratio('ideal_over_rcwa')} | {ratio('default_over_rcwa')} | "
+              f"{r['default']:.2e} |")
+    print(json.dumps(summary))
 
 
 #: Cases: (profile, T nm, depth nm, θi, λ nm) with the first order propagating in back-scatter.
@@ -137,4 +234,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if "--defaults" in sys.argv[1:]:
+        main_defaults()
+    else:
+        main()

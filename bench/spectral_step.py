@@ -8,9 +8,9 @@ and 50 nm and with the table, and reports, against the 1 nm render, mean
 CIEDE2000 and relative RMSE, and every time as a ratio to the
 ``principled-glossy`` baseline at the same samples in the same run.
 
-The sum has no incoherent-scattering blur, so the table is rendered here from
-an unblurred L(s) (written into a copy of the table folder): the comparison is
-of the spectral integration only.  Usage::
+The sum has no incoherent-scattering blur, so the tables here are built
+without it (``scatter_blur=0``): the comparison is of the spectral
+integration only.  Usage::
 
     .venv/bin/python bench/spectral_step.py            # bench/results/spectral_step.json
     .venv/bin/python bench/spectral_step.py --quick    # CI smoke run
@@ -19,8 +19,6 @@ of the spectral integration only.  Usage::
 from __future__ import annotations
 
 import argparse
-import copy
-import dataclasses
 import json
 import shutil
 import statistics
@@ -37,22 +35,7 @@ import run as bench_run  # noqa: E402  (bpy-free set-up and the in-process rende
 from structcolor.precompute.metrics import delta_e2000, relative_rmse  # noqa: E402
 from structcolor.precompute.params import BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like  # noqa: E402
-from structcolor.precompute.tables import (  # noqa: E402
-    build_direct_table,
-    build_tables,
-    read_manifest,
-    write_tables,
-)
-
-
-def unblurred_copy(tables, folder: Path, out: Path) -> Path:
-    """A copy of ``folder`` whose direct.exr is L(s) without the lobe blur (what the sum computes)."""
-    m = copy.deepcopy(read_manifest(folder))
-    d = m["direct"]
-    lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1,
-                             int(d["resolution"]), 0.0, float(d["lam_step_nm"]), model=tables.model)
-    d["blur_sigma_s"] = 0.0
-    return write_tables(dataclasses.replace(tables, direct=lut, manifest=m), out)  # records the new file's hash
+from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -71,9 +54,9 @@ def main(argv: list[str] | None = None) -> dict:
     spp = 2 if quick else args.samples
     work = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
     hf = egg_sac_like(size_px=384 if quick else 1536, extent_m=18e-6 if quick else 72e-6)
-    tables = build_tables(hf, BuildParams(**bench_run.EGG, resolution=128 if quick else 512))
+    tables = build_tables(hf, BuildParams(**bench_run.EGG, resolution=128 if quick else 512, scatter_blur=0.0))
     folder = write_tables(tables, work / "tables")
-    flat = unblurred_copy(tables, folder, work / "tables_unblurred")
+    flat = folder
     scenes = {k: v for k, v in bench_run.scenes(flat, work / "none.exr", quick).items() if "hdri" not in k}
     if not quick:
         scenes = {k: scenes[k] for k in ("patch_60_30", "tube")}

@@ -224,6 +224,81 @@ float sc_diffraction_prefactor(float kk, float n1, int model)
   return 4.0 * SC_PI * SC_PI * kk * kk * kk * kk;
 }
 
+/* The scattering blur on the hemisphere (precompute/hemisphere_blur.py): a Gaussian of sigma
+ * alpha in the projected disk about each order's exit.  sc_propagating_mass: the part of it
+ * inside the unit disk, Phi((1 - r)/alpha - alpha/2), 0 at and beyond the horizon
+ * (hemisphere_blur.propagating_mass). */
+float sc_propagating_mass(float r, float alpha)
+{
+  if (r >= 1.0) {
+    return 0.0;
+  }
+  float x = (1.0 - r) / alpha - 0.5 * alpha;
+  return 0.5 * erfc(-x * 0.70710678118654752);
+}
+
+/* Width of the horizon band, in alpha, of hemisphere_blur.blurred_geometry (HORIZON_BAND_ALPHAS). */
+#define SC_HORIZON_BAND_ALPHAS 3.5
+
+/* g(wi, c) at the exit c = (cx, cy) of the projected disk, 0 at and beyond the horizon. */
+float sc_geometry_at(vector wi, float cx, float cy, float n1, float n2, int model)
+{
+  float r2 = cx * cx + cy * cy;
+  if (r2 >= 1.0) {
+    return 0.0;
+  }
+  return sc_diffraction_geometry(wi, vector(cx, cy, sqrt(1.0 - r2)), n1, n2, model);
+}
+
+/* The direct path's angular factor (hemisphere_blur.blurred_geometry): (hbar, vx, vy) with the
+ * diffraction L_a(s) hbar + v . grad L_a(s), the order-by-order blur of h(c) = g(wi, c)/Z(c) to
+ * first order in the kernel.  Away from the horizon hbar = g(wi, wo), v = alpha^2 grad h by central
+ * differences over alpha/2; near it the kernel's mean and radial first moment along wo's radial
+ * line (eight Gauss-Legendre nodes over r' in [r - 4 alpha, 1] in u = sqrt(1 - r')), blended in
+ * over the band's last alpha. */
+vector sc_blurred_geometry(vector wi, vector wo, float n1, float n2, int model, float alpha)
+{
+  float g0 = sc_diffraction_geometry(wi, wo, n1, n2, model);
+  if (!(alpha > 0.0) || wo[2] <= 0.0) {
+    return vector(g0, 0.0, 0.0);
+  }
+  float r = hypot(wo[0], wo[1]);
+  float eps = 0.5 * alpha;
+  float vx = 0.0;
+  float vy = 0.0;
+  if (r + eps < 1.0) {
+    float a2 = alpha * alpha / (2.0 * eps);
+    vx = a2 * (sc_geometry_at(wi, wo[0] + eps, wo[1], n1, n2, model) - sc_geometry_at(wi, wo[0] - eps, wo[1], n1, n2, model));
+    vy = a2 * (sc_geometry_at(wi, wo[0], wo[1] + eps, n1, n2, model) - sc_geometry_at(wi, wo[0], wo[1] - eps, n1, n2, model));
+  }
+  float wb = clamp((SC_HORIZON_BAND_ALPHAS + 1.0) - (1.0 - r) / alpha, 0.0, 1.0);
+  if (!(wb > 0.0)) {
+    return vector(g0, vx, vy);
+  }
+  float xs[8] = { -0.9602898564975362, -0.7966664774136267, -0.525532409916329, -0.18343464249564978,
+                  0.18343464249564978, 0.525532409916329, 0.7966664774136267, 0.9602898564975362 };
+  float ws[8] = { 0.10122853629037706, 0.22238103445337443, 0.3137066458778869, 0.36268378337836166,
+                  0.36268378337836166, 0.3137066458778869, 0.22238103445337443, 0.10122853629037706 };
+  float lo = max(r - 4.0 * alpha, 0.0);
+  float u_max = sqrt(1.0 - min(lo, 1.0));
+  float dx = wo[0] / max(r, 1e-30);
+  float dy = wo[1] / max(r, 1e-30);
+  float hbar = 0.0;
+  float mom = 0.0;
+  for (int k = 0; k < 8; k++) {
+    float u = 0.5 * u_max * (xs[k] + 1.0);
+    float rp = 1.0 - u * u;
+    float z = max(sc_propagating_mass(rp, alpha), 1e-30);
+    float t = (r - rp) / alpha;
+    float kern = exp(-0.5 * t * t) / (alpha * 2.50662827463100050);
+    float f = 0.5 * u_max * ws[k] * kern * sc_geometry_at(wi, rp * dx, rp * dy, n1, n2, model) / z * 2.0 * u;
+    hbar += f;
+    mom += f * t;
+  }
+  float radial = -alpha * mom;
+  return vector((1.0 - wb) * g0 + wb * hbar, (1.0 - wb) * vx + wb * radial * dx, (1.0 - wb) * vy + wb * radial * dy);
+}
+
 /* Cone falloff of a spot light as Cycles applies it: smoothstep over the blend band,
  * spot = (cos of the half angle, blend width in cos = (1 - cos half) * blend, unused);
  * cos_axis: cos of the angle between the spot's axis and the direction to the point

@@ -38,9 +38,13 @@ the λ-weight K):
     half-vector angle ``cos θh = q/2``; glossy with Schlick too.  Kept to
     reproduce the paper's figures side by side.
 
-``PSD`` in m⁴ (``∫ PSD d²f`` = height variance) is the table's spectrum, which
-already carries the paper's incoherent-scattering blur ``G * D_m`` (applied
-once, in frequency space: ``spectrum.scattering_blur``).  At normal incidence
+``PSD`` in m⁴ (``∫ PSD d²f`` = height variance) is the table's spectrum (the
+structure's own).  The paper's incoherent-scattering blur ``G * D_m`` is a
+blur in direction, per wavelength, defined in :mod:`.hemisphere_blur`:
+:func:`rendered_diffraction_rgb_per_sr` sums it order by order (each
+Rayleigh–Rice order keeps its energy; evanescent ones carry nothing),
+:func:`diffraction_per_sr` and the direct path take its smooth-spectrum form
+(one blurred table, the kernel average of the obliquity).  At normal incidence
 ``rayleigh-rice`` integrates to Bennett–Porteus' ``TIS = R (4πσ n1/λ)²``
 (``paper`` at λ_ref only: elsewhere its λ-weight differs by ``(λ/λ_ref)²``).
 
@@ -54,8 +58,9 @@ loss ``1 − (4π n1 σ cos θo/λ)²``, σ² the spectrum's height variance:
 reflectance of the interface (the white furnace in tests/test_physics.py).
 
 :func:`material_rgb_per_sr` is the one BRDF both shading paths estimate:
-the direct-light path (``g · L(s)``, :func:`direct_rgb_per_sr`) and the
-near-delta diffraction lobes (:func:`rendered_rgb_per_sr`).
+the direct-light path (``g · A/cos θo · (G * L)(s)``, :func:`direct_rgb_per_sr`)
+and the diffraction lobes, drawn order by order with the blur's kernel
+(:func:`rendered_rgb_per_sr`).
 
 Spatially varying structure (the shader's Period Scale and Orientation
 inputs): scaling the height-field laterally by c (period T → cT) scales its
@@ -91,6 +96,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .colour_tables import integrate_rgb, rgb_weights, wavelengths_nm
 from .errors import UserError
+from .filters import gaussian_blur
+from .hemisphere_blur import blurred_geometry, gaussian_2d, level_blend, propagating_mass
 from .params import MODELS as _MODELS
 
 if TYPE_CHECKING:
@@ -124,6 +131,8 @@ __all__ = [
     "brdf_rgb_per_sr",
     "direct_table_lookup",
     "direct_geometry",
+    "direct_path_geometry",
+    "blurred_psd_m4",
     "spectral_prefactor",
     "direct_diffraction_rgb_per_sr",
     "direct_rgb_per_sr",
@@ -306,6 +315,21 @@ def direct_geometry(wi: ArrayLike, wo: ArrayLike, n1: float, n2: float, model: s
     return np.where(above, g, 0.0)
 
 
+def direct_path_geometry(
+    wi: ArrayLike, wo: ArrayLike, n1: float, n2: float, model: str = DEFAULT_MODEL, blur_alpha: float = 0.0
+) -> NDArray[np.float64]:
+    """The direct path's angular factor ``(h̄, v)``: its diffraction is ``K · (L_α(s) h̄ + v · ∇L_α(s))``.
+
+    ``rayleigh-rice``: :func:`.hemisphere_blur.blurred_geometry` of ``g/Z``,
+    the order-by-order blur to first order in the kernel's width;
+    ``paper``: ``(g, 0)`` (its plain blur).
+    """
+    if model != "rayleigh-rice" or not blur_alpha > 0:
+        g = np.asarray(direct_geometry(wi, wo, n1, n2, model))
+        return g, np.zeros(g.shape + (2,))
+    return blurred_geometry(wi, wo, lambda a, b: direct_geometry(a, b, n1, n2, model), blur_alpha)
+
+
 def spectral_prefactor(lam_nm: ArrayLike, n1: float, model: str = DEFAULT_MODEL) -> NDArray[np.float64]:
     """The λ-weight of ρ_d (1/m⁴), shape of ``lam_nm``: ``4π²(n1/λ)⁴`` or the paper's ``4π²(n1/λ)²(n1/λ_ref)²``.
 
@@ -331,6 +355,42 @@ def diffraction_factor(
     return direct_geometry(wi, wo, n1, n2, model)[..., None] * pref
 
 
+def blurred_psd_m4(
+    tables: "Tables", fx: ArrayLike, fy: ArrayLike, lam_nm: float, units: str | None = None, period_scale: float = 1.0
+) -> NDArray[np.float64]:
+    """PSD of the structure scaled by c, blurred at λ by the scattering blur: ``c² (G_{c σ_f} * PSD)(c f)``.
+
+    ``σ_f = n1 α / λ`` (:mod:`.hemisphere_blur`: a fixed width α in direction
+    is this width in frequency); bilinear between texel centres.  Without blur
+    (α = 0) the texel holding c f (:meth:`.Tables.psd_m4`).
+    """
+    c = float(period_scale)
+    fx = np.asarray(fx, dtype=np.float64) * c
+    fy = np.asarray(fy, dtype=np.float64) * c
+    alpha = tables.blur_alpha
+    if not alpha > 0:
+        return tables.psd_m4(fx, fy, units=units) * (c * c)
+    sigma_px = c * tables.n1 * alpha / (float(lam_nm) * 1e-9) / tables.texel_per_m
+    key = round(sigma_px, 6)
+    plane = tables.blur_cache.get(key)
+    if plane is None:
+        if len(tables.blur_cache) > 64:
+            tables.blur_cache.clear()
+        plane = gaussian_blur(np.asarray(tables.spectrum, dtype=np.float64), sigma_px)
+        tables.blur_cache[key] = plane
+    n = tables.resolution
+    x = (fx + tables.f_max_per_m) / tables.texel_per_m - 0.5
+    y = (fy + tables.f_max_per_m) / tables.texel_per_m - 0.5
+    inside = (x > -1.0) & (x < n) & (y > -1.0) & (y < n)
+    j0 = np.clip(np.floor(x), -1, n - 1).astype(np.int64)
+    i0 = np.clip(np.floor(y), -1, n - 1).astype(np.int64)
+    tx, ty = x - j0, y - i0
+    padded = np.pad(plane, 1)  # zero beyond the grid: index -1 -> 0, n -> n + 1
+    v = ((1 - ty) * ((1 - tx) * padded[i0 + 1, j0 + 1] + tx * padded[i0 + 1, j0 + 2])
+         + ty * ((1 - tx) * padded[i0 + 2, j0 + 1] + tx * padded[i0 + 2, j0 + 2]))
+    return np.where(inside, v, 0.0) * tables._scale(units) * (c * c)
+
+
 def diffraction_per_sr(
     tables: "Tables",
     wi: ArrayLike,
@@ -340,17 +400,23 @@ def diffraction_per_sr(
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
-    """First-order diffraction BRDF ρ_d (1/sr), shape ``(..., L)``.
+    """First-order diffraction BRDF ρ_d (1/sr) with the scattering blur, shape ``(..., L)``.
 
+    The blur's smooth-spectrum form, per wavelength: ``K(λ) · g_A(wi, wo) ·
+    c² (G_{c σ_f} * PSD)(c f)`` (:func:`blurred_psd_m4`, :func:`direct_path_geometry`),
+    what the direct path's table holds summed over λ.  The order-by-order
+    blur (what the lobes draw) is :func:`rendered_diffraction_rgb_per_sr`.
     ``period_scale`` c and ``orientation_deg`` ψ: the structure scaled
     laterally by c and turned by ψ, ``PSD_c(f) = c² PSD(c f)`` in the turned
     frame (module docstring).
     """
     c = check_period_scale(period_scale)
     wi, wo = structure_frame(wi, wo, orientation_deg)
-    f = probed_frequency_per_m(wi, wo, lam_nm, tables.n1) * c
-    psd = tables.psd_m4(f[..., 0], f[..., 1], units=units) * (c * c)
-    return diffraction_factor(wi, wo, lam_nm, tables.n1, tables.n2, tables.model) * psd
+    lam = np.atleast_1d(np.asarray(lam_nm, dtype=np.float64))
+    f = probed_frequency_per_m(wi, wo, lam, tables.n1)
+    psd = np.stack([blurred_psd_m4(tables, f[..., k, 0], f[..., k, 1], lam[k], units, c) for k in range(lam.size)], axis=-1)
+    geo, _ = direct_path_geometry(wi, wo, tables.n1, tables.n2, tables.model, tables.blur_alpha)
+    return geo[..., None] * spectral_prefactor(lam, tables.n1, tables.model) * psd
 
 
 def beckmann_D(cos_m: ArrayLike, alpha: float) -> NDArray[np.float64]:
@@ -581,23 +647,43 @@ def direct_diffraction_rgb_per_sr(
     orientation_deg: float = 0.0,
     s_max: float | None = None,
 ) -> NDArray[np.float64]:
-    """Diffraction colour the direct-light path renders: ``g(wi, wo) · c² L(c s)``, ``s = (wi + wo)_xy``.
+    """Diffraction colour the direct-light path renders: ``g_A(wi, wo) · c² L_c(c s)``, ``s = (wi + wo)_xy``.
 
-    Equal to :func:`integrate_rgb_diffraction` at 1 nm up to the table's
-    sampling (bilinear over s, 2 nm; see ``tables.build_direct_table``): within 2 % of
-    :func:`material_rgb_per_sr` (tests/test_shader.py); ``s`` in the structure's
-    frame turned by ψ (:func:`structure_frame`).  ``table`` replaces the
-    tables' own L(s); its half extent ``s_max`` defaults to the tables' for
+    ``L_c`` is the direct table blurred for period scale c: the tables' blur
+    levels (:func:`.hemisphere_blur.level_blend`, linear in log c between two
+    levels), ``g_A`` :func:`direct_path_geometry`.  Equal to
+    :func:`integrate_rgb_diffraction` at 1 nm up to the table's sampling
+    (bilinear over s, 2 nm); ``s`` in the structure's frame turned by ψ
+    (:func:`structure_frame`).  ``table`` (one level, ``(n, n, 3)``) replaces the
+    tables' own levels; its half extent ``s_max`` defaults to the tables' for
     their own table and to 2 (``build_direct_table``'s default) for another.
     """
     c = check_period_scale(period_scale)
-    lut = tables.direct if table is None else table
     if s_max is None:
         s_max = tables.direct_s_max if table is None else 2.0
     wi, wo = structure_frame(wi, wo, orientation_deg)
     s, *_ = _split(wi, wo)
-    lval = direct_table_lookup(lut, c * s[..., :2], s_max) * (c * c)
-    return direct_geometry(wi, wo, tables.n1, tables.n2, tables.model)[..., None] * lval
+
+    def lookup(sxy: NDArray) -> NDArray[np.float64]:
+        if table is not None:
+            return direct_table_lookup(table, c * sxy, s_max) * (c * c)
+        k0, k1, w = level_blend(c, tables.direct_levels)
+        val = direct_table_lookup(tables.direct_level(k0), c * sxy, s_max)
+        if w > 0:
+            val = (1.0 - w) * val + w * direct_table_lookup(tables.direct_level(k1), c * sxy, s_max)
+        return val * (c * c)
+
+    alpha = tables.blur_alpha
+    mean, v = direct_path_geometry(wi, wo, tables.n1, tables.n2, tables.model, alpha)
+    out = mean[..., None] * lookup(s[..., :2])
+    if np.any(v != 0):
+        # the table's gradient by central differences over a quarter α
+        h = 0.25 * alpha
+        ex, ey = np.array([h, 0.0]), np.array([0.0, h])
+        d_x = (lookup(s[..., :2] + ex) - lookup(s[..., :2] - ex)) / (2.0 * h)
+        d_y = (lookup(s[..., :2] + ey) - lookup(s[..., :2] - ey)) / (2.0 * h)
+        out = out + v[..., 0:1] * d_x + v[..., 1:2] * d_y
+    return np.maximum(out, 0.0)
 
 
 def direct_rgb_per_sr(
@@ -608,38 +694,43 @@ def direct_rgb_per_sr(
     return diff + glossy_rgb_per_sr(tables, wi, wo, period_scale=period_scale)
 
 
-#: Elements (texel subsamples × wavelengths) the lobes' expectation evaluates at once (memory bound).
+#: Elements (texel subsamples × wavelengths) the order-by-order blur evaluates at once (memory bound).
 _LOBE_CHUNK = 1 << 19
-#: Radius (in lobe roughness α, + 10⁻³) about wi in the projected disk inside which the lobes'
-#: expectation subsamples texels; beyond it a lobe (∝ r⁻⁴) varies by about 4·(texel image)/r over a
-#: texel (≈ 20 % on 512² tables at α = 0.01) and each texel counts once at its centre.  A GGX lobe's tail
-#: holds ≈ 4α²/r² of its energy beyond r, so for GGX every far texel is summed; a Beckmann lobe
-#: (:data:`LOBE_DISTRIBUTION`) is below exp(−(LOBE_NEAR_ALPHAS/2)²) ≈ 10⁻⁴³ of its peak there (the half
-#: vector is ≥ r/2 off), so the far texels are skipped (a third of the sum's time, nothing of its value).
-LOBE_NEAR_ALPHAS = 20.0
-#: Lobe distributions whose tail beyond :data:`LOBE_NEAR_ALPHAS` α counts.
-_HEAVY_TAILED = ("ggx",)
+#: Radius of the scattering blur's kernel, in α, beyond which an order adds nothing (exp(−6²/2) ≈ 1.5·10⁻⁸).
+BLUR_RADIUS_ALPHAS = 6.0
 
 
-def _lobe_energy_sum(
+def _order_blur_sum(
     tables: "Tables", wi: NDArray, wo: NDArray, f_sub: NDArray, psd: NDArray, cell: float,
     lam: NDArray, li: NDArray, alpha: float, minlength: int,
 ) -> NDArray[np.float64]:
-    """Σ over (frequency, λ) points of the lobe's energy × its value at wi, per λ index (the shader's weight)."""
+    """Σ over (frequency, λ) orders of each order's kernel value at (wi, wo), per λ index (1/sr).
+
+    An order of frequency f at λ leaves wi's incidence at ``c = −wi_xy − (λ/n1) f``;
+    Rayleigh–Rice: its efficiency ``η = K g(wi, ĉ) PSD (λ/n1)² cell`` times
+    ``G_α(wo_xy − c)/Z(c)``, 0 if ``|c| ≥ 1``; ``paper``: the plain blur
+    ``K g(wi, wo) PSD (λ/n1)² cell G_α(wo_xy − c)``.
+    """
     n1 = tables.n1
     sc = lam[li] * 1e-9 / n1
-    xy = -wo[:2] - sc[:, None] * f_sub
-    r2 = np.sum(xy * xy, axis=1)
-    ok = r2 < 1.0  # evanescent otherwise
-    if not ok.any():
-        return np.zeros(minlength)
-    xy, r2, sc, li, psd = xy[ok], r2[ok], sc[ok], li[ok], psd[ok]
-    wi_k = np.concatenate([xy, np.sqrt(1.0 - r2)[:, None]], axis=1)
-    rho = direct_geometry(wi_k, wo, n1, tables.n2, tables.model) * spectral_prefactor(lam[li], n1, tables.model) * psd
-    energy = rho * sc * sc * cell  # ρ_d cos θi dω = ρ_d d²(wi_xy)
-    hv = wi_k + wo
-    hv /= np.linalg.norm(hv, axis=1, keepdims=True)
-    return np.bincount(li, weights=energy * microfacet_eval(wi, wo, hv, alpha, LOBE_DISTRIBUTION), minlength=minlength)
+    c_xy = -wi[:2] - sc[:, None] * f_sub
+    d2 = np.sum((wo[:2] - c_xy) ** 2, axis=1)
+    if tables.model == "rayleigh-rice":
+        r2 = np.sum(c_xy * c_xy, axis=1)
+        ok = (r2 < 1.0) & (d2 < (BLUR_RADIUS_ALPHAS * alpha) ** 2)
+        if not ok.any():
+            return np.zeros(minlength)
+        c_xy, r2, d2, sc, li, psd = c_xy[ok], r2[ok], d2[ok], sc[ok], li[ok], psd[ok]
+        c_hat = np.concatenate([c_xy, np.sqrt(1.0 - r2)[:, None]], axis=1)
+        g = direct_geometry(wi, c_hat, n1, tables.n2, tables.model) / propagating_mass(np.sqrt(r2), alpha)
+    else:
+        ok = d2 < (BLUR_RADIUS_ALPHAS * alpha) ** 2
+        if not ok.any():
+            return np.zeros(minlength)
+        d2, sc, li, psd = d2[ok], sc[ok], li[ok], psd[ok]
+        g = np.broadcast_to(direct_geometry(wi, wo, n1, tables.n2, tables.model), d2.shape)
+    energy = g * spectral_prefactor(lam[li], n1, tables.model) * psd * sc * sc * cell
+    return np.bincount(li, weights=energy * gaussian_2d(d2, alpha), minlength=minlength)
 
 
 def rendered_diffraction_rgb_per_sr(
@@ -647,37 +738,41 @@ def rendered_diffraction_rgb_per_sr(
     wi: ArrayLike,
     wo: ArrayLike,
     lam_step_nm: float = 5.0,
-    lobe_alpha: float | None = None,
     units: str | None = None,
     texel_subsamples: int = 1,
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
-    """Expected value of the shader's diffraction lobes for one (wi, wo) pair (1/sr, RGB).
+    """The diffraction with the scattering blur summed order by order, for one (wi, wo) pair (1/sr, RGB).
 
-    The shader samples (λ, f) with f from the alias table, maps each pair to
-    the incident direction ``wi_xy = −wo_xy − (λ/n1) f`` and emits a lobe
-    (:data:`LOBE_DISTRIBUTION`)
-    of roughness ``lobe_alpha`` about the half vector of (wi_k, wo), weighted
-    by the energy ρ_d(wi_k) cos θi_k dω_k.  This sums the same over every
-    texel and every λ (rectangle rule, ``lam_step_nm``), then divides by
-    cos θi to give a BRDF value.  Texels whose image at λ lies within
-    :data:`LOBE_NEAR_ALPHAS` α of wi are sampled at ``texel_subsamples``²
-    points (the shader jitters inside the texel, and a near-delta lobe
-    narrower than a texel's image needs them), the rest at their centre;
-    every lobe's whole tail is summed, as Cycles evaluates it.
+    The definition of the blur (:mod:`.hemisphere_blur`), and what the
+    shader's lobes draw: each (λ, texel) order's energy spread about its exit
+    by the kernel normalised over the propagating directions
+    (:func:`_order_blur_sum`).  λ by the rectangle rule (``lam_step_nm``);
+    each texel at ``texel_subsamples``² points (the shader jitters the
+    frequency inside the texel).  Without a blur (α = 0) the unblurred BRDF
+    at (wi, wo) (:func:`diffraction_per_sr`).
 
-    ``period_scale`` c maps each drawn frequency f to f/c (its texel's area
-    to 1/c², its PSD to c²: the energy per texel is unchanged), in the frame
-    turned by ``orientation_deg`` (the lobes are rotation-invariant).
+    ``period_scale`` c maps each frequency f to f/c (its texel's area to 1/c²,
+    its PSD to c²: the energy per texel is unchanged; α is a width in
+    direction and stays), in the frame turned by ``orientation_deg``.
     """
     c = check_period_scale(period_scale)
+    lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
+    w_rgb = rgb_weights(lam) * lam_step_nm
+    alpha = tables.blur_alpha
+    if not alpha > 0:
+        return diffraction_per_sr(tables, wi, wo, lam, units, c, orientation_deg) @ w_rgb
+    wi_a, wo_a = np.broadcast_arrays(np.asarray(wi, dtype=np.float64), np.asarray(wo, dtype=np.float64))
+    if wi_a.ndim > 1:  # one pair at a time (the sum's memory is per pair)
+        flat = [rendered_diffraction_rgb_per_sr(tables, a, b, lam_step_nm, units, texel_subsamples, c, orientation_deg)
+                for a, b in zip(wi_a.reshape(-1, 3), wo_a.reshape(-1, 3))]
+        return np.asarray(flat).reshape(wi_a.shape[:-1] + (3,))
     wi, wo = structure_frame(wi, wo, orientation_deg)
     wi = np.asarray(wi, dtype=np.float64).reshape(3)
     wo = np.asarray(wo, dtype=np.float64).reshape(3)
     if wi[2] <= 0 or wo[2] <= 0:
         return np.zeros(3)
-    alpha = tables.lobe_alpha if lobe_alpha is None else lobe_alpha
     fxy, psd, cell = tables.nonzero_texels(units)
     if fxy.shape[0] == 0:
         return np.zeros(3)
@@ -685,36 +780,26 @@ def rendered_diffraction_rgb_per_sr(
     off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
     oy, ox = np.meshgrid(off, off, indexing="ij")
     off = np.stack([ox.ravel(), oy.ravel()], axis=1)  # (n_sub², 2)
-    g, psd, cell = fxy / c, psd * (c * c), cell / (c * c)
-    lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
-    w_rgb = rgb_weights(lam) * lam_step_nm
+    g = fxy / c
     scale = lam * 1e-9 / tables.n1
-    near_r = LOBE_NEAR_ALPHAS * alpha + 1e-3
-    # A subsample's image lies within scale·h of its texel centre's (h: half the texel's diagonal, /c).
-    h = 0.5 * math.sqrt(2.0) * tables.texel_per_m / c
-    far_counts = LOBE_DISTRIBUTION in _HEAVY_TAILED
+    reach = BLUR_RADIUS_ALPHAS * alpha + 0.5 * math.sqrt(2.0) * scale.max() * tables.texel_per_m / c
+    target = -wi[:2] - wo[:2]  # an order at s_f = −(λ/n1) f near s = wi + wo reaches wo
     per_lam = np.zeros(lam.size)
     block = max(1, _LOBE_CHUNK // g.shape[0])
     for l0 in range(0, lam.size, block):
         sc = scale[l0 : l0 + block]
-        xy = -wo[:2] - sc[None, :, None] * g[:, None, :]  # centre images (texel, λ, 2)
-        d2 = np.sum((xy - wi[:2]) ** 2, axis=2)
-        near = d2 < (near_r + sc[None, :] * h) ** 2
-        if far_counts:  # far from wi: one point per texel, its centre
-            inside = np.sum(xy * xy, axis=2) < (1.0 + sc[None, :] * h) ** 2
-            kk, ll = np.nonzero(inside & ~near)
-            per_lam += _lobe_energy_sum(tables, wi, wo, g[kk], psd[kk], cell, lam, ll + l0, alpha, lam.size)
-        # Near wi: n_sub² points per texel (the texel's (centre + offset)/c).
+        xy = sc[None, :, None] * g[:, None, :]  # (λ/n1) f/c: the order's −s_f (texel, λ, 2)
+        near = np.sum((xy - target) ** 2, axis=2) < reach * reach
         kk, ll = np.nonzero(near)
         step = max(1, _LOBE_CHUNK // off.shape[0])
         for p0 in range(0, kk.size, step):
             k, li = kk[p0 : p0 + step], ll[p0 : p0 + step] + l0
             f_sub = (fxy[k][:, None, :] + off[None, :, :]).reshape(-1, 2) / c
-            per_lam += _lobe_energy_sum(
-                tables, wi, wo, f_sub, np.repeat(psd[k], off.shape[0]), cell / off.shape[0],
+            per_lam += _order_blur_sum(
+                tables, wi, wo, f_sub, np.repeat(psd[k] * (c * c), off.shape[0]), cell / (c * c) / off.shape[0],
                 lam, np.repeat(li, off.shape[0]), alpha, lam.size,
             )
-    return (per_lam @ w_rgb) / wi[2]
+    return per_lam @ w_rgb
 
 
 def rendered_rgb_per_sr(
@@ -746,16 +831,17 @@ def material_rgb_per_sr(
 ) -> NDArray[np.float64]:
     """The material's BRDF against a white D65 light (1/sr, linear Rec.709): what both shading paths estimate.
 
-    Diffraction summed over the visible range at 1 nm (the CIE tables' step)
-    on the tables' spectrum, which carries the incoherent-scattering blur,
-    plus the glossy highlight.  The direct-light path approximates it by its
-    table L(s) (bilinear, :data:`.tables.DIRECT_LAM_STEP_NM`), the lobes by
-    near-delta Beckmann lobes about sampled directions; tests of both compare with
-    this function.  ``period_scale`` c and ``orientation_deg`` ψ: the
-    structure scaled laterally by c and turned by ψ (the shader's Period
-    Scale and Orientation inputs; module docstring).
+    The diffraction with the scattering blur summed order by order
+    (:func:`rendered_diffraction_rgb_per_sr`) over the visible range at 1 nm
+    (the CIE tables' step), plus the glossy highlight.  The lobes draw it;
+    the direct-light path approximates it by its table (:func:`direct_rgb_per_sr`:
+    bilinear over s, 2 nm, the smooth-spectrum form of the blur).
+    ``period_scale`` c and ``orientation_deg`` ψ: the structure scaled
+    laterally by c and turned by ψ (the shader's Period Scale and Orientation
+    inputs; module docstring).
     """
-    return brdf_rgb_per_sr(tables, wi, wo, wavelengths_nm(1.0), units, period_scale, orientation_deg)
+    diff = rendered_diffraction_rgb_per_sr(tables, wi, wo, 1.0, units, 1, period_scale, orientation_deg)
+    return diff + glossy_rgb_per_sr(tables, wi, wo, units, period_scale)
 
 
 def diffraction_efficiency(
@@ -766,7 +852,11 @@ def diffraction_efficiency(
     The first-order efficiency of a grating (all orders the spectrum holds).
     Exact for the piecewise-constant spectrum: ``cos θo dωo = (λ/n1)² d²f``,
     so it sums ρ_d over the texels with power whose exit direction propagates
-    (|wo_xy| < 1), at the texel centres.
+    (|wo_xy| < 1), at the texel centres.  The scattering blur moves each
+    order's energy over the propagating directions and keeps it
+    (:mod:`.hemisphere_blur`; ``rayleigh-rice``), so this is also the
+    efficiency of the blurred BRDF (tests/test_rcwa.py integrates that over
+    the hemisphere).
     """
     wi = np.asarray(wi, dtype=np.float64).reshape(3)
     lam = np.atleast_1d(np.asarray(lam_nm, dtype=np.float64))

@@ -15,7 +15,6 @@ from numpy.typing import NDArray
 
 from .brdf import DEFAULT_MODEL, direct_table_lookup, direction, spectral_prefactor
 from .colour_tables import rgb_weights, wavelengths_nm
-from .filters import gaussian_blur
 from .params import VISIBLE_NM, BuildParams
 
 __all__ = [
@@ -61,7 +60,6 @@ def build_direct_table(
     psd_scale_m4: float,
     n1: float,
     resolution: int = 256,
-    blur_sigma_s: float = 0.0,
     lam_step_nm: float = 1.0,
     s_max: float = 2.0,
     model: str = DEFAULT_MODEL,
@@ -82,13 +80,8 @@ def build_direct_table(
     ``−s_max + (j+½)·2 s_max/resolution``; outside the disk the value is 0.
     ``s_max = 2`` covers the hemisphere (|s| ≤ 2); a period scale c reads
     ``c² L(c s)`` (:mod:`.brdf`), so tables for scales up to c_max need
-    ``s_max = 2 c_max``.
-
-    Parameters
-    ----------
-    blur_sigma_s
-        Gaussian blur in s units (0 = none, the default: the spectrum already
-        carries the incoherent-scattering blur, in frequency space).
+    ``s_max = 2 c_max``.  Unblurred: the scattering blur is applied to the
+    table afterwards, per period-scale level (:func:`.hemisphere_blur.blur_levels_table`).
     """
     n = int(resolution)
     s_max = float(s_max)
@@ -153,11 +146,6 @@ def build_direct_table(
     out = first + second
     out = np.ascontiguousarray(out.transpose(1, 2, 0))
     out[~inside] = 0.0
-    if blur_sigma_s > 0:
-        sigma_px = blur_sigma_s / (2.0 * s_max / n)
-        for ch in range(3):
-            out[..., ch] = gaussian_blur(out[..., ch], sigma_px)
-        out[~inside] = 0.0
     out = np.where(np.isfinite(out), np.maximum(out, 0.0), 0.0)
     return out.astype(np.float32)
 

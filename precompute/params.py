@@ -16,7 +16,7 @@ from .filters import FILTER_TYPES
 from .limits import LIMITS, check, check_band
 from .units import scaled
 
-__all__ = ["BuildParams", "MEDIA", "MODELS", "parse_medium", "VISIBLE_NM", "SCATTER_BLUR_REF_NM", "PERIOD_STD_FRACTION",
+__all__ = ["BuildParams", "MEDIA", "MODELS", "parse_medium", "VISIBLE_NM", "PERIOD_STD_FRACTION",
            "default_period_std_m", "Param", "PARAMS", "cli_options", "EGG_SAC_IN_WATER"]
 
 #: Refractive indices of the named surrounding media.
@@ -25,8 +25,6 @@ MEDIA: dict[str, float] = {"air": 1.0, "water": 1.33}
 VISIBLE_NM: tuple[float, float] = (380.0, 780.0)
 #: Diffraction models (precompute/brdf.py): small-perturbation Rayleigh–Rice (default), the paper's Kirchhoff/Stam.
 MODELS: tuple[str, ...] = ("rayleigh-rice", "paper")
-#: Wavelength at which the scattering blur's angular width is converted to frequency (mid-visible).
-SCATTER_BLUR_REF_NM = 550.0
 #: The band's spread σ when only the period mean μ is known (detected, or given alone): σ = 0.3 μ
 #: (the paper's egg sac has 72 nm over 230 nm, 0.31).
 PERIOD_STD_FRACTION = 0.3
@@ -88,10 +86,11 @@ class BuildParams:
         The paper's Blinn–Phong exponent; sets the glossy roughness α and, by
         default, the incoherent-scattering blur.
     scatter_blur
-        Incoherent-scattering blur of the spectrum (the paper's ``G * D_m``) as
-        an angular width: σ in s = (ωi + ωo)_xy at :data:`SCATTER_BLUR_REF_NM`,
-        applied once in frequency space (σ_f = n1 σ / λ_ref); ``None`` = the
-        glossy α; 0 = off.
+        Incoherent-scattering blur (the paper's ``G * D_m``) as an angular
+        width: σ of a Gaussian in the projected disk of directions, the same for
+        every wavelength (σ_f = n1 σ / λ in frequency), normalised over the
+        propagating directions (:mod:`.hemisphere_blur`); ``None`` = the glossy
+        α; 0 = off.
     model
         Diffraction model the tables are shaded with: ``rayleigh-rice``
         (default) or ``paper`` (Kirchhoff/Stam factor, Schlick Fresnel).
@@ -158,10 +157,6 @@ class BuildParams:
             return float(self.scatter_blur)
         return math.sqrt(2.0 / (self.glossy_exponent + 2.0))
 
-    @property
-    def scatter_blur_per_m(self) -> float:
-        """The same blur in frequency space (cycles/m): ``σ_f = n1 σ_s / λ_ref`` (s = −λ f / n1)."""
-        return self.medium_ior * self.scatter_blur_s / (SCATTER_BLUR_REF_NM * 1e-9)
 
     def to_json(self) -> dict[str, object]:
         """Plain dict for the manifest (``inf`` written as ``null``)."""

@@ -28,11 +28,11 @@ def visible_reach(spec: SpectrumResult, n1: float) -> dict[str, object]:
     The first order of frequency |f| reaches the hemisphere for λ ≤ 2 n1/|f|
     (grazing in, grazing out); the highest such λ comes from the lowest
     frequency that carries power, taken as the radius below which only
-    :data:`REACH_POWER_FRACTION` of the power lies, in the spectrum before the
-    scattering blur (the structure's own; the blur's tails past the reach are
-    the glossy microfacets' spread, not a diffraction order).
+    :data:`REACH_POWER_FRACTION` of the power lies (the structure's own
+    spectrum: the scattering blur is a spread in direction about each order,
+    :mod:`.hemisphere_blur`, and reaches no further).
     """
-    power = spec.band_psd_m4 if spec.band_psd_m4 is not None else spec.psd_m4
+    power = spec.psd_m4
     total = float(power.sum())
     if not total > 0:
         return {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}

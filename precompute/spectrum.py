@@ -2,8 +2,8 @@
 
 Steps (DESIGN.md §1, Dhillon 2021): level and fill, Blackman–Harris
 pre-window, band-pass around μ±σ, coherence window, power spectrum, layer
-blur σ_m, band-pass again, then the incoherent-scattering blur (the paper's
-``G * D_m``, once, in frequency space).  The result is a power spectral density in m⁴ (so
+blur σ_m, band-pass again.  The incoherent-scattering blur (the paper's
+``G * D_m``) is a blur in direction, not here: :mod:`.hemisphere_blur`.  The result is a power spectral density in m⁴ (so
 that ``∫ PSD d²f`` is the height variance in m²) on the *table grid*: the
 square ``|f_x|, |f_y| ≤ f_max`` that covers everything a visible wavelength can
 reach in the medium, ``resolution`` texels per side, texel centres at
@@ -52,13 +52,9 @@ class SpectrumResult:
     period_mean_m, period_std_m
         μ and σ used.
     band_variance_m2
-        ``∫ PSD d²f`` of the band-passed spectrum (m²), before the scattering blur
-        (which keeps it up to what leaves the grid).
+        ``∫ PSD d²f`` of the band-passed spectrum (m²).
     native_df_per_m
         ``(dfy, dfx)``: frequency step of the scan's FFT.
-    band_psd_m4
-        The PSD before the scattering blur (what the structure itself holds:
-        the reach of its first order is judged on it).
     """
 
     psd_m4: NDArray[np.float64]
@@ -68,7 +64,6 @@ class SpectrumResult:
     period_std_m: float
     band_variance_m2: float
     native_df_per_m: tuple[float, float]
-    band_psd_m4: NDArray[np.float64] | None = None
 
     @property
     def resolution(self) -> int:
@@ -248,23 +243,6 @@ def _centre_and_window(h: NDArray[np.float64], mean: float, wy: NDArray[np.float
     return out
 
 
-def scattering_blur(psd: NDArray[np.float64], texel_per_m: float, sigma_per_m: float) -> NDArray[np.float64]:
-    """The paper's incoherent-scattering blur ``G * D_m``: a Gaussian of σ ``sigma_per_m`` in frequency space.
-
-    Applied once to the spectrum, so the alias table (lobes) and L(s) (direct
-    light) are built from the same blurred spectrum and both shading paths
-    estimate one BRDF.  Power is kept inside the grid (zero padding outside).
-    The FFT convolution leaves rounding residue (~1e-16 of the peak) far from
-    any power; it is cleared, so frequencies the blurred spectrum does not
-    reach stay exactly 0 (no lobe is drawn there, no colour rendered).
-    """
-    if not sigma_per_m > 0:
-        return psd
-    out = gaussian_blur(psd, sigma_per_m / texel_per_m)
-    out[out < 1e-12 * out.max(initial=0.0)] = 0.0
-    return out
-
-
 def compute_spectrum(
     hf: HeightField,
     params: BuildParams,
@@ -319,13 +297,10 @@ def compute_spectrum(
     if f_hi - f_lo < min_width:
         centre = 0.5 * (f_lo + f_hi)
         f_lo, f_hi = max(centre - 0.5 * min_width, 0.0), centre + 0.5 * min_width
-    sigma_scatter = params.scatter_blur_per_m
 
     def grid_extent(reach: float) -> float:
         f_max = min(reach, 1.05 * f_hi if np.isfinite(f_hi) else np.inf, nyquist)
-        f_max = max(f_max, 1.05 * f_lo)
-        # Room for the scattering blur's tails (3σ) inside what visible light can reach.
-        return max(f_max, min(reach, min(f_hi, f_max) + 3.0 * sigma_scatter))
+        return max(f_max, 1.05 * f_lo)
 
     # Period scales up to c_max probe c·f: keep frequencies up to c_max times the reach, at
     # the texel pitch the grid has for scale 1 (more texels only where the reach bounds it).
@@ -404,9 +379,6 @@ def compute_spectrum(
     psd *= bandpass_kernel(fr_t, f_lo, f_hi_eff, params.filter)
     psd = np.where(np.isfinite(psd) & (psd > 0), psd, 0.0)
     band_variance = float(psd.sum() * df_t * df_t)
-    report(0.9, "scattering blur")
-    band_psd = psd
-    psd = scattering_blur(psd, df_t, sigma_scatter)
     report(0.95, "spectrum done")
     return SpectrumResult(
         psd_m4=psd,
@@ -416,5 +388,4 @@ def compute_spectrum(
         period_std_m=float(period_std_m),
         band_variance_m2=band_variance,
         native_df_per_m=(1.0 / (ny * dy), 1.0 / (nx * dx)),
-        band_psd_m4=band_psd,
     )

@@ -191,6 +191,8 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "shading.model": lambda v: v in MODELS,
     "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
     "direct.s_max": lambda v: _number(v) and v >= 2.0,  # 2 × the largest period scale served (issue 17)
+    "direct.blur_levels": lambda v: isinstance(v, list) and 1 <= len(v) <= 16 and all(_number(x) and x > 0 for x in v),
+    "shading.scatter_blur_s": lambda v: _number(v) and 0 <= v <= 1,
     "band.period_mean_m": lambda v: _number(v) and v > 0,
     "band.period_std_m": lambda v: _number(v) and v >= 0,
     "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),
@@ -234,7 +236,7 @@ def _check_manifest(d: Path, manifest: dict) -> None:
 def _expected_shape(role: str, manifest: dict) -> tuple[int, ...]:
     n = manifest["grid"]["resolution"]
     r = manifest["direct"]["resolution"]
-    return {"spectrum": (n, n), "alias": (n, n, 3), "rgb_weights": (1, wavelengths_nm(1.0).size, 3), "direct": (r, r, 3)}[role]
+    return {"spectrum": (n, n), "alias": (n, n, 3), "rgb_weights": (1, wavelengths_nm(1.0).size, 3), "direct": (r * len(manifest["direct"]["blur_levels"]), r, 3)}[role]
 
 
 def _verified(folder: str | os.PathLike) -> tuple[dict, dict[str, NDArray[np.float32]]]:

@@ -52,14 +52,14 @@ UNITS = ("relative", "physical")
 #: 10: relative units fall back to band-RMS units where retro-reflection within 60° reaches no visible
 #: colour by the grating equation (reach.retro_reach_visible; the paper model's 190 nm band in air);
 #: 11: alias.exr in shuffled buckets (threshold, texel, alias texel), read consecutively by the
-#: lobes (alias.alias_buckets; issue 12's lobe cost).
-TABLES_FORMAT = 11
+#: lobes (alias.alias_buckets; issue 12's lobe cost); 12: the scattering blur on the hemisphere
+#: (hemisphere_blur): the spectrum unblurred, direct.exr a stack of blur levels.
+TABLES_FORMAT = 12
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
-#: Roughness of each diffraction lobe (Beckmann, brdf.LOBE_DISTRIBUTION): near-delta, because the spectrum already
-#: carries the incoherent-scattering blur (spectrum.scattering_blur).  Wider lobes
-#: blur a second time, anisotropically and with heavy tails, which is what made the
-#: lobes and the direct table disagree (DESIGN.md §1, measured 2026-12-16).
+#: Roughness of each diffraction lobe (Beckmann, brdf.LOBE_DISTRIBUTION): near-delta, because each lobe's
+#: direction is already drawn from the scattering blur's kernel (hemisphere_blur); a wider lobe would blur a
+#: second time, anisotropically (its footprint shrinks with the angles), where the direct table cannot follow.
 LOBE_ALPHA = 0.01
 
 Progress = Callable[[float, str], None]
@@ -94,6 +94,8 @@ class Tables:
     model: str = DEFAULT_MODEL
     alias: NDArray[np.float32] | None = None
     direct: NDArray[np.float32] | None = None
+    #: Spectra blurred per wavelength (brdf.blurred_psd_m4), by blur width in texels.
+    blur_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def resolution(self) -> int:
@@ -117,9 +119,37 @@ class Tables:
         return float(self.manifest.get("direct", {}).get("s_max", 2.0))
 
     @property
+    def blur_alpha(self) -> float:
+        """σ of the incoherent-scattering blur in the projected disk (:mod:`.hemisphere_blur`; 0: none)."""
+        return float(self.manifest.get("shading", {}).get("scatter_blur_s", 0.0))
+
+    @property
+    def direct_levels(self) -> list[float]:
+        """Period scales of the direct table's blur levels (stacked along its rows)."""
+        return [float(c) for c in self.manifest.get("direct", {}).get("blur_levels", [1.0])]
+
+    def direct_level(self, k: int) -> NDArray[np.float32]:
+        """Level k of the direct table, ``(n, n, 3)``."""
+        n = self.direct.shape[1]
+        return self.direct[k * n:(k + 1) * n]
+
+    @property
     def lobe_alpha(self) -> float:
         """Roughness of the diffraction lobes (near-delta, :data:`LOBE_ALPHA`)."""
         return float(self.manifest.get("shading", {}).get("lobe_alpha", LOBE_ALPHA))
+
+    def without_blur(self) -> "Tables":
+        """The same tables read with the scattering blur off: the spectrum's own BRDF (brdf.diffraction_per_sr at α = 0).
+
+        For the reference functions that read the spectrum (the shader's spectral-sum mode has no blur);
+        the direct table keeps its blur levels.
+        """
+        import copy
+        import dataclasses
+
+        manifest = copy.deepcopy(self.manifest)
+        manifest.setdefault("shading", {})["scatter_blur_s"] = 0.0
+        return dataclasses.replace(self, manifest=manifest, blur_cache={})
 
     def with_model(self, model: str | None) -> "Tables":
         """The same tables shaded with another diffraction model (``None``: unchanged)."""

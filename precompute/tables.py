@@ -22,7 +22,7 @@ import numpy as np
 
 from . import __version__
 from .alias import alias_buckets, build_alias_table
-from .brdf import blinn_phong_to_beckmann, direct_geometry, r0_from_ior, specular_per_sr
+from .brdf import blinn_phong_to_beckmann, direct_path_geometry, r0_from_ior, specular_per_sr
 from .detect import Periodicity, detect_period
 from .direct_table import (
     DIRECT_LAM_STEP_NM,
@@ -36,7 +36,8 @@ from .direct_table import (
 from .errors import UserError
 from .heightfield import HeightField, check_plausible_heights
 from .limits import check, check_band, check_build_memory
-from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
+from .hemisphere_blur import blur_levels_table, level_scales
+from .params import VISIBLE_NM, BuildParams, default_period_std_m
 from .reach import (REACH_POWER_FRACTION, VISIBLE_WEIGHT_FRACTION, reach_at_scale, reach_over_scales, reach_summary,
                     retro_reach_visible, visible_reach)
 from .spectrum import compute_spectrum, power_band_per_m
@@ -153,29 +154,36 @@ def build_tables(
     report(0.9, "direct-light table")
     glossy_alpha = blinn_phong_to_beckmann(glossy_exponent)
     # L(s) is linear in the PSD scale: build it once at the band-RMS scale, then set the
-    # relative scale by the paper's rule (peak = planar reflectance) and rescale.  No blur of
-    # its own: the spectrum carries the scattering blur.  Period scales up to c_max read
-    # c² L(c s) with |c s| ≤ 2 c_max: the table covers that disk at the texel pitch
-    # direct_resolution gives over |s| ≤ 2 (issue 17).
+    # relative scale by the paper's rule (peak = planar reflectance) and rescale.  Period scales
+    # up to c_max read c² L(c s) with |c s| ≤ 2 c_max: the table covers that disk at the texel
+    # pitch direct_resolution gives over |s| ≤ 2.  The scattering blur is a fixed width α in s
+    # for every λ (hemisphere_blur): L(s) is blurred after its spectral sum, once per level of
+    # period scale (c² L(c s) blurred by α is c² (G_{cα} * L)(c s)).
     band_rms_scale = scales["relative"]
     direct_s_max = 2.0 * params.period_scale_max
     direct_n = direct_table_resolution(params)
-    direct = build_direct_table(
-        spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, direct_n, 0.0,
+    blur_alpha = params.scatter_blur_s
+    levels = level_scales(params.period_scale_max)
+    unblurred = build_direct_table(
+        spectrum, spec.f_max_per_m, band_rms_scale, params.medium_ior, direct_n,
         DIRECT_LAM_STEP_NM, s_max=direct_s_max, model=model,
     )
+    direct = blur_levels_table(unblurred, direct_s_max, blur_alpha, levels)
+    del unblurred
     rel_info: dict[str, object] = {"rule": "no power"}
     no_power = {"diffraction_visible": False, "reachable_nm": None, "f_min_power_per_m": None}
     reach = visible_reach(spec, params.medium_ior) if scales["physical"] > 0 else no_power
     if band_rms_scale > 0:
         unit = direct.astype(np.float64) / band_rms_scale
+        k1 = min(range(len(levels)), key=lambda k: abs(levels[k] - 1.0))
         n1, n2 = params.medium_ior, params.material_ior
         normal = np.array([0.0, 0.0, 1.0])
         planar = float(specular_per_sr(normal, normal, glossy_alpha, n1, n2, model))
         cap = relative_energy_cap_m4(float(spectrum.sum()) * spec.texel_per_m**2, n1) if model == "rayleigh-rice" else None
         scales["relative"], rel_info = relative_scale_m4(
-            unit, lambda wi, wo: direct_geometry(wi, wo, n1, n2, model), planar, band_rms_scale, s_max=direct_s_max,
-            energy_cap_m4=cap,
+            unit[k1 * direct_n:(k1 + 1) * direct_n],
+            lambda wi, wo: direct_path_geometry(wi, wo, n1, n2, model, blur_alpha)[0], planar, band_rms_scale,
+            s_max=direct_s_max, energy_cap_m4=cap,
             retro_visible=retro_reach_visible(reach["f_min_power_per_m"], n1, RELATIVE_PEAK_MAX_THETA_DEG))
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     scan_hash = hf.content_hash()
@@ -233,15 +241,16 @@ def build_tables(
             "lobe_alpha": LOBE_ALPHA,
             "model": model,
             "glossy_fresnel": "exact dielectric" if model == "rayleigh-rice" else "schlick",
-            "scatter_blur_s": params.scatter_blur_s,
-            "scatter_blur_per_m": params.scatter_blur_per_m,
-            "scatter_blur_ref_nm": SCATTER_BLUR_REF_NM,
+            "scatter_blur_s": blur_alpha,
+            "scatter_blur": "Gaussian of sigma scatter_blur_s in the projected disk of directions, every wavelength, "
+                            "normalised over the propagating directions (Rayleigh-Rice: each order keeps its energy)",
         },
         "direct": {
             "resolution": direct_n,
             "s_max": direct_s_max,
             "period_scale_max": params.period_scale_max,
-            "blur_sigma_s": 0.0,
+            "blur_levels": levels,
+            "blur_sigma_s": [c * blur_alpha for c in levels],
             "lam_step_nm": DIRECT_LAM_STEP_NM,
             "units": units,
         },
