@@ -254,8 +254,8 @@ float sc_geometry_at(vector wi, float cx, float cy, float n1, float n2, int mode
  * diffraction L_a(s) hbar + v . grad L_a(s), the order-by-order blur of h(c) = g(wi, c)/Z(c) to
  * first order in the kernel.  Away from the horizon hbar = g(wi, wo), v = alpha^2 grad h by central
  * differences over alpha/2; near it the kernel's mean and radial first moment along wo's radial
- * line (eight Gauss-Legendre nodes over r' in [r - 4 alpha, 1] in u = sqrt(1 - r')), blended in
- * over the band's last alpha. */
+ * line (eight Gauss-Legendre nodes over r' in [r - 4 alpha, 1] in u = sqrt(1 - r')) and the
+ * differences across the radius, blended in over the band's last alpha. */
 vector sc_blurred_geometry(vector wi, vector wo, float n1, float n2, int model, float alpha)
 {
   float g0 = sc_diffraction_geometry(wi, wo, n1, n2, model);
@@ -296,7 +296,10 @@ vector sc_blurred_geometry(vector wi, vector wo, float n1, float n2, int model, 
     mom += f * t;
   }
   float radial = -alpha * mom;
-  return vector((1.0 - wb) * g0 + wb * hbar, (1.0 - wb) * vx + wb * radial * dx, (1.0 - wb) * vy + wb * radial * dy);
+  float tang = -vx * dy + vy * dx; /* across the radius: the differences */
+  float bx = radial * dx - tang * dy;
+  float by = radial * dy + tang * dx;
+  return vector((1.0 - wb) * g0 + wb * hbar, (1.0 - wb) * vx + wb * bx, (1.0 - wb) * vy + wb * by);
 }
 
 /* Cone falloff of a spot light as Cycles applies it: smoothstep over the blend band,

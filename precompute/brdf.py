@@ -136,6 +136,7 @@ __all__ = [
     "spectral_prefactor",
     "direct_diffraction_rgb_per_sr",
     "direct_rgb_per_sr",
+    "blurred_diffraction_per_sr",
     "rendered_diffraction_rgb_per_sr",
     "rendered_rgb_per_sr",
     "material_rgb_per_sr",
@@ -377,6 +378,9 @@ def blurred_psd_m4(
         if len(tables.blur_cache) > 64:
             tables.blur_cache.clear()
         plane = gaussian_blur(np.asarray(tables.spectrum, dtype=np.float64), sigma_px)
+        # the FFT convolution leaves rounding residue (~1e-16 of the peak) far from any power:
+        # cleared, so frequencies the blurred spectrum does not reach stay exactly 0
+        plane[plane < 1e-12 * plane.max(initial=0.0)] = 0.0
         tables.blur_cache[key] = plane
     n = tables.resolution
     x = (fx + tables.f_max_per_m) / tables.texel_per_m - 0.5
@@ -733,49 +737,43 @@ def _order_blur_sum(
     return np.bincount(li, weights=energy * gaussian_2d(d2, alpha), minlength=minlength)
 
 
-def rendered_diffraction_rgb_per_sr(
+def blurred_diffraction_per_sr(
     tables: "Tables",
     wi: ArrayLike,
     wo: ArrayLike,
-    lam_step_nm: float = 5.0,
+    lam_nm: ArrayLike,
     units: str | None = None,
     texel_subsamples: int = 1,
     period_scale: float = 1.0,
     orientation_deg: float = 0.0,
 ) -> NDArray[np.float64]:
-    """The diffraction with the scattering blur summed order by order, for one (wi, wo) pair (1/sr, RGB).
+    """The diffraction BRDF with the scattering blur summed order by order, per wavelength (1/sr, ``(L,)``).
 
     The definition of the blur (:mod:`.hemisphere_blur`), and what the
     shader's lobes draw: each (λ, texel) order's energy spread about its exit
     by the kernel normalised over the propagating directions
-    (:func:`_order_blur_sum`).  λ by the rectangle rule (``lam_step_nm``);
-    each texel at ``texel_subsamples``² points (the shader jitters the
-    frequency inside the texel).  Without a blur (α = 0) the unblurred BRDF
-    at (wi, wo) (:func:`diffraction_per_sr`).
+    (:func:`_order_blur_sum`).  One (wi, wo) pair; each texel at
+    ``texel_subsamples``² points (the shader jitters the frequency inside the
+    texel).  Without a blur (α = 0) the unblurred BRDF (:func:`diffraction_per_sr`).
 
     ``period_scale`` c maps each frequency f to f/c (its texel's area to 1/c²,
     its PSD to c²: the energy per texel is unchanged; α is a width in
     direction and stays), in the frame turned by ``orientation_deg``.
     """
     c = check_period_scale(period_scale)
-    lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
-    w_rgb = rgb_weights(lam) * lam_step_nm
+    lam = np.atleast_1d(np.asarray(lam_nm, dtype=np.float64))
     alpha = tables.blur_alpha
     if not alpha > 0:
-        return diffraction_per_sr(tables, wi, wo, lam, units, c, orientation_deg) @ w_rgb
-    wi_a, wo_a = np.broadcast_arrays(np.asarray(wi, dtype=np.float64), np.asarray(wo, dtype=np.float64))
-    if wi_a.ndim > 1:  # one pair at a time (the sum's memory is per pair)
-        flat = [rendered_diffraction_rgb_per_sr(tables, a, b, lam_step_nm, units, texel_subsamples, c, orientation_deg)
-                for a, b in zip(wi_a.reshape(-1, 3), wo_a.reshape(-1, 3))]
-        return np.asarray(flat).reshape(wi_a.shape[:-1] + (3,))
+        return np.asarray(diffraction_per_sr(tables, wi, wo, lam, units, c, orientation_deg)).reshape(lam.shape)
     wi, wo = structure_frame(wi, wo, orientation_deg)
     wi = np.asarray(wi, dtype=np.float64).reshape(3)
     wo = np.asarray(wo, dtype=np.float64).reshape(3)
+    per_lam = np.zeros(lam.size)
     if wi[2] <= 0 or wo[2] <= 0:
-        return np.zeros(3)
+        return per_lam
     fxy, psd, cell = tables.nonzero_texels(units)
     if fxy.shape[0] == 0:
-        return np.zeros(3)
+        return per_lam
     n_sub = max(int(texel_subsamples), 1)
     off = ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * tables.texel_per_m
     oy, ox = np.meshgrid(off, off, indexing="ij")
@@ -784,7 +782,6 @@ def rendered_diffraction_rgb_per_sr(
     scale = lam * 1e-9 / tables.n1
     reach = BLUR_RADIUS_ALPHAS * alpha + 0.5 * math.sqrt(2.0) * scale.max() * tables.texel_per_m / c
     target = -wi[:2] - wo[:2]  # an order at s_f = −(λ/n1) f near s = wi + wo reaches wo
-    per_lam = np.zeros(lam.size)
     block = max(1, _LOBE_CHUNK // g.shape[0])
     for l0 in range(0, lam.size, block):
         sc = scale[l0 : l0 + block]
@@ -799,7 +796,32 @@ def rendered_diffraction_rgb_per_sr(
                 tables, wi, wo, f_sub, np.repeat(psd[k] * (c * c), off.shape[0]), cell / (c * c) / off.shape[0],
                 lam, np.repeat(li, off.shape[0]), alpha, lam.size,
             )
-    return per_lam @ w_rgb
+    return per_lam
+
+
+def rendered_diffraction_rgb_per_sr(
+    tables: "Tables",
+    wi: ArrayLike,
+    wo: ArrayLike,
+    lam_step_nm: float = 5.0,
+    units: str | None = None,
+    texel_subsamples: int = 1,
+    period_scale: float = 1.0,
+    orientation_deg: float = 0.0,
+) -> NDArray[np.float64]:
+    """:func:`blurred_diffraction_per_sr` against a white D65 light (1/sr, RGB): the lobes' expectation.
+
+    λ by the rectangle rule at ``lam_step_nm``; pairs along leading axes are
+    taken one at a time.
+    """
+    lam = np.arange(380.0 + lam_step_nm / 2, 780.0, lam_step_nm)
+    w_rgb = rgb_weights(lam) * lam_step_nm
+    wi_a, wo_a = np.broadcast_arrays(np.asarray(wi, dtype=np.float64), np.asarray(wo, dtype=np.float64))
+    if wi_a.ndim > 1:
+        flat = [blurred_diffraction_per_sr(tables, a, b, lam, units, texel_subsamples, period_scale, orientation_deg)
+                for a, b in zip(wi_a.reshape(-1, 3), wo_a.reshape(-1, 3))]
+        return (np.asarray(flat) @ w_rgb).reshape(wi_a.shape[:-1] + (3,))
+    return blurred_diffraction_per_sr(tables, wi_a, wo_a, lam, units, texel_subsamples, period_scale, orientation_deg) @ w_rgb
 
 
 def rendered_rgb_per_sr(

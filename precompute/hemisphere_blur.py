@@ -111,8 +111,8 @@ def blurred_geometry(
     line (the horizon is locally straight on the kernel's scale), by eight
     Gauss–Legendre nodes over ``r' ∈ [r − 4α, 1]`` in ``u = √(1 − r')``
     (h̄ within 2.6 % of the 2-D integral for views up to 89°, α = 0.063,
-    water over n = 1.56), ``v = −α r̂ ∫ φ(t) t h``; over the band's last α the
-    two blend linearly.  ``geometry`` is g(ωi, ωo) of the model
+    water over n = 1.56), radially ``v·r̂ = −α ∫ φ(t) t h`` and across the
+    radius by the differences; over the band's last α the two blend linearly.  ``geometry`` is g(ωi, ωo) of the model
     (:func:`.brdf.direct_geometry`).
     """
     wi = np.asarray(wi, dtype=np.float64)
@@ -159,7 +159,11 @@ def blurred_geometry(
     wb = w_band[near]
     g0[near] = (1.0 - wb) * g0[near] + wb * np.sum(f, axis=-1)
     radial = -alpha * np.sum(f * t, axis=-1)
-    v[near] = (1.0 - wb)[:, None] * v[near] + (wb * radial)[:, None] * np.stack([dx, dy], axis=-1)
+    rhat = np.stack([dx, dy], axis=-1)
+    that = np.stack([-dy, dx], axis=-1)
+    v_cd = v[near]
+    band = radial[:, None] * rhat + np.sum(v_cd * that, axis=-1, keepdims=True) * that  # tangential: differences
+    v[near] = (1.0 - wb)[:, None] * v_cd + wb[:, None] * band
     return g0, v
 
 

@@ -58,7 +58,7 @@ SLOW_TESTS = frozenset({
     "test_table_io.py::test_every_manifest_entry_damaged_gives_one_line_or_works",
     "test_table_io.py::test_concurrent_builds_of_one_folder_all_succeed",
     "test_tables.py::TestRelativeUnitsRule",
-    "test_tables.py::TestReferenceValues::test_rendered_expectation_matches_material",
+    "test_tables.py::TestReferenceValues::test_order_blur_converges_in_its_quadrature",
     "test_tables.py::TestWriteAndCache::test_killed_build_leaves_no_partial_folder",
     "test_tables.py::test_every_real_file_builds_finite_tables",
 })

@@ -69,8 +69,8 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     hf_c, p_c = scaled_scan_params(hf, EGG_PARAMS, c)
     t_c = build_tables(hf_c, p_c)
     wi, wo = _pairs(300, 17)
-    ref = brdf.material_rgb_per_sr(t_c, wi, wo)
-    got = brdf.material_rgb_per_sr(t, wi, wo, period_scale=c)
+    ref = material(t_c, wi, wo)
+    got = material(t, wi, wo, period_scale=c)
     diff_ref = ref - brdf.glossy_rgb_per_sr(t_c, wi, wo)
     peak = diff_ref.max()
     assert peak > 1e-4  # the pairs see the scaled band's colour
@@ -85,7 +85,7 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     np.testing.assert_allclose(d_got, d_ref, rtol=1e-4, atol=2 * DIRECT_TABLE_TOL * peak)
     np.testing.assert_allclose(d_got, ref, rtol=1e-4, atol=DIRECT_TABLE_TOL * peak + 0.02 * peak)
     # Not an identity: the unscaled material differs by far more than the tolerance.
-    assert np.abs(brdf.material_rgb_per_sr(t, wi, wo) - ref).max() > 0.2 * peak
+    assert np.abs(material(t, wi, wo) - ref).max() > 0.2 * peak
 
 
 @pytest.mark.parametrize("c", [0.8, 1.25])
@@ -116,8 +116,8 @@ def gratings():
 def test_orientation_equals_rotated_scan(gratings):
     t0, t30 = gratings
     wi, wo = _pairs(4000, 3)
-    ref = brdf.material_rgb_per_sr(t30, wi, wo) - brdf.glossy_rgb_per_sr(t30, wi, wo)
-    got = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
+    ref = material(t30, wi, wo) - brdf.glossy_rgb_per_sr(t30, wi, wo)
+    got = material(t0, wi, wo, orientation_deg=30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
     peak = ref.max()
     lit = ref.max(axis=1) > 0.05 * peak
     assert lit.sum() >= 20  # the grating's colour is seen by enough pairs
@@ -127,7 +127,7 @@ def test_orientation_equals_rotated_scan(gratings):
     # Summed over the pairs, the energy agrees to 2 %.
     np.testing.assert_allclose(got.sum(axis=0), ref.sum(axis=0), rtol=0.02)
     # The opposite turn puts the colour elsewhere (a sign error would pass otherwise).
-    wrong = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=-30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
+    wrong = material(t0, wi, wo, orientation_deg=-30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
     assert np.abs(wrong - ref).max() > 0.5 * peak
     # The direct path turns the same way.
     d_got = brdf.direct_diffraction_rgb_per_sr(t0, wi, wo, orientation_deg=30.0)
@@ -199,13 +199,13 @@ def test_scale_out_of_visible_is_glossy_only(gratings):
     t0, _ = gratings
     wi, wo = _pairs(500, 9, theta_max=89.9)
     glossy = brdf.glossy_rgb_per_sr(t0, wi, wo)
-    peak = (brdf.material_rgb_per_sr(t0, wi, wo) - glossy).max()  # the colour at c = 1
+    peak = (material(t0, wi, wo) - glossy).max()  # the colour at c = 1
     assert peak > 1e-4
     for c in (0.5, 1e-3):
         # out of the visible the glossy keeps what it lost to the diffraction at c = 1 (nothing propagates)
         glossy = brdf.glossy_rgb_per_sr(t0, wi, wo, period_scale=c)
         assert np.all(glossy >= brdf.glossy_rgb_per_sr(t0, wi, wo))
-        for fn in (brdf.material_rgb_per_sr, brdf.direct_rgb_per_sr):
+        for fn in (material, brdf.direct_rgb_per_sr):
             got = fn(t0, wi, wo, period_scale=c)
             assert np.all(np.isfinite(got))
             # glossy only: what is left is the scattering blur's far tail (< 1e-6 of the colour)
@@ -214,7 +214,7 @@ def test_scale_out_of_visible_is_glossy_only(gratings):
         assert np.all(np.isfinite(lobes)) and lobes.max() <= 1e-6 * peak
     # a large scale stays finite too (the band moves to long periods, then off the table)
     for c in (4.0, 100.0):
-        assert np.all(np.isfinite(brdf.material_rgb_per_sr(t0, wi, wo, period_scale=c)))
+        assert np.all(np.isfinite(material(t0, wi, wo, period_scale=c)))
         assert np.all(np.isfinite(brdf.direct_rgb_per_sr(t0, wi, wo, period_scale=c)))
     medium = t0.manifest["medium"]
     assert medium["diffraction_visible"]
@@ -236,7 +236,7 @@ def test_reach_follows_the_scale():
     assert not reach_over_scales(medium, 1.0, (0.5, 1.0))["diffraction_visible"]
     # and the tables hold the scaled-up band: colour at c = 1.25 where the grating equation puts it
     wi = brdf.direction(70, 0)
-    rgb = brdf.material_rgb_per_sr(t, wi, wi, period_scale=1.25) - brdf.glossy_rgb_per_sr(t, wi, wi)
+    rgb = material(t, wi, wi, period_scale=1.25) - brdf.glossy_rgb_per_sr(t, wi, wi)
     assert rgb[2] > 0 and rgb[2] > 3 * rgb[0]
 
 
@@ -244,7 +244,7 @@ def test_reach_follows_the_scale():
 def test_bad_period_scale_names_the_parameter(gratings, bad):
     t0, _ = gratings
     with pytest.raises(UserError, match="period_scale"):
-        brdf.material_rgb_per_sr(t0, brdf.direction(40, 0), brdf.direction(40, 0), period_scale=bad)
+        material(t0, brdf.direction(40, 0), brdf.direction(40, 0), period_scale=bad)
 
 
 def test_bad_period_scale_max_names_the_parameter():
@@ -277,7 +277,7 @@ def test_cli_build_and_brdf_take_the_scale(tmp_path, cli):
             "--period-scale-max", "1.5", "--json")
     assert r.returncode == 0, r.stderr
     t = load_tables(out)
-    assert t.direct_s_max == 3.0 and t.direct.shape[0] == 384
+    assert t.direct_s_max == 3.0 and t.direct.shape == (len(t.direct_levels) * 384, 384, 3)
     r = cli("brdf", str(out), "--wi", "60,0", "--wo", "60,0", "--period-scale", "1.25", "--orientation", "10", "--json")
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)["rgb_material_per_sr"]

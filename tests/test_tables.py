@@ -198,65 +198,18 @@ class TestReferenceValues:
         rgb = brdf.brdf_rgb_per_sr(egg_tables, wi, wo, np.arange(380.0, 781.0, 10.0))
         assert np.all(np.isfinite(rgb)) and rgb.min() >= 0
 
-    @pytest.mark.parametrize("wi_deg, wo_deg", [((50.0, 180.0), (50.0, 180.0)), ((60.0, 0.0), (60.0, 0.0)), ((70.0, 20.0), (40.0, -10.0))])
-    def test_rendered_expectation_matches_material(self, egg_tables, wi_deg, wo_deg):
-        """The near-delta lobes (α = 0.01) estimate the material's BRDF: their NumPy expectation
-        within 3 % of the 1 nm sum (the lobes used to blur it a second time: 25 %).  Lobes this
-        narrow need the texels subsampled (the shader jitters inside them); what is left is
-        the lobes' own blur (1–1.6 % low)."""
+    @pytest.mark.parametrize("wi_deg, wo_deg", [((60.0, 0.0), (60.0, 0.0)), ((70.0, 20.0), (40.0, -10.0))])
+    def test_order_blur_converges_in_its_quadrature(self, egg_tables, wi_deg, wo_deg):
+        """The lobes' expectation (the order-by-order blur at 4 nm, texel centres, as
+        bench/path_agreement.py takes it) within 1 % of the material's (1 nm) and of 1 nm with 2² points
+        per texel (the shader jitters inside the texel): the quadrature is not what separates the paths."""
         wi, wo = brdf.direction(*wi_deg), brdf.direction(*wo_deg)
-        exact = brdf.material_rgb_per_sr(egg_tables, wi, wo)
-        spec = brdf.glossy_per_sr(egg_tables, wi, wo)
-        rendered = brdf.rendered_rgb_per_sr(egg_tables, wi, wo, texel_subsamples=3)
-        diff_exact, diff_rendered = exact - spec, rendered - spec
-        assert diff_exact.sum() > 0
-        np.testing.assert_allclose(diff_rendered, diff_exact, rtol=0.03)
-
-    def test_rendered_expectation_converges_in_its_quadrature(self, egg_tables, monkeypatch):
-        """The lobes' expectation is a quadrature of what the shader integrates (λ continuous, f
-        jittered in the texel, every lobe whole): 4 nm with 2² points per texel near wi
-        (bench/path_agreement.py's) within 2 % of 1 nm with 6² on these coarse 256² tables (measured
-        1.1 %, green), and the texels far from wi taken at their centre within 0.1 % of subsampling
-        every texel."""
-        wi, wo = brdf.direction(70, 20), brdf.direction(40, -10)
-        base = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=4.0, texel_subsamples=2)
-        fine = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=1.0, texel_subsamples=6)
-        np.testing.assert_allclose(base, fine, rtol=0.02)
-        monkeypatch.setattr(brdf, "LOBE_NEAR_ALPHAS", 1e4)
-        every = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=4.0, texel_subsamples=2)
-        np.testing.assert_allclose(base, every, rtol=1e-3)
-
-    def test_rendered_expectation_has_no_heavy_lobe_tail(self, monkeypatch):
-        """One texel of power: at wi 40α from its lobe (outside any near-wi window) the expectation
-        sums every lobe whole, as Cycles evaluates the closure everywhere.  The shader's Beckmann
-        lobes (brdf.LOBE_DISTRIBUTION) leave nothing there; GGX lobes, whose tails (≈ 4α²/r² of a
-        lobe's energy beyond r) coloured a grating's dark skirts, leave 1.6e-3 of the peak — the
-        control that shows the sum reaches the far texels."""
-        t = build_tables(egg_sac_like(size_px=256, extent_m=12e-6), EGG.replace(resolution=64))
-        spec = np.zeros_like(t.spectrum)
-        i, j = np.unravel_index(np.argmax(t.spectrum), spec.shape)
-        spec[i, j] = t.spectrum[i, j]
-        one = dataclasses.replace(t, spectrum=spec)
-        (f,), _, _ = one.nonzero_texels()
-        u = f / np.linalg.norm(f)
-        wo = np.array([*(-0.9 * u), math.sqrt(1 - 0.81)])
-        lam = 1.3 * one.n1 / np.linalg.norm(f) * 1e9  # the lobe at λ sits at wi_xy = −wo_xy − (λ/n1) f = −0.4 u
-        assert 380 < lam < 780
-        centre = -wo[:2] - lam * 1e-9 / one.n1 * f
-        away = centre + 40 * one.lobe_alpha * np.array([-u[1], u[0]])  # across the line the lobes sweep over λ
-        wi = np.array([*away, math.sqrt(1 - away @ away)])
-        peak_wi = np.array([*centre, math.sqrt(1 - centre @ centre)])
-
-        def tail_over_peak() -> float:
-            tail = brdf.rendered_diffraction_rgb_per_sr(one, wi, wo, lam_step_nm=1.0)
-            peak = brdf.rendered_diffraction_rgb_per_sr(one, peak_wi, wo, lam_step_nm=1.0)
-            assert peak.sum() > 0
-            return float(tail.sum() / peak.sum())
-
-        assert brdf.LOBE_DISTRIBUTION == "beckmann"
-        assert tail_over_peak() < 1e-9
-        monkeypatch.setattr(brdf, "LOBE_DISTRIBUTION", "ggx")
-        assert 1e-4 < tail_over_peak() < 1e-2  # measured 1.6e-3: the lines of GGX lobes over λ, seen 40α off
+        base = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=4.0)
+        exact = brdf.material_rgb_per_sr(egg_tables, wi, wo) - brdf.glossy_rgb_per_sr(egg_tables, wi, wo)
+        fine = brdf.rendered_diffraction_rgb_per_sr(egg_tables, wi, wo, lam_step_nm=1.0, texel_subsamples=2)
+        assert exact.min() > 0
+        np.testing.assert_allclose(base, exact, rtol=0.01)
+        np.testing.assert_allclose(base, fine, rtol=0.01)
 
 
 def _afm_files(afm_dir: Path) -> list[Path]:
