@@ -36,7 +36,12 @@ def disk_directions(n: int = 96) -> np.ndarray:
 
 
 def table_error(tables, resolution: int, thetas=(30.0, 60.0, 80.0), lam_step_nm: float = DIRECT_LAM_STEP_NM) -> dict[str, float]:
-    """ΔE2000 of the L(s) table (``resolution``², λ summed at ``lam_step_nm``) against the 1 nm spectral sum."""
+    """ΔE2000 of the L(s) table (``resolution``², λ summed at ``lam_step_nm``) against the 1 nm spectral sum.
+
+    Both without the scattering blur (which the table gets afterwards, per level): the question is the
+    table's sampling of the spectral sum.
+    """
+    tables = tables.without_blur()
     lut = build_direct_table(tables.spectrum, tables.f_max_per_m, tables.psd_scale_m4[tables.units], tables.n1, resolution, lam_step_nm,
                              model=tables.model)
     wo = disk_directions()

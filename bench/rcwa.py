@@ -101,7 +101,8 @@ def grating_tables(kind: str, period_m: float, depth_m: float, n1: float = N1, b
     ``build="ideal"``: the ideal-grating spectrum (no layer blur, no coherence
     window, no scattering blur, 1024² texels); ``"default"``: what
     ``structcolor build SCAN --period-mean T --medium n1`` builds (every other
-    option as shipped).
+    option as shipped); ``"no-layers"``: the default with ``--layers-sigma 0``
+    (an ideal grating has one layer).
     """
     n, px = 1024, period_m / 16
     y, x = np.meshgrid(np.arange(n) * px, np.arange(n) * px, indexing="ij")
@@ -111,8 +112,10 @@ def grating_tables(kind: str, period_m: float, depth_m: float, n1: float = N1, b
                              layers_sigma_per_um=0.0, coherence_fwhm_m=float("inf"), scatter_blur=0.0, resolution=1024)
     elif build == "default":
         params = BuildParams(period_mean_m=period_m, medium_ior=n1, material_ior=N2)
+    elif build == "no-layers":
+        params = BuildParams(period_mean_m=period_m, medium_ior=n1, material_ior=N2, layers_sigma_per_um=0.0)
     else:
-        raise ValueError(f"build: '{build}' is not ideal or default")
+        raise ValueError(f"build: '{build}' is not ideal, default or no-layers")
     return build_tables(hf, params, units="physical")
 
 

@@ -406,9 +406,9 @@ def diffraction_per_sr(
 ) -> NDArray[np.float64]:
     """First-order diffraction BRDF ρ_d (1/sr) with the scattering blur, shape ``(..., L)``.
 
-    The blur's smooth-spectrum form, per wavelength: ``K(λ) · g_A(wi, wo) ·
-    c² (G_{c σ_f} * PSD)(c f)`` (:func:`blurred_psd_m4`, :func:`direct_path_geometry`),
-    what the direct path's table holds summed over λ.  The order-by-order
+    The direct path's form of the blur, per wavelength: ``K(λ) · (h̄ P + v · ∇_s P)``
+    with ``P = c² (G_{c σ_f} * PSD)(c f)`` (:func:`blurred_psd_m4`) and ``(h̄, v)``
+    :func:`direct_path_geometry`: what the direct table holds summed over λ.  The order-by-order
     blur (what the lobes draw) is :func:`rendered_diffraction_rgb_per_sr`.
     ``period_scale`` c and ``orientation_deg`` ψ: the structure scaled
     laterally by c and turned by ψ, ``PSD_c(f) = c² PSD(c f)`` in the turned
@@ -417,10 +417,25 @@ def diffraction_per_sr(
     c = check_period_scale(period_scale)
     wi, wo = structure_frame(wi, wo, orientation_deg)
     lam = np.atleast_1d(np.asarray(lam_nm, dtype=np.float64))
-    f = probed_frequency_per_m(wi, wo, lam, tables.n1)
-    psd = np.stack([blurred_psd_m4(tables, f[..., k, 0], f[..., k, 1], lam[k], units, c) for k in range(lam.size)], axis=-1)
-    geo, _ = direct_path_geometry(wi, wo, tables.n1, tables.n2, tables.model, tables.blur_alpha)
-    return geo[..., None] * spectral_prefactor(lam, tables.n1, tables.model) * psd
+    s, *_ = _split(wi, wo)
+    alpha = tables.blur_alpha
+    mean, v = direct_path_geometry(wi, wo, tables.n1, tables.n2, tables.model, alpha)
+    step = 0.25 * alpha
+
+    def psd_at(sxy: NDArray, k: int) -> NDArray[np.float64]:
+        f = -sxy * (tables.n1 / (lam[k] * 1e-9))  # f = −n1 s/λ
+        return blurred_psd_m4(tables, f[..., 0], f[..., 1], lam[k], units, c)
+
+    out = []
+    for k in range(lam.size):
+        val = mean * psd_at(s[..., :2], k)
+        if np.any(v != 0):  # the first-order term in the blurred spectrum's slope (direct_path_geometry)
+            ex, ey = np.array([step, 0.0]), np.array([0.0, step])
+            d_x = (psd_at(s[..., :2] + ex, k) - psd_at(s[..., :2] - ex, k)) / (2.0 * step)
+            d_y = (psd_at(s[..., :2] + ey, k) - psd_at(s[..., :2] - ey, k)) / (2.0 * step)
+            val = np.maximum(val + v[..., 0] * d_x + v[..., 1] * d_y, 0.0)
+        out.append(val)
+    return spectral_prefactor(lam, tables.n1, tables.model) * np.stack(out, axis=-1)
 
 
 def beckmann_D(cos_m: ArrayLike, alpha: float) -> NDArray[np.float64]:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from .heightfield import HeightField, make_heightfield
 
-__all__ = ["egg_sac_like", "sinusoidal_grating", "random_rough", "circular_grating"]
+__all__ = ["egg_sac_like", "sinusoidal_grating", "chirped_grating", "random_rough", "circular_grating"]
 
 
 def egg_sac_like(
@@ -111,6 +111,31 @@ def sinusoidal_grating(
     t = np.radians(orientation_deg)
     h = 0.5 * amplitude_m * np.sin(2 * np.pi * (x * np.cos(t) + y * np.sin(t)) / period_m)
     return make_heightfield(h, (pixel_m, pixel_m), format="synthetic", source=f"grating T={period_m:g} m")
+
+
+def chirped_grating(
+    period_m: float,
+    amplitude_m: float,
+    spread: float = 0.1,
+    size_px: int = 512,
+    pixel_m: float | None = None,
+) -> HeightField:
+    """A sharp grating whose local period wanders by ±``spread`` across the scan (straight lines along y).
+
+    ``h = (A/2) sin(φ)`` with local spatial frequency ``(1 + spread · sin(2π x / L)) / T``
+    (L the scan's width): the local period runs from ``T/(1 + spread)`` to
+    ``T/(1 − spread)``, a band of ±10 % by default.  ``pixel_m`` defaults to 12
+    pixels per period.
+    """
+    if pixel_m is None:
+        pixel_m = period_m / 12
+    n = int(size_px)
+    width = n * pixel_m
+    y, x = np.meshgrid(np.arange(n) * pixel_m, np.arange(n) * pixel_m, indexing="ij")
+    phase = 2 * np.pi / period_m * (x - spread * width / (2 * np.pi) * np.cos(2 * np.pi * x / width))
+    h = 0.5 * amplitude_m * np.sin(phase)
+    return make_heightfield(h, (pixel_m, pixel_m), format="synthetic",
+                            source=f"chirped grating T={period_m:g} m ±{spread:g}")
 
 
 def circular_grating(period_m: float, amplitude_m: float, size_px: int = 512, pixel_m: float | None = None) -> HeightField:

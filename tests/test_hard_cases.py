@@ -124,7 +124,7 @@ class TestAngles:
 
     @pytest.mark.parametrize("model", brdf.MODELS)
     def test_retro_reflection_matches_analytic(self, grating_tables, model):
-        t = grating_tables.with_model(model)
+        t = grating_tables.with_model(model).without_blur()  # the formula itself (the blur: test_hemisphere_blur)
         theta = 22.0  # probes |f| = 2 n1 sin θ/λ = 1/(400 nm) at λ = 400 nm (water)
         w = brdf.direction(theta, 0.0)
         lam = np.arange(380.0, 781.0, 20.0)

@@ -34,17 +34,28 @@ EGG_PARAMS = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=25
 
 def scaled_scan_params(hf, params: BuildParams, c: float):
     """Scan A resampled to period cT: the same heights on pixels c times larger, and every
-    length of the build scaled with the structure (band, coherence window, layer and
-    scattering blurs), so the rebuilt tables describe exactly the structure scaled by c."""
+    length of the build scaled with the structure (band, coherence window, layer blur), so the
+    rebuilt tables describe exactly the structure scaled by c.  The scattering blur is a width in
+    direction (the light cone of the surface's facets), not a length of the structure: the
+    rebuilt scan keeps it."""
     hf_c = make_heightfield(hf.heights_m, (hf.pixel_size_m[0] * c, hf.pixel_size_m[1] * c), source=f"{hf.source} x{c}")
     p_c = params.replace(
         period_mean_m=params.period_mean_m * c,
         period_std_m=params.period_std_m * c,
         coherence_fwhm_m=params.coherence_fwhm_m * c,
         layers_sigma_per_um=params.layers_sigma_per_um / c,
-        scatter_blur=params.scatter_blur_s / c,
     )
     return hf_c, p_c
+
+
+#: λ grid of the vectorised material (the blur's per-λ smooth form, brdf.brdf_rgb_per_sr): thousands of
+#: pairs at once, where the order-by-order sum (brdf.material_rgb_per_sr) takes one pair at a time.
+LAM_5NM = np.arange(382.5, 780.0, 5.0)
+
+
+def material(t, wi, wo, **kw):
+    """The material against a white light, vectorised over pairs (per-λ smooth form of the blur, 5 nm)."""
+    return brdf.brdf_rgb_per_sr(t, wi, wo, LAM_5NM, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -258,7 +269,7 @@ def test_tables_cover_the_scale_range():
     for cm, n in ((1.0, 64), (2.0, 128), (1.5, 96)):
         t = build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=64,
                                          direct_resolution=64, period_scale_max=cm))
-        assert t.direct.shape == (n, n, 3)
+        assert t.direct.shape == (len(t.direct_levels) * n, n, 3) and t.direct_levels[-1] >= cm
         assert t.direct_s_max == 2 * cm
         assert t.manifest["direct"]["period_scale_max"] == cm
 
@@ -288,3 +299,42 @@ def test_cli_build_and_brdf_take_the_scale(tmp_path, cli):
                      ["build", "-o", str(tmp_path / "u"), "--period-mean", "230nm", "--period-scale-max", "0.5"]):
         r = cli(*bad_args)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "period" in r.stderr, r.stderr
+
+
+# --- (e) the scattering blur follows the scale: a sharp grating ----------------------------
+
+
+@pytest.fixture(scope="module")
+def chirped():
+    """A sharp grating, 300 nm with its local period wandering ±10 %, in air (physical units)."""
+    from structcolor.precompute.synthetic import chirped_grating
+
+    hf = chirped_grating(300e-9, 20e-9, size_px=512)
+    params = BuildParams(period_mean_m=300e-9, period_std_m=30e-9, medium_ior=1.0, resolution=256, units="physical")
+    return hf, params, build_tables(hf, params)
+
+
+@pytest.mark.parametrize("c", [0.75, 1.5])
+def test_period_scale_blur_equals_rescaled_sharp_grating(chirped, c):
+    """Period Scale on a sharp band, where the blur's width matters: the structure scaled by c keeps the
+    scattering blur's angular width α, so c² L(c s) is blurred by cα (the tables' levels), not by α.
+    Retro-reflection across the grating plane: the direct path within 6 % of the rebuilt scan's peak
+    (measured 0.6 % at 0.75, 0.3 % at 1.5), the lobes' expectation equal to rounding; the table of scale
+    1 alone (the blur that shrank by 1/c) misses by 6.3 % and 20 % (the control)."""
+    hf, params, t = chirped
+    hf_c, p_c = scaled_scan_params(hf, params, c)
+    t_c = build_tables(hf_c, p_c)
+    th = np.linspace(5.0, 85.0, 33)
+    wi = brdf.direction(th, np.zeros_like(th))
+    ref = brdf.direct_diffraction_rgb_per_sr(t_c, wi, wi)
+    got = brdf.direct_diffraction_rgb_per_sr(t, wi, wi, period_scale=c)
+    peak = ref.max()
+    assert peak > 0
+    assert np.abs(got - ref).max() <= 0.06 * peak
+    one = t.direct_level(t.direct_levels.index(1.0))
+    old = brdf.direct_diffraction_rgb_per_sr(t, wi, wi, table=one, period_scale=c, s_max=t.direct_s_max)
+    assert np.abs(old - ref).max() > 0.06 * peak
+    brightest = np.argsort(-ref.max(axis=1))[:3]
+    e_ref = brdf.rendered_diffraction_rgb_per_sr(t_c, wi[brightest], wi[brightest], 4.0)
+    e_got = brdf.rendered_diffraction_rgb_per_sr(t, wi[brightest], wi[brightest], 4.0, period_scale=c)
+    np.testing.assert_allclose(e_got, e_ref, rtol=1e-9, atol=1e-9 * e_ref.max())

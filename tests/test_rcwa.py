@@ -1,6 +1,6 @@
 """The diffraction efficiency against an independent solver: RCWA (grcwa) on shallow gratings.
 
-The paper's regime (DESIGN.md §1): T = 190–230 nm, water over n2 = 1.56,
+The paper's regime: T = 190–230 nm, water over n2 = 1.56,
 back-scatter at 45–85°, depth 10–30 nm, TE/TM mean.  ``brdf.diffraction_efficiency``
 (the ``efficiency`` verb) of the default Rayleigh–Rice model must agree
 within 10 %; the paper's Kirchhoff/Stam factor overestimates there, more
@@ -43,6 +43,48 @@ def test_efficiency_matches_rcwa(kind, period_nm, depth_nm, theta_deg, lam_nm):
 
     kirchhoff = paper * (PAPER_REF_NM / lam_nm) ** 2
     assert kirchhoff / ref > 1.10, kirchhoff / ref
+
+
+#: The user's default build (only the period and the medium given: layer blur, coherence window and
+#: scattering blur as shipped), exits up to |sin θo| = 0.97, water and air (bench/rcwa.py --defaults).
+DEFAULT_CASES = [
+    # medium n1, T nm, depth nm, θi, λ nm
+    (1.33, 230.0, 20.0, 60.0, 450.0),  # sin θo = −0.61
+    (1.33, 190.0, 10.0, 75.0, 420.0),  # −0.70
+    (1.33, 230.0, 20.0, 88.0, 600.0),  # grazing in, −0.96 out
+    (1.0, 600.0, 10.0, 0.0, 580.0),  # air, normal incidence, −0.967
+    (1.0, 450.0, 10.0, 30.0, 650.0),  # air, −0.94
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n1, period_nm, depth_nm, theta_deg, lam_nm", DEFAULT_CASES)
+def test_default_build_efficiency_matches_rcwa(n1, period_nm, depth_nm, theta_deg, lam_nm):
+    """What a user's build diffracts, with every softening on, against RCWA: within 10 %, also where the
+    order leaves within 15° of the horizon (the scattering blur keeps each order's energy there)."""
+    so = rcwa.first_order_sin(theta_deg, lam_nm, period_nm, n1)
+    assert 0.5 < abs(so) <= 0.97
+    ref = rcwa.rcwa_diffracted_fraction("sinusoid", period_nm * 1e-9, depth_nm * 1e-9, theta_deg, lam_nm, n1)
+    got = rcwa.structcolor_fraction("sinusoid", period_nm * 1e-9, depth_nm * 1e-9, theta_deg, lam_nm,
+                                    "rayleigh-rice", n1, "default")
+    assert abs(got / ref - 1.0) <= 0.10, (got, ref, got / ref)
+
+
+@pytest.mark.slow
+def test_evanescent_order_diffracts_nothing():
+    """An order past the horizon (air, T = 300 nm, 30°, 500 nm: sin θo = −1.17): RCWA gives it nothing,
+    and so does a build with the scattering blur on (the blur spreads only orders that propagate; what is
+    left is the scan window's leakage, 10⁻¹¹ of the order's efficiency where it propagates), and the
+    default build (with the layer blur's spread of periods, 210–390 nm) at 700 nm, where every period of
+    the band is evanescent, exactly."""
+    assert rcwa.first_order_sin(30.0, 500.0, 300.0, 1.0) < -1.0
+    ref = rcwa.rcwa_diffracted_fraction("sinusoid", 300e-9, 30e-9, 30.0, 500.0, 1.0)
+    assert abs(ref) < 1e-12
+    prop = rcwa.structcolor_fraction("sinusoid", 300e-9, 30e-9, 30.0, 400.0, "rayleigh-rice", 1.0, "no-layers")
+    assert prop > 1e-3  # at 400 nm it propagates (sin θo = −0.83)
+    got = rcwa.structcolor_fraction("sinusoid", 300e-9, 30e-9, 30.0, 500.0, "rayleigh-rice", 1.0, "no-layers")
+    assert 0.0 <= got <= 1e-9 * prop
+    assert rcwa.structcolor_fraction("sinusoid", 300e-9, 30e-9, 30.0, 700.0, "rayleigh-rice", 1.0, "default") == 0.0
 
 
 def test_efficiency_cli_json(tmp_path, cli):

@@ -251,6 +251,32 @@ def test_spot_falloff_and_prefactor_strip(tmp_path):
         _close(got[0, :, ch], want * scale, rtol=1e-4)
 
 
+def test_scattering_blur_formulas_strip(tmp_path):
+    """sc_propagating_mass and sc_blurred_geometry (the direct path's first-order angular factor) against
+    precompute/hemisphere_blur.py, over radii to the horizon and past it, and pairs from normal to
+    89.99° views: far from the horizon (g, α² ∇g), in the horizon band the kernel's mean and slope."""
+    from structcolor.precompute import hemisphere_blur as hb
+
+    alpha = 0.0631
+    r = np.concatenate([[0.0, 0.5, 0.8], np.linspace(0.85, 0.999, 12), [1.0, 1.01]]).reshape(1, -1)
+    a = np.zeros((4, r.size, 3))
+    a[..., 0] = r * np.array([1.0, 0.99, 0.98, 0.97])[:, None]
+    a[..., 0][:, -2:] = [1.0, 1.01]
+    a[..., 1] = alpha
+    got = render_strip(tmp_path, 6, a)
+    a = _f32(a)
+    _close(got[..., 0], hb.propagating_mass(a[..., 0], float(a[0, 0, 1])), rtol=2e-4, atol=1e-6)
+    assert np.all(got[:, -2:, 0] == 0.0)  # at and past the horizon: evanescent
+    n1, n2 = 1.33, 1.56
+    wi, wo = _pairs(n1, n2)
+    scale = 1e3
+    got = render_strip(tmp_path, 7, wi, wo, N1=n1, N2=n2, Alpha=alpha, Scale=scale)
+    mean, v = hb.blurred_geometry(wi, wo, lambda x, y: brdf.direct_geometry(x, y, n1, n2), alpha)
+    _close(got[..., 0], mean, rtol=1e-3, atol=1e-5)
+    _close(got[..., 1:] / scale, v, rtol=5e-3, atol=1e-4)
+    assert np.abs(v).max() > 0 and np.abs(got[..., 0] - brdf.direct_geometry(wi, wo, n1, n2)).max() > 1e-4
+
+
 def test_direct_spot_matches_cycles_spot(tmp_path):
     """A spot light whose cone edge (blend 0.5) crosses the patch: the direct path (the spot falloff of the
     header, the spot vector from addon/lights.py's drivers) against Cycles' own spot lighting the same

@@ -279,3 +279,45 @@ def test_fallback_takes_period_scale_and_orientation(grating, egg, tmp_path, c, 
     unscaled = brdf.direct_diffraction_rgb_per_sr(t, wi, wo) * SUN * wi[2]
     assert np.abs(unscaled - ref).max() > 0.2 * ref.max()  # the inputs matter here
     assert np.all(np.abs(mean - ref) <= 0.05 * ref.max()), (mean, ref)
+
+
+@pytest.fixture(scope="module")
+def chirped(tmp_path_factory):
+    """A sharp grating (300 nm, local period ±10 %) in air, and the same heights on pixels 0.75× and
+    1.5× larger (the structure scaled, the scattering blur's angular width kept), physical units."""
+    from structcolor.precompute.heightfield import make_heightfield
+    from structcolor.precompute.synthetic import chirped_grating
+
+    hf = chirped_grating(300e-9, 20e-9, size_px=512)
+    base = BuildParams(period_mean_m=300e-9, period_std_m=30e-9, medium_ior=1.0, resolution=256, units="physical")
+    out = {}
+    for c in (1.0, 0.75, 1.5):
+        d = tmp_path_factory.mktemp(f"chirp{c}") / "tables"
+        hf_c = make_heightfield(hf.heights_m, (hf.pixel_size_m[0] * c, hf.pixel_size_m[1] * c))
+        p_c = base.replace(period_mean_m=300e-9 * c, period_std_m=30e-9 * c, coherence_fwhm_m=base.coherence_fwhm_m * c,
+                           layers_sigma_per_um=base.layers_sigma_per_um / c)
+        write_tables(build_tables(hf_c, p_c), d)
+        out[c] = d
+    return out
+
+
+@pytest.mark.parametrize("c", [0.75, 1.5])
+@pytest.mark.parametrize("mode", ["direct", "lobes"])
+def test_period_scale_on_a_sharp_grating_renders_the_rebuilt_structure(chirped, tmp_path, c, mode):
+    """Rendered patch at Period Scale c against the rebuilt structure's material, per channel within 6 %
+    (+ 5 standard errors on the lobe path), at the retro-reflection angle of its brightest colour."""
+    rebuilt = load_tables(chirped[c])
+    th = np.linspace(10.0, 80.0, 29)
+    w = brdf.direction(th, np.zeros_like(th))
+    theta = float(th[np.argmax(brdf.direct_diffraction_rgb_per_sr(rebuilt, w, w).max(axis=1))])
+    ref = shader_helpers.reference(chirped[c], (theta, 0), (theta, 0), SUN)
+    base_ref = shader_helpers.reference(chirped[1.0], (theta, 0), (theta, 0), SUN, period_scale=c)
+    np.testing.assert_allclose(base_ref, ref, rtol=2e-3)  # NumPy: the period scale is the rebuilt structure
+    samples, res = (2, 8) if mode == "direct" else (96, 32)
+    scene, _ = _patch(chirped[1.0], (theta, 0), (theta, 0), mode=mode, samples=samples, res=res, period_scale=c)
+    img = _render(scene, tmp_path)
+    if mode == "direct":
+        mean = img.reshape(-1, 3).mean(axis=0)
+        assert np.all(np.abs(mean - ref) <= 0.06 * ref + 1e-9), (mean, ref)
+    else:
+        _check_mean(img, ref, systematic=0.06)

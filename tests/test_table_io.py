@@ -228,7 +228,8 @@ CASES = {
     "missing alias.exr": (lambda d: (d / "alias.exr").unlink(), "alias.exr", "missing"),
     "negative texel": (lambda d: _rewrite_table(d, "spectrum", -np.ones((32, 32))), "spectrum.exr", "negative"),
     # the direct table's side is the manifest's (direct_resolution × period_scale_max, issue 17)
-    "NaN texel": (lambda d: _rewrite_table(d, "direct", np.full((_manifest(d)["direct"]["resolution"],) * 2 + (3,), np.nan)),
+    "NaN texel": (lambda d: _rewrite_table(d, "direct", np.full((len(_manifest(d)["direct"]["blur_levels"]) * _manifest(d)["direct"]["resolution"],
+                                                              _manifest(d)["direct"]["resolution"], 3), np.nan)),
                   "direct.exr", "NaN"),
     "wrong-size spectrum": (lambda d: _rewrite_table(d, "spectrum", np.ones((8, 8))), "spectrum.exr", "shape"),
     "wrong channels": (lambda d: _rewrite_table(d, "spectrum", np.ones((32, 32, 3))), "spectrum.exr", "channels"),

@@ -352,9 +352,11 @@ def test_paper_tables_carry_the_paper_weight_on_both_paths():
         wi, wo = brdf.direction(ti, pi), brdf.direction(to, po)
         ref = brdf.material_rgb_per_sr(paper, wi, wo) - brdf.glossy_rgb_per_sr(paper, wi, wo)
         assert ref.min() > 1e-3
-        # measured: direct within 0.6 %, lobes (α = 0.01, 2² points per texel) 0.2–1.7 % low
-        np.testing.assert_allclose(brdf.direct_diffraction_rgb_per_sr(paper, wi, wo), ref, rtol=0.015)
-        np.testing.assert_allclose(brdf.rendered_diffraction_rgb_per_sr(paper, wi, wo, texel_subsamples=2), ref, rtol=0.03)
+        # measured: direct within 1.6 % (the scattering blur applied on the table's grid: 2 texels per σ at
+        # direct_resolution 128), the lobes' expectation (4 nm) within 1 % of the 1 nm sum
+        np.testing.assert_allclose(brdf.direct_diffraction_rgb_per_sr(paper, wi, wo), ref, rtol=0.02)
+        np.testing.assert_allclose(brdf.rendered_diffraction_rgb_per_sr(paper, wi, wo, 4.0), ref, rtol=0.01)
         ref_rr = brdf.material_rgb_per_sr(rr, wi, wo) - brdf.glossy_rgb_per_sr(rr, wi, wo)
-        # the λ² of red over blue weighted by where the spectrum reaches: 1.20 (45°) to 1.63 (60°) measured
-        assert (ref[0] / ref[2]) / (ref_rr[0] / ref_rr[2]) > 1.15
+        # the λ² of red over blue weighted by where the spectrum reaches: 1.12 (45°, where red only gets the
+        # band's blurred long end) to 1.73 (70°) measured
+        assert (ref[0] / ref[2]) / (ref_rr[0] / ref_rr[2]) > 1.08
