@@ -184,3 +184,29 @@ def test_level_blend_is_linear_in_log_scale():
     k0, k1, w = hb.level_blend(1.2, scales)
     assert (k0, k1) == (2, 3) and w == pytest.approx(math.log(1.2, math.sqrt(2)))
     assert hb.level_blend(0.1, scales) == (0, 0, 0.0) and hb.level_blend(3.0, scales) == (4, 4, 0.0)
+
+
+@pytest.fixture(scope="module")
+def grating_450_air():
+    """A sharp 450 nm sinusoid in air, one layer (``--layers-sigma 0``), the shipped scattering blur."""
+    from structcolor.precompute.synthetic import sinusoidal_grating
+
+    return build_tables(sinusoidal_grating(450e-9, 20e-9, size_px=1024),
+                        BuildParams(period_mean_m=450e-9, medium_ior=1.0, resolution=512, units="physical",
+                                    layers_sigma_per_um=0.0))
+
+
+@pytest.mark.parametrize("lam0", [450.0, 550.0, 650.0])
+def test_blurred_spectral_peak_sits_on_the_grating_equation(grating_450_air, lam0):
+    """At fixed geometry (θi = 45°, the back-scattered first order's θo from λ0 = T (sin θi + sin θo)) the
+    blurred BRDF's spectrum peaks within 5 nm of λ0 (1 nm steps; measured 2–3 nm blue: the λ⁻⁴ weight on the
+    blurred line): the blur is one angle for every λ, so it broadens the line without moving it."""
+    t = grating_450_air
+    so = lam0 / 450.0 - math.sin(math.radians(45.0))
+    wi, wo = brdf.direction(45.0, 0.0), brdf.direction(math.degrees(math.asin(so)), 0.0)
+    lam = np.arange(380.0, 781.0, 1.0)
+    rho = brdf.blurred_diffraction_per_sr(t, wi, wo, lam)
+    assert rho.max() > 0
+    assert abs(lam[np.argmax(rho)] - lam0) <= 5.0, lam[np.argmax(rho)]
+    direct = brdf.diffraction_per_sr(t, wi, wo, lam)  # the direct path's per-λ form peaks there too
+    assert abs(lam[np.argmax(direct)] - lam0) <= 5.0, lam[np.argmax(direct)]

@@ -175,7 +175,7 @@ def test_grating_equation_peak_moves_with_scale(gratings, c, layout):
     the λ-smooth factor 4π²(n1/λ)⁴ g) must peak there.  "turned": the plane at azimuth
     90° with the structure turned by ψ = 90°, the same grating plane.
     """
-    t0, _ = gratings
+    t0 = gratings[0].without_blur()  # the transform itself; the blur's own shift: test_hemisphere_blur
     lam_pred = 470.0
     s = lam_pred / (t0.n1 * c * 230.0)
     if layout == "asymmetric":
