@@ -2,8 +2,9 @@
 
 Steps (DESIGN.md §1, Dhillon 2021): level and fill, Blackman–Harris
 pre-window, band-pass around μ±σ, coherence window, power spectrum, layer
-blur σ_m, band-pass again, then the incoherent-scattering blur (the paper's
-``G * D_m``, once, in frequency space).  The result is a power spectral density in m⁴ (so
+blur σ_m, band-pass again (the band's power kept: :func:`_layer_blur`), then
+the incoherent-scattering blur (the paper's ``G * D_m``, once, in frequency
+space).  The result is a power spectral density in m⁴ (so
 that ``∫ PSD d²f`` is the height variance in m²) on the *table grid*: the
 square ``|f_x|, |f_y| ≤ f_max`` that covers everything a visible wavelength can
 reach in the medium, ``resolution`` texels per side, texel centres at
@@ -59,6 +60,9 @@ class SpectrumResult:
     band_psd_m4
         The PSD before the scattering blur (what the structure itself holds:
         the reach of its first order is judged on it).
+    layer_blur_kept
+        Fraction of the band's power the layer blur and the second band-pass
+        left before :func:`_layer_blur` restored it (1 without a layer blur).
     """
 
     psd_m4: NDArray[np.float64]
@@ -69,6 +73,7 @@ class SpectrumResult:
     band_variance_m2: float
     native_df_per_m: tuple[float, float]
     band_psd_m4: NDArray[np.float64] | None = None
+    layer_blur_kept: float = 1.0
 
     @property
     def resolution(self) -> int:
@@ -248,6 +253,33 @@ def _centre_and_window(h: NDArray[np.float64], mean: float, wy: NDArray[np.float
     return out
 
 
+def _layer_blur(psd: NDArray[np.float64], band: NDArray[np.float64], sigma_px: float) -> tuple[NDArray[np.float64], float]:
+    """The paper's multi-layer consolidation: Gaussian blur of σ ``sigma_px`` texels, band-pass ``band`` again, power kept.
+
+    The blur spreads each line over ±σ_m (0.41 cycles/µm by default: wider
+    than a ±10 % band about a 450 nm period), so the second band-pass cuts
+    most of a sharp grating's power; the paper's relative units normalise
+    that away, physical units would lose it (a shallow 450 nm sinusoid kept
+    0.32–0.60× its diffraction).  The blurred, band-passed spectrum is
+    therefore rescaled to the power the band holds without the blur,
+    ``Σ band · PSD``: the blur reshapes the spectrum inside the band, it does
+    not change how much the surface scatters.  Returns the spectrum
+    (finite, ≥ 0) and the fraction the blur had kept (1 when ``sigma_px`` is
+    0, where the result is the band-passed spectrum unchanged).
+    """
+    unblurred = np.where(np.isfinite(psd) & (psd > 0), psd * band, 0.0)
+    if not sigma_px > 0:
+        return unblurred, 1.0
+    blurred = gaussian_blur(psd, sigma_px)
+    blurred *= band
+    blurred = np.where(np.isfinite(blurred) & (blurred > 0), blurred, 0.0)
+    target, got = float(unblurred.sum()), float(blurred.sum())
+    if not (got > 0.0 and math.isfinite(target / got)):  # nothing left in the band (or nothing there): keep it unblurred
+        return unblurred, (0.0 if target > 0.0 else 1.0)
+    blurred *= target / got
+    return blurred, got / target
+
+
 def scattering_blur(psd: NDArray[np.float64], texel_per_m: float, sigma_per_m: float) -> NDArray[np.float64]:
     """The paper's incoherent-scattering blur ``G * D_m``: a Gaussian of σ ``sigma_per_m`` in frequency space.
 
@@ -397,12 +429,9 @@ def compute_spectrum(
     df_t = 2.0 * f_max / resolution
 
     report(0.85, "layer blur")
-    sigma_px = params.layers_sigma_per_um * 1e6 / df_t
-    psd = gaussian_blur(psd, sigma_px)
     c = table_axis(resolution, f_max)
-    fr_t = np.hypot(c[:, None], c[None, :])
-    psd *= bandpass_kernel(fr_t, f_lo, f_hi_eff, params.filter)
-    psd = np.where(np.isfinite(psd) & (psd > 0), psd, 0.0)
+    band = bandpass_kernel(np.hypot(c[:, None], c[None, :]), f_lo, f_hi_eff, params.filter)
+    psd, layer_blur_kept = _layer_blur(psd, band, params.layers_sigma_per_um * 1e6 / df_t)
     band_variance = float(psd.sum() * df_t * df_t)
     report(0.9, "scattering blur")
     band_psd = psd
@@ -417,4 +446,5 @@ def compute_spectrum(
         band_variance_m2=band_variance,
         native_df_per_m=(1.0 / (ny * dy), 1.0 / (nx * dx)),
         band_psd_m4=band_psd,
+        layer_blur_kept=layer_blur_kept,
     )

@@ -89,6 +89,12 @@ __all__ = [
     "MIN_BAND_RMS_M",
 ]
 
+#: What the manifest's ``band.power`` says of the layer blur (``spectrum._layer_blur``).
+LAYER_BLUR_POWER_RULE = (
+    "in-band power after the layer blur and the second band-pass equals the band's power without the blur "
+    "(the blurred spectrum rescaled by 1 / layer_blur_kept); band_rms_m is the scan's RMS in the band"
+)
+
 #: Band RMS below this (a femtometre, 10⁴ under any AFM's noise floor) is rounding
 #: residue of the levelling (flat, constant or planar scans), not structure: no power.
 MIN_BAND_RMS_M = 1e-15
@@ -204,6 +210,8 @@ def build_tables(
             "band_m": [1.0 / f_hi, 1.0 / f_lo],
             "band_variance_m2": variance,
             "band_rms_m": math.sqrt(max(variance, 0.0)),
+            "layer_blur_kept": spec.layer_blur_kept,
+            "power": LAYER_BLUR_POWER_RULE,
         },
         "grid": {
             "resolution": spec.resolution,
