@@ -151,6 +151,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     if note:
         sys.stderr.write(f"structcolor: note: {note}\n")
     per = detect_period(hf)
+    first_order = _scan_first_order(hf, per.period_m)
     v = hf.heights_m[hf.valid]
     try:
         channels = list_channels(args.file)
@@ -173,11 +174,36 @@ def cmd_info(args: argparse.Namespace) -> int:
             "period_kind": per.kind,
             "period_confidence": round(per.confidence, 3),
             "period_reason": per.reason or None,
+            "first_order": first_order,
             **({"note": note} if note else {}),
         },
         args.json,
     )
     return 0
+
+
+def _scan_first_order(hf, period_m: float) -> dict | None:
+    """``info``'s first-order check of the scan's default build (detected band, default medium), noted on stderr.
+
+    ``None`` when the scan has no band to judge (no clear period, or one the scan cannot resolve).
+    """
+    from .precompute.first_order import scan_first_order
+
+    try:
+        check = scan_first_order(hf, period_mean_m=period_m)
+    except UserError:
+        return None
+    _note_first_order(check, "the default build (detected band, default medium)")
+    return check
+
+
+def _note_first_order(check: dict, what: str) -> None:
+    """The one stderr note of :func:`precompute.first_order.first_order_note`, if any."""
+    from .precompute.first_order import first_order_note
+
+    text = first_order_note(check, check.get("band_rms_m"))
+    if text:
+        sys.stderr.write(f"structcolor: note: {what}: {text}\n")
 
 
 # --- build ------------------------------------------------------------------------------------------
@@ -291,6 +317,7 @@ def cmd_build(args: argparse.Namespace) -> int:
             sys.stderr.write("\n")
         write_tables(tables, args.output)
         manifest = tables.manifest
+    _note_first_order({**manifest["first_order"], "band_rms_m": manifest["band"]["band_rms_m"]}, str(args.output))
     _emit(
         {
             "output": str(Path(args.output).resolve()),
@@ -300,6 +327,7 @@ def cmd_build(args: argparse.Namespace) -> int:
             "band_m": manifest["band"]["band_m"],
             "period_mean_m": manifest["band"]["period_mean_m"],
             "period_std_m": manifest["band"]["period_std_m"],
+            "first_order": manifest["first_order"],
             "seconds": time.perf_counter() - t0,
         },
         args.json,
@@ -324,7 +352,7 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam, period_scale=c, orientation_deg=psi)
     spec = float(brdf.glossy_per_sr(tables, wi, wo))
     if tables.model == "rayleigh-rice":  # the glossy less what the diffraction scatters
-        spec_lam = spec * brdf.specular_loss(brdf.scattered_variance_m2(tables, period_scale=c), wo, lam, tables.n1)
+        spec_lam = spec * brdf.specular_loss(brdf.scattered_variance_m2(tables, period_scale=c), wi, wo, lam, tables.n1)
     else:
         spec_lam = np.full(lam.shape, spec)
     rgb = integrate_rgb(diff, lam) + brdf.glossy_rgb_per_sr(tables, wi, wo, period_scale=c)

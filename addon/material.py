@@ -397,7 +397,7 @@ def apply_material(
     sigma2 = scale * norm["spectrum_sum"] * (2.0 * grid["f_max_per_m"] / grid["resolution"]) ** 2
     if model_index != MODEL_INDEX["rayleigh-rice"] or manifest.get("diffraction_visible", True) is False:
         sigma2 = 0.0
-    keep_rgb = tuple(float(x) for x in specular_loss_rgb(sigma2, (0.0, 0.0, 1.0), float(sh["n1"])))
+    keep_rgb = tuple(float(x) for x in specular_loss_rgb(sigma2, (0.0, 0.0, 1.0), (0.0, 0.0, 1.0), float(sh["n1"])))
     fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"], specular_keep=keep_rgb)
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)

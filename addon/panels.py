@@ -77,14 +77,10 @@ def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     scene = context.scene
     warn = osl_support(scene)
     if warn:
-        box = layout.box()
-        words, line, icon = warn.split(" "), "", "ERROR"
-        for w in words:  # wrap: labels do not
-            if len(line) + len(w) > 48:
-                box.label(text=line, icon=icon)
-                line, icon = "", "NONE"
-            line = f"{line} {w}".strip()
-        box.label(text=line, icon=icon)
+        _wrapped_box(layout, warn, "ERROR")
+    if s.scan_loaded and s.tables_ready and s.first_order_text:
+        # precompute.first_order: outside first order, or the albedo bound does not hold
+        _wrapped_box(layout, s.first_order_text, "ERROR")
     if s.scan_loaded and s.tables_ready and s.reach_text:
         # What the medium lets through (precompute.tables.reach_summary), one clause a line.
         box = layout.box()
@@ -94,6 +90,18 @@ def draw_main(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
             icon = "NONE"
     if s.status:
         layout.label(text=s.status, icon="NONE")
+
+
+def _wrapped_box(layout: bpy.types.UILayout, text: str, icon: str) -> None:
+    """``text`` in a box, wrapped at 48 characters (labels do not wrap), ``icon`` on the first line."""
+    box = layout.box()
+    line = ""
+    for w in text.split(" "):
+        if line and len(line) + len(w) > 48:
+            box.label(text=line, icon=icon)
+            line, icon = "", "NONE"
+        line = f"{line} {w}".strip()
+    box.label(text=line, icon=icon)
 
 
 def draw_scan(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:

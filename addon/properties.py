@@ -196,6 +196,9 @@ class StructcolorSettings(bpy.types.PropertyGroup):
     band_text: StringProperty(name="Band", default="", options={"HIDDEN"})  # type: ignore[valid-type]
     reach_text: StringProperty(name="Reach", default="", options={"HIDDEN"},
                                description="What the medium limits (empty when every visible λ diffracts)")  # type: ignore[valid-type]
+    first_order_text: StringProperty(name="First Order", default="", options={"HIDDEN"},
+                                     description="Why first-order theory or the albedo bound does not hold for the tables "
+                                     "(empty when both do)")  # type: ignore[valid-type]
     status: StringProperty(name="Status", default="", options={"HIDDEN"})  # type: ignore[valid-type]
     slice_theta_deg: FloatProperty(name="Slice θᵢ", default=30.0, min=0.0, max=89.0, update=_params_changed,
                                    description="Incidence angle of the BRDF-slice preview, degrees")  # type: ignore[valid-type]

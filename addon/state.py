@@ -242,6 +242,7 @@ def _read_scan(settings, detect_period, report: Report | None) -> bool:
 # ----------------------------------------------------------------------------------- the tables
 def show_tables(settings, folder: str | Path) -> None:
     """Record a table folder's facts in the settings (band, reach) and draw its previews."""
+    from ..precompute.first_order import first_order_note
     from ..precompute.tables import load_tables, reach_summary
 
     tables = load_tables(folder)
@@ -250,6 +251,7 @@ def show_tables(settings, folder: str | Path) -> None:
     medium = m.get("medium")
     settings.reach_text = (reach_summary(medium, float(m["shading"]["n1"])) or "") if medium else ""
     band = m.get("band", {})
+    settings.first_order_text = first_order_note(m["first_order"], band.get("band_rms_m")) or ""
     if band:
         settings.band_text = (
             f"μ {band['period_mean_m'] * 1e9:.0f} nm, σ {band['period_std_m'] * 1e9:.0f} nm, "

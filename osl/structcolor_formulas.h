@@ -172,14 +172,16 @@ float sc_specular(vector wi, vector wo, float alpha, float n1, float n2, int mod
 }
 
 /* What the glossy keeps of the specular reflection against a white light (brdf.specular_loss_rgb):
- * 1 - TIS, TIS = (4 pi n1 sigma cos_o / lambda)^2 averaged over each channel's weights, which is
- * exact as TIS is linear in 1/lambda^2 (<(1 um/lambda)^2> per channel: brdf.inv_lambda2_rgb);
- * sigma^2 the spectrum's height variance (times the Diffraction weight), clamped to [0, 1]. */
+ * 1 - TIS, TIS = (4 pi n1 sigma / lambda)^2 cos_i cos_o averaged over each channel's weights, which
+ * is exact as TIS is linear in 1/lambda^2 (<(1 um/lambda)^2> per channel: brdf.inv_lambda2_rgb);
+ * cos_i cos_o (not cos_o^2) keeps the glossy reciprocal; sigma^2 the spectrum's height variance
+ * (times the Diffraction weight), clamped to [0, 1]. */
 #define SC_INV_LAM2_UM2 color(2.83923850, 3.46730782, 4.89477608)
-color sc_specular_keep(float cos_o, float sigma2_m2, float n1)
+color sc_specular_keep(float cos_i, float cos_o, float sigma2_m2, float n1)
 {
-  float a = 4.0 * SC_PI * n1 * clamp(cos_o, 0.0, 1.0);
-  color keep = color(1.0) - (a * a * max(sigma2_m2, 0.0) * 1e12) * SC_INV_LAM2_UM2;
+  float a = 4.0 * SC_PI * n1;
+  float cc = clamp(cos_i, 0.0, 1.0) * clamp(cos_o, 0.0, 1.0);
+  color keep = color(1.0) - (a * a * cc * max(sigma2_m2, 0.0) * 1e12) * SC_INV_LAM2_UM2;
   return clamp(keep, color(0.0), color(1.0));
 }
 

@@ -49,8 +49,8 @@ Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with the model's Fresnel at
 ``wo·h`` and the height-correlated Smith shadowing Cycles uses.  In the
 ``rayleigh-rice`` model the glossy loses what the diffraction scatters
 (first-order perturbation theory, the Debye–Waller / total-integrated-scatter
-loss ``1 − (4π n1 σ cos θo/λ)²``, σ² the spectrum's height variance:
-:func:`specular_loss`), so glossy + diffraction stays within the Fresnel
+loss ``1 − (4π n1 σ/λ)² cos θi cos θo``, σ² the spectrum's height variance:
+:func:`specular_loss`, reciprocal), so glossy + diffraction stays within the Fresnel
 reflectance of the interface (the white furnace in tests/test_physics.py).
 
 :func:`material_rgb_per_sr` is the one BRDF both shading paths estimate:
@@ -469,13 +469,14 @@ def inv_lambda2_rgb() -> NDArray[np.float64]:
     return np.array(_inv_lambda2_rgb())
 
 
-def _loss_exponent(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
-    """``(4π n1 σ cos θo)²`` in µm² (divide by λ² in µm² for the total integrated scatter)."""
+def _loss_exponent(sigma2_m2: float, wi: ArrayLike, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
+    """``(4π n1 σ)² cos θi cos θo`` in µm² (divide by λ² in µm² for the scatter loss)."""
+    cos_i = np.clip(np.asarray(wi, dtype=np.float64)[..., 2], 0.0, 1.0)
     cos_o = np.clip(np.asarray(wo, dtype=np.float64)[..., 2], 0.0, 1.0)
-    return (4.0 * np.pi * n1 * cos_o) ** 2 * (max(float(sigma2_m2), 0.0) * 1e12)
+    return (4.0 * np.pi * n1) ** 2 * (cos_i * cos_o) * (max(float(sigma2_m2), 0.0) * 1e12)
 
 
-def specular_loss(sigma2_m2: float, wo: ArrayLike, lam_nm: ArrayLike, n1: float) -> NDArray[np.float64]:
+def specular_loss(sigma2_m2: float, wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float) -> NDArray[np.float64]:
     """What the glossy keeps of the specular reflection: ``max(0, 1 − TIS)``, shape ``(..., L)``.
 
     First-order perturbation theory (the Debye–Waller factor to first order,
@@ -483,22 +484,30 @@ def specular_loss(sigma2_m2: float, wo: ArrayLike, lam_nm: ArrayLike, n1: float)
     ``TIS = (4π n1 σ cos θ / λ)²`` of its specular reflection into the
     diffraction, and the specular beam loses it.  The same order as the
     Rayleigh–Rice diffraction (both ∝ σ²), so glossy + diffraction stays at
-    the Fresnel reflectance (tests/test_physics.py's furnace).  θ is the view
-    direction's (a closure's weight cannot depend on the light; the highlight
-    is near-specular, θo ≈ θi).
+    the Fresnel reflectance (tests/test_physics.py's furnace).
+
+    Off the mirror direction the glossy lobe pairs two angles; the loss
+    takes ``cos² θ → cos θi cos θo`` (the geometric mean of the two
+    directions' exponents), so the glossy stays reciprocal, ρ(wi, wo) =
+    ρ(wo, wi) (a loss of cos θo alone is 0.3–3.3 % non-reciprocal near specular).  The
+    shader's glossy closure, whose weight cannot depend on the light, takes
+    its mirror direction, where cos θi = cos θo and the two agree.  Against
+    RCWA's zeroth order the cos² law is what it is: bench/README.md's table
+    (``bench/first_order.py specular``) shows where it over- and
+    underestimates.
     """
-    a = _loss_exponent(sigma2_m2, wo, n1)[..., None]
+    a = _loss_exponent(sigma2_m2, wi, wo, n1)[..., None]
     lam_um = np.asarray(lam_nm, dtype=np.float64) * 1e-3
     return np.clip(1.0 - a / (lam_um * lam_um), 0.0, 1.0)
 
 
-def specular_loss_rgb(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
+def specular_loss_rgb(sigma2_m2: float, wi: ArrayLike, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
     """:func:`specular_loss` against a white D65 light, per linear Rec.709 channel, shape ``(..., 3)``.
 
-    TIS is linear in λ⁻², so its channel average is ``(4π n1 σ cos θo)² ⟨λ⁻²⟩``
+    TIS is linear in λ⁻², so its channel average is ``(4π n1 σ)² cos θi cos θo ⟨λ⁻²⟩``
     exactly (:func:`inv_lambda2_rgb`); clamped to [0, 1] per channel.
     """
-    a = _loss_exponent(sigma2_m2, wo, n1)[..., None]
+    a = _loss_exponent(sigma2_m2, wi, wo, n1)[..., None]
     return np.clip(1.0 - a * inv_lambda2_rgb(), 0.0, 1.0)
 
 
@@ -514,7 +523,7 @@ def glossy_rgb_per_sr(
     spec = np.asarray(glossy_per_sr(tables, wi, wo), dtype=np.float64)[..., None]
     if tables.model != "rayleigh-rice":
         return np.repeat(spec, 3, axis=-1)
-    return spec * specular_loss_rgb(scattered_variance_m2(tables, units, period_scale), wo, tables.n1)
+    return spec * specular_loss_rgb(scattered_variance_m2(tables, units, period_scale), wi, wo, tables.n1)
 
 
 def integrate_rgb_diffraction(

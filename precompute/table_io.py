@@ -196,6 +196,9 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),
     "medium.reachable_nm": lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)),
     "diffraction_visible": lambda v: isinstance(v, bool),
+    "first_order.rayleigh_parameter": lambda v: _number(v) and v >= 0,
+    "first_order.within": lambda v: isinstance(v, bool),
+    "first_order.albedo_bound_holds": lambda v: isinstance(v, bool),
     **{f"files.{role}": (lambda v: isinstance(v, str) and v.endswith(".exr") and Path(v).name == v) for role in TABLE_FILES},
 }
 

@@ -52,8 +52,9 @@ UNITS = ("relative", "physical")
 #: 10: relative units fall back to band-RMS units where retro-reflection within 60° reaches no visible
 #: colour by the grating equation (reach.retro_reach_visible; the paper model's 190 nm band in air);
 #: 11: alias.exr in shuffled buckets (threshold, texel, alias texel), read consecutively by the
-#: lobes (alias.alias_buckets; issue 12's lobe cost).
-TABLES_FORMAT = 11
+#: lobes (alias.alias_buckets; issue 12's lobe cost); 12: the layer blur keeps the band's power
+#: (spectrum._layer_blur, band.layer_blur_kept) and the manifest's first_order check (first_order.py).
+TABLES_FORMAT = 12
 #: Glossy exponent of the paper's renders (Blinn–Phong).
 DEFAULT_GLOSSY_EXPONENT = BuildParams.glossy_exponent
 #: Roughness of each diffraction lobe (Beckmann, brdf.LOBE_DISTRIBUTION): near-delta, because the spectrum already

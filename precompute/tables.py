@@ -34,6 +34,7 @@ from .direct_table import (
     relative_scale_m4,
 )
 from .errors import UserError
+from .first_order import first_order_check
 from .heightfield import HeightField, check_plausible_heights
 from .limits import check, check_band, check_build_memory
 from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
@@ -185,6 +186,8 @@ def build_tables(
             retro_visible=retro_reach_visible(reach["f_min_power_per_m"], n1, RELATIVE_PEAK_MAX_THETA_DEG))
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     scan_hash = hf.content_hash()
+    band_rms = math.sqrt(max(variance, 0.0))
+    shaded_rms = math.sqrt(max(float(spectrum.sum()) * spec.texel_per_m**2 * scales[units], 0.0))
     manifest = {
         "structcolor_tables": TABLES_FORMAT,
         "generator": f"structcolor {__version__}",
@@ -209,7 +212,7 @@ def build_tables(
             "band_per_m": [f_lo, f_hi],
             "band_m": [1.0 / f_hi, 1.0 / f_lo],
             "band_variance_m2": variance,
-            "band_rms_m": math.sqrt(max(variance, 0.0)),
+            "band_rms_m": band_rms,
             "layer_blur_kept": spec.layer_blur_kept,
             "power": LAYER_BLUR_POWER_RULE,
         },
@@ -253,6 +256,7 @@ def build_tables(
             "lam_step_nm": DIRECT_LAM_STEP_NM,
             "units": units,
         },
+        "first_order": first_order_check(band_rms, params.medium_ior, shaded_rms, model),
         "medium": reach,
         "diffraction_visible": reach["diffraction_visible"],
         "wavelengths_nm": [VISIBLE_NM[0], VISIBLE_NM[1], 1.0],

@@ -376,7 +376,7 @@ def glossy_albedo(tables, wi, n_theta: int = 600, n_phi: int = 360, lam_nm=None,
     dw = (1.0 / n_theta) * (2 * np.pi / n_phi)
     if lam_nm is None:
         return float(np.sum(f * wo[:, 2]) * dw)
-    keep = brdf.specular_loss(brdf.scattered_variance_m2(tables, units), wo, lam_nm, tables.n1)
+    keep = brdf.specular_loss(brdf.scattered_variance_m2(tables, units), wi, wo, lam_nm, tables.n1)
     return np.sum((f * wo[:, 2])[:, None] * keep, axis=0) * dw
 
 
@@ -432,13 +432,13 @@ def test_specular_loss_is_bennett_porteus_and_rgb_exact():
     from structcolor.precompute.colour_tables import integrate_rgb, wavelengths_nm
 
     sigma2 = (8e-9) ** 2
-    wo = brdf.direction(40.0, 10.0)
+    wi, wo = brdf.direction(40.0, 190.0), brdf.direction(40.0, 10.0)  # the mirror pair
     lam = wavelengths_nm(1.0)
-    keep = brdf.specular_loss(sigma2, wo, lam, 1.33)
+    keep = brdf.specular_loss(sigma2, wi, wo, lam, 1.33)
     expect = 1.0 - (4 * np.pi * 1.33 * 8e-9 * np.cos(np.radians(40.0)) / (lam * 1e-9)) ** 2
     np.testing.assert_allclose(keep, expect, rtol=1e-12)
-    np.testing.assert_allclose(brdf.specular_loss_rgb(sigma2, wo, 1.33), integrate_rgb(keep, lam), rtol=1e-9)
-    assert np.all(brdf.specular_loss(1e-12, wo, lam, 1.0) == 0.0)  # σ = 1 µm: clamped, never negative
+    np.testing.assert_allclose(brdf.specular_loss_rgb(sigma2, wi, wo, 1.33), integrate_rgb(keep, lam), rtol=1e-9)
+    assert np.all(brdf.specular_loss(1e-12, wi, wo, lam, 1.0) == 0.0)  # σ = 1 µm: clamped, never negative
 
 
 def test_relative_scale_is_capped_by_energy():
@@ -454,4 +454,4 @@ def test_relative_scale_is_capped_by_energy():
         var_unit = t.spectrum.sum() * t.texel_per_m**2
         assert t.psd_scale_m4["relative"] == pytest.approx(relative_energy_cap_m4(var_unit, n1), rel=1e-12)
         # at the cap, the total integrated scatter at normal incidence and 380 nm is 1
-        assert float(brdf.specular_loss(brdf.scattered_variance_m2(t), brdf.direction(0.0, 0.0), [380.0], n1)[0]) == pytest.approx(0.0, abs=1e-9)
+        assert float(brdf.specular_loss(brdf.scattered_variance_m2(t), brdf.direction(0.0, 0.0), brdf.direction(0.0, 0.0), [380.0], n1)[0]) == pytest.approx(0.0, abs=1e-9)

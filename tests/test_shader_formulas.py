@@ -191,6 +191,34 @@ def test_glossy_strip(tmp_path, n1, n2):
         assert np.all(got[..., 0] == 0.0)
 
 
+def test_specular_keep_strip(tmp_path):
+    """sc_specular_keep against brdf.specular_loss_rgb: random (cos θi, cos θo) and their swaps, normal
+    incidence, grazing, band RMS 0–80 nm (the clamp at 0 included), air and water; reciprocal exactly, and
+    at the mirror pair equal to Bennett–Porteus' 1 − (4π n1 σ cos θ/λ)² averaged per channel."""
+    rng = np.random.default_rng(24)
+    ci, co = rng.uniform(0.0, 1.0, 24), rng.uniform(0.0, 1.0, 24)
+    ci = np.concatenate([ci, co, [1.0, 1.0, 0.0, 1e-4, 0.5, 0.5, 0.9, 0.2]])
+    co = np.concatenate([co, ci[:24], [1.0, 0.0, 0.0, 1.0, 0.5, 0.5, 0.2, 0.9]])
+    rms_nm = np.tile(rng.uniform(0.0, 20.0, 24), 2)  # a pair and its swap see the same surface
+    rms_nm = np.concatenate([rms_nm, [80.0, 8.0, 3.0, 5.0, 0.0, 12.0, 10.0, 10.0]])
+    a = np.stack([ci, co, rms_nm**2], axis=-1).reshape(4, 14, 3)
+    for n1 in (1.0, 1.33):
+        b = np.zeros_like(a)
+        b[..., 0] = n1
+        got = render_strip(tmp_path, 6, a, b)
+        af = _f32(a)
+        lift = lambda c: np.stack([np.sqrt(1.0 - c * c), np.zeros_like(c), c], axis=-1)  # noqa: E731
+        want = np.stack([brdf.specular_loss_rgb(float(s2) * 1e-18, lift(x), lift(y), float(np.float32(n1)))
+                         for x, y, s2 in zip(af[..., 0].ravel(), af[..., 1].ravel(), af[..., 2].ravel())]).reshape(got.shape)
+        _close(got, want, rtol=1e-4, atol=1e-6)
+        assert np.all((got >= 0.0) & (got <= 1.0)) and got.min() == 0.0  # 80 nm RMS at normal incidence: nothing kept
+        flat = got.reshape(-1, 3)
+        np.testing.assert_array_equal(flat[:24], flat[24:48])  # swapped directions: the same, bit for bit
+        # the mirror pair (cos 0.5, 0.5), σ = 12 nm: Bennett–Porteus per channel
+        mirror = 1.0 - (4 * np.pi * n1 * 12e-3 * 0.5) ** 2 * brdf.inv_lambda2_rgb()
+        _close(flat[53], mirror, rtol=1e-4)
+
+
 def test_beckmann_and_smith_strip(tmp_path):
     """sc_beckmann_d and the Smith Λ fit against brdf.beckmann_D / brdf's Λ, and the fit against the
     exact Beckmann Λ = (erf(a) − 1)/2 + exp(−a²)/(2a√π), a = 1/(α tan θ) (Walter et al. 2007)."""

@@ -1,0 +1,126 @@
+"""Deep structures leave first-order theory: the build, ``info``, the manifest and the panel say so.
+
+The limit (``precompute.first_order.FIRST_ORDER_LIMIT``) is measured against
+RCWA (grcwa) in ``bench/first_order.py validity``; the RCWA case below holds
+it there: one grating on either side of it.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from structcolor.precompute import brdf
+from structcolor.precompute.first_order import FIRST_ORDER_LIMIT, first_order_check, rayleigh_parameter
+from structcolor.precompute.synthetic import sinusoidal_grating
+
+PERIOD_M = 450e-9
+PIXEL = "28.125nm"  # 16 px per period
+
+
+def _grating_file(tmp_path: Path, depth_nm: float) -> Path:
+    path = tmp_path / f"grating{depth_nm:.0f}.npy"
+    np.save(path, sinusoidal_grating(PERIOD_M, depth_nm * 1e-9, size_px=512).heights_m)
+    return path
+
+
+def _build(cli, tmp_path: Path, depth_nm: float, *extra: str):
+    out = tmp_path / f"t{depth_nm:.0f}"
+    r = cli("build", str(_grating_file(tmp_path, depth_nm)), "--pixel-size", PIXEL, "--period-mean", "450nm",
+            "--period-std", "45nm", "--medium", "air", "--resolution", "128", "-o", str(out), "--json", *extra)
+    assert r.returncode == 0, r.stderr
+    return r, out
+
+
+@pytest.mark.parametrize("units", ["physical", "relative"])
+def test_deep_grating_build_is_outside_first_order_shallow_is_not(cli, tmp_path, units):
+    """60 nm deep (band RMS 21.2 nm, 4π σ/380 nm = 0.70): outside; 15 nm (0.18): within, no note."""
+    deep, deep_dir = _build(cli, tmp_path, 60.0, "--units", units)
+    fo = json.loads(deep.stdout)["first_order"]
+    assert fo["within"] is False and fo["rayleigh_parameter"] == pytest.approx(rayleigh_parameter(60e-9 / 8**0.5, 1.0), rel=1e-3)
+    notes = [line for line in deep.stderr.splitlines() if "first order" in line]
+    assert len(notes) == 1 and "outside first order" in notes[0] and "0.70" in notes[0], deep.stderr
+    assert fo["albedo_bound_holds"] is True and "the albedo bound holds" in notes[0]
+    manifest = json.loads((deep_dir / "manifest.json").read_text())
+    assert manifest["first_order"]["within"] is False and manifest["first_order"]["limit"] == FIRST_ORDER_LIMIT
+    cached, _ = _build(cli, tmp_path, 60.0, "--units", units)  # a cache hit says it too
+    assert json.loads(cached.stdout)["cached"] and "outside first order" in cached.stderr
+
+    shallow, _ = _build(cli, tmp_path, 15.0, "--units", units)
+    fo = json.loads(shallow.stdout)["first_order"]
+    assert fo["within"] is True and fo["albedo_bound_holds"] is True and fo["rayleigh_parameter"] < 0.2
+    assert "first order" not in shallow.stderr, shallow.stderr
+
+
+def test_info_says_the_scan_is_outside_first_order(cli, tmp_path):
+    deep = cli("info", str(_grating_file(tmp_path, 60.0)), "--pixel-size", PIXEL, "--json")
+    assert deep.returncode == 0, deep.stderr
+    fo = json.loads(deep.stdout)["first_order"]
+    assert fo["within"] is False and fo["band_rms_m"] == pytest.approx(60e-9 / 8**0.5, rel=0.01)
+    assert deep.stderr.count("outside first order") == 1
+    shallow = cli("info", str(_grating_file(tmp_path, 15.0)), "--pixel-size", PIXEL, "--json")
+    assert json.loads(shallow.stdout)["first_order"]["within"] is True and "first order" not in shallow.stderr
+
+
+def test_albedo_bound_note_when_the_scatter_loss_saturates():
+    """Physical units, band RMS 60 nm: the glossy's loss reaches 1 at 380 nm; the check and its note say so."""
+    from structcolor.precompute.first_order import first_order_note
+
+    check = first_order_check(60e-9, 1.0, 60e-9, "rayleigh-rice")
+    assert check["within"] is False and check["albedo_bound_holds"] is False
+    # the loss does saturate there: nothing is left of the specular beam at 380 nm, normal incidence
+    normal = brdf.direction(0.0, 0.0)
+    assert float(brdf.specular_loss((60e-9) ** 2, normal, normal, [380.0], 1.0)[0]) == 0.0
+    assert "albedo bound does not hold" in first_order_note(check, 60e-9)
+    assert first_order_check(60e-9, 1.0, 1e-9, "rayleigh-rice")["albedo_bound_holds"] is True  # relative units' RMS
+    assert first_order_check(5e-9, 1.0, 5e-9, "paper")["albedo_bound_holds"] is False  # no loss term
+
+
+def test_limit_brackets_rcwa():
+    """One grating (air, T 600 nm, 60 nm deep, 30°) at two wavelengths: 4π σ/λ = 0.38 (700 nm) is within
+    10 % of RCWA, 0.44 (600 nm) is beyond it; the limit lies between."""
+    pytest.importorskip("grcwa")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import first_order as bench
+
+    ratios = {}
+    for lam in (700.0, 600.0):
+        row = bench.validity_row("air", 600.0, 60.0, 30.0, lam)
+        ratios[round(row["rayleigh"], 3)] = row["rr_over_rcwa"]
+    (g_in, r_in), (g_out, r_out) = sorted(ratios.items())
+    assert g_in < FIRST_ORDER_LIMIT <= g_out
+    assert abs(r_in - 1.0) <= 0.10 < abs(r_out - 1.0), ratios
+
+
+def test_panel_says_outside_first_order(tmp_path, user_dir):
+    bpy = pytest.importorskip("bpy")
+    from types import SimpleNamespace
+
+    import structcolor
+    from structcolor.addon import panels, state
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.tables import build_tables, write_tables
+
+    bpy.ops.wm.read_homefile(use_factory_startup=True)
+    structcolor.register()
+    try:
+        s = bpy.context.scene.structcolor
+        params = BuildParams(period_mean_m=PERIOD_M, period_std_m=0.1 * PERIOD_M, medium_ior=1.0, resolution=128)
+        for depth, outside in ((60e-9, True), (15e-9, False)):
+            d = write_tables(build_tables(sinusoidal_grating(PERIOD_M, depth, size_px=256), params), tmp_path / f"p{depth:g}")
+            state.show_tables(s, d)
+            s.scan_loaded, s.tables_ready = True, True
+            log: list = []
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from test_addon import _FakeLayout
+
+            panels.draw_main(_FakeLayout(log), SimpleNamespace(scene=bpy.context.scene, space_data=None))
+            labels = " ".join(text for kind, text in log if kind == "label")
+            assert ("outside first order" in labels) is outside, labels
+    finally:
+        structcolor.unregister()
+        bpy.ops.wm.read_homefile(use_factory_startup=True)
