@@ -61,6 +61,9 @@ SLOW_TESTS = frozenset({
     "test_tables.py::TestReferenceValues::test_rendered_expectation_matches_material",
     "test_tables.py::TestWriteAndCache::test_killed_build_leaves_no_partial_folder",
     "test_tables.py::test_every_real_file_builds_finite_tables",
+    "test_first_order.py::test_limit_brackets_rcwa",  # RCWA (grcwa) solves and 1024² grating builds
+    "test_specular_loss.py::test_loss_matches_rcwa_zeroth_order_at_0_to_40_degrees",
+    "test_band_power.py::test_default_layer_blur_matches_rcwa",
 })
 
 
