@@ -188,9 +188,12 @@ def _scan_first_order(hf, period_m: float) -> dict | None:
     ``None`` when the scan has no band to judge (no clear period, or one the scan cannot resolve).
     """
     from .precompute.first_order import scan_first_order
+    from .precompute.params import BuildParams, default_period_std_m
 
+    if not math.isfinite(period_m):
+        return None
     try:
-        check = scan_first_order(hf, period_mean_m=period_m)
+        check = scan_first_order(hf, BuildParams(period_mean_m=period_m, period_std_m=default_period_std_m(period_m)))
     except UserError:
         return None
     _note_first_order(check, "the default build (detected band, default medium)")

@@ -199,6 +199,9 @@ _SCHEMA: dict[str, Callable[[object], bool]] = {
     "first_order.rayleigh_parameter": lambda v: _number(v) and v >= 0,
     "first_order.within": lambda v: isinstance(v, bool),
     "first_order.albedo_bound_holds": lambda v: isinstance(v, bool),
+    "first_order.albedo_over_fresnel": lambda v: v is None or (_number(v) and v >= 0),
+    "first_order.limit": lambda v: _number(v) and v > 0,
+    "first_order.model": lambda v: v in MODELS,
     **{f"files.{role}": (lambda v: isinstance(v, str) and v.endswith(".exr") and Path(v).name == v) for role in TABLE_FILES},
 }
 

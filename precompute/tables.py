@@ -34,7 +34,7 @@ from .direct_table import (
     relative_scale_m4,
 )
 from .errors import UserError
-from .first_order import first_order_check
+from .first_order import first_order_check, white_furnace
 from .heightfield import HeightField, check_plausible_heights
 from .limits import check, check_band, check_build_memory
 from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
@@ -187,7 +187,6 @@ def build_tables(
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     scan_hash = hf.content_hash()
     band_rms = math.sqrt(max(variance, 0.0))
-    shaded_rms = math.sqrt(max(float(spectrum.sum()) * spec.texel_per_m**2 * scales[units], 0.0))
     manifest = {
         "structcolor_tables": TABLES_FORMAT,
         "generator": f"structcolor {__version__}",
@@ -256,7 +255,6 @@ def build_tables(
             "lam_step_nm": DIRECT_LAM_STEP_NM,
             "units": units,
         },
-        "first_order": first_order_check(band_rms, params.medium_ior, shaded_rms, model),
         "medium": reach,
         "diffraction_visible": reach["diffraction_visible"],
         "wavelengths_nm": [VISIBLE_NM[0], VISIBLE_NM[1], 1.0],
@@ -268,9 +266,7 @@ def build_tables(
         },
         "seconds": 0.0,
     }
-    manifest["seconds"] = time.perf_counter() - t0
-    report(1.0, "tables done")
-    return Tables(
+    tables = Tables(
         spectrum=spectrum,
         f_max_per_m=spec.f_max_per_m,
         psd_scale_m4=scales,
@@ -283,3 +279,9 @@ def build_tables(
         direct=direct,
         model=model,
     )
+    report(0.95, "white furnace")
+    furnace = white_furnace(tables, units) if model == "rayleigh-rice" else None
+    manifest["first_order"] = first_order_check(band_rms, params.medium_ior, furnace, model)
+    manifest["seconds"] = time.perf_counter() - t0
+    report(1.0, "tables done")
+    return tables

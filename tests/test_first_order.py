@@ -44,7 +44,10 @@ def test_deep_grating_build_is_outside_first_order_shallow_is_not(cli, tmp_path,
     assert fo["within"] is False and fo["rayleigh_parameter"] == pytest.approx(rayleigh_parameter(60e-9 / 8**0.5, 1.0), rel=1e-3)
     notes = [line for line in deep.stderr.splitlines() if "first order" in line]
     assert len(notes) == 1 and "outside first order" in notes[0] and "0.70" in notes[0], deep.stderr
-    assert fo["albedo_bound_holds"] is True and "the albedo bound holds" in notes[0]
+    # the furnace (1.035 F at 60°, 700 nm in physical units) decides the note's second half
+    assert fo["albedo_bound_holds"] is (fo["albedo_over_fresnel"] <= 1.02)
+    assert ("the albedo bound holds" in notes[0]) is fo["albedo_bound_holds"]
+    assert units == "relative" or not fo["albedo_bound_holds"]
     manifest = json.loads((deep_dir / "manifest.json").read_text())
     assert manifest["first_order"]["within"] is False and manifest["first_order"]["limit"] == FIRST_ORDER_LIMIT
     cached, _ = _build(cli, tmp_path, 60.0, "--units", units)  # a cache hit says it too
@@ -52,8 +55,12 @@ def test_deep_grating_build_is_outside_first_order_shallow_is_not(cli, tmp_path,
 
     shallow, _ = _build(cli, tmp_path, 15.0, "--units", units)
     fo = json.loads(shallow.stdout)["first_order"]
-    assert fo["within"] is True and fo["albedo_bound_holds"] is True and fo["rayleigh_parameter"] < 0.2
-    assert "first order" not in shallow.stderr, shallow.stderr
+    assert fo["within"] is True and fo["rayleigh_parameter"] < 0.2
+    assert "outside first order" not in shallow.stderr, shallow.stderr
+    # a note only where the furnace fails (relative units scale this sharp grating to the energy cap)
+    assert shallow.stderr.count("first order") == (0 if fo["albedo_bound_holds"] else 1), shallow.stderr
+    if units == "physical":
+        assert fo["albedo_bound_holds"] is True and shallow.stderr == ""
 
 
 def test_info_says_the_scan_is_outside_first_order(cli, tmp_path):
@@ -63,21 +70,59 @@ def test_info_says_the_scan_is_outside_first_order(cli, tmp_path):
     assert fo["within"] is False and fo["band_rms_m"] == pytest.approx(60e-9 / 8**0.5, rel=0.01)
     assert deep.stderr.count("outside first order") == 1
     shallow = cli("info", str(_grating_file(tmp_path, 15.0)), "--pixel-size", PIXEL, "--json")
-    assert json.loads(shallow.stdout)["first_order"]["within"] is True and "first order" not in shallow.stderr
+    assert json.loads(shallow.stdout)["first_order"]["within"] is True and "outside first order" not in shallow.stderr
 
 
-def test_albedo_bound_note_when_the_scatter_loss_saturates():
-    """Physical units, band RMS 60 nm: the glossy's loss reaches 1 at 380 nm; the check and its note say so."""
-    from structcolor.precompute.first_order import first_order_note
+def test_albedo_bound_is_the_furnace_of_the_tables(tmp_path):
+    """first_order.albedo_over_fresnel is the white furnace of tests/test_physics.py (its own quadrature of
+    the glossy) on the tables' sampled incidences; a 60 nm grating in physical units exceeds F + 2 % and
+    says so; the paper model is never held to the bound."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_physics import glossy_albedo
 
-    check = first_order_check(60e-9, 1.0, 60e-9, "rayleigh-rice")
-    assert check["within"] is False and check["albedo_bound_holds"] is False
-    # the loss does saturate there: nothing is left of the specular beam at 380 nm, normal incidence
-    normal = brdf.direction(0.0, 0.0)
-    assert float(brdf.specular_loss((60e-9) ** 2, normal, normal, [380.0], 1.0)[0]) == 0.0
-    assert "albedo bound does not hold" in first_order_note(check, 60e-9)
-    assert first_order_check(60e-9, 1.0, 1e-9, "rayleigh-rice")["albedo_bound_holds"] is True  # relative units' RMS
-    assert first_order_check(5e-9, 1.0, 5e-9, "paper")["albedo_bound_holds"] is False  # no loss term
+    from structcolor.precompute import first_order as fo
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.tables import build_tables
+
+    params = BuildParams(period_mean_m=PERIOD_M, period_std_m=0.1 * PERIOD_M, medium_ior=1.0, resolution=128)
+    hf = sinusoidal_grating(PERIOD_M, 60e-9, size_px=256)
+    phys = build_tables(hf, params, units="physical")
+    check = phys.manifest["first_order"]
+    lam = np.array(fo.FURNACE_LAM_NM)
+    worst = 0.0
+    for theta in (30.0, 60.0):  # where the uniform-cos θo quadrature resolves the lobe
+        fres = float(brdf.fresnel_dielectric(np.cos(np.radians(theta)), 1.0, phys.n2))
+        for phi in fo.FURNACE_PHI_DEG:
+            wi = brdf.direction(theta, phi)
+            total = glossy_albedo(phys, wi, lam_nm=lam, units="physical") + brdf.diffraction_efficiency(phys, wi, lam, "physical")
+            worst = max(worst, float(np.max(total / fres)))
+    assert check["albedo_at"]["theta_deg"] in (30.0, 60.0)
+    assert check["albedo_over_fresnel"] == pytest.approx(worst, rel=2e-3)
+    assert check["albedo_over_fresnel"] > fo.ALBEDO_BOUND and check["albedo_bound_holds"] is False
+    assert "albedo bound does not hold" in fo.first_order_note(check, 21.2e-9)
+    paper = build_tables(hf, params, units="relative", model="paper").manifest["first_order"]
+    assert paper["albedo_bound_holds"] is False and paper["albedo_over_fresnel"] is None
+
+
+def test_glossy_albedo_matches_a_fine_grid():
+    """The furnace's Gauss–Hermite glossy albedo against a fine (θo, φo) grid about the lobe, 0–89°."""
+    from structcolor.precompute.first_order import glossy_albedo_rgb_free
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.tables import build_tables
+
+    t = build_tables(sinusoidal_grating(PERIOD_M, 15e-9, size_px=128), BuildParams(
+        period_mean_m=PERIOD_M, period_std_m=0.1 * PERIOD_M, medium_ior=1.33, resolution=64), units="physical")
+    for theta in (0.0, 45.0, 75.0, 89.0):
+        wi = brdf.direction(theta, 0.0)
+        got = glossy_albedo_rgb_free(t, wi, np.array([1e6]), "physical")[0]  # λ = 1 mm: nothing lost
+        tho = np.radians(np.linspace(max(theta - 30.0, 0.0), 90.0, 3000))
+        half = 180.0 if theta < 30.0 else 30.0  # about the normal the lobe spans every azimuth
+        pho = np.radians(180.0 + np.linspace(-half, half, 2400))
+        tt, pp = np.meshgrid(tho, pho, indexing="ij")
+        wo = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=-1).reshape(-1, 3)
+        dw = (tho[1] - tho[0]) * (pho[1] - pho[0]) * np.sin(tt).ravel()
+        ref = float(np.sum(brdf.glossy_per_sr(t, wi, wo) * wo[:, 2] * dw))
+        assert got == pytest.approx(ref, rel=0.01), (theta, got, ref)
 
 
 def test_limit_brackets_rcwa():
