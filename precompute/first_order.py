@@ -20,7 +20,7 @@ two need not balance at every angle (a shallow 230 nm grating in water reads
 1.022 F), and once the loss reaches 1 (a deep scan in physical units) nothing
 is left to give up.  So each build runs the white furnace of
 tests/test_physics.py on its own tables at a few incidences, azimuths and
-wavelengths (:func:`white_furnace`, ≈ 0.5 s on 512² tables) and records the
+wavelengths (:func:`white_furnace`, ≈ 0.1 s on any tables) and records the
 largest ratio; the ``paper`` model, which has no loss term, is not held to it.
 """
 
@@ -112,8 +112,8 @@ def first_order_note(check: dict[str, object], band_rms_m: float | None = None) 
     --------
     >>> check = first_order_check(21.2e-9, 1.0, {"albedo_over_fresnel": 1.01, "theta_deg": 60.0, "lambda_nm": 380.0},
     ...                           "rayleigh-rice")
-    >>> first_order_note(check, 21.2e-9)[:58]
-    'outside first order: band RMS 21.2 nm, 4π n1 σ/λ = 0.70 at'
+    >>> first_order_note(check, 21.2e-9)[:66]
+    'outside first order: band RMS 21.2 nm, 4π n1 σ/λ = 0.701 at 380 nm'
     """
     g = float(check["rayleigh_parameter"])  # type: ignore[arg-type]
     holds = bool(check["albedo_bound_holds"])
@@ -123,9 +123,9 @@ def first_order_note(check: dict[str, object], band_rms_m: float | None = None) 
     lam = f"{VISIBLE_NM[0]:.0f} nm"
     rms = f"band RMS {band_rms_m * 1e9:.1f} nm, " if band_rms_m is not None else ""
     if check["within"]:
-        head = f"within first order ({rms}4π n1 σ/λ = {g:.2f} at {lam})"
+        head = f"within first order ({rms}4π n1 σ/λ = {g:.3f} at {lam})"
     else:
-        head = (f"outside first order: {rms}4π n1 σ/λ = {g:.2f} at {lam} exceeds {check['limit']} "
+        head = (f"outside first order: {rms}4π n1 σ/λ = {g:.3f} at {lam} exceeds {check['limit']} "
                 "(there first-order efficiency is more than 10 % above RCWA's)")
     if holds:
         tail = "the albedo bound holds"
@@ -143,6 +143,8 @@ def first_order_note(check: dict[str, object], band_rms_m: float | None = None) 
 FURNACE_THETA_DEG = (0.0, 30.0, 45.0, 60.0, 75.0, 85.0, 89.9)
 FURNACE_PHI_DEG = (0.0, 90.0)
 FURNACE_LAM_NM = (380.0, 450.0, 550.0, 700.0)
+#: Largest spectrum side the furnace sums the diffraction over (:func:`_furnace_tables`).
+FURNACE_MAX_RESOLUTION = 128
 #: Gauss–Hermite nodes per slope axis of the glossy's albedo (a 2-D Gaussian in the half-vector's slopes).
 _HERMITE_NODES = 24
 
@@ -179,16 +181,37 @@ def glossy_albedo_rgb_free(tables: "Tables", wi: "NDArray[np.float64]", lam_nm: 
     return (weight[up] * jac) @ keep
 
 
+def _furnace_tables(tables: "Tables") -> "Tables":
+    """``tables`` with the spectrum averaged over k × k blocks to at most :data:`FURNACE_MAX_RESOLUTION` a side.
+
+    The mean keeps the power (``Σ T · texel²``), and the efficiency, a smooth
+    angular factor times the power, moves by a fraction of a percent (the block
+    centre stands for its texels); a side without a divisor that leaves at
+    least 64 texels is kept as it is.
+    """
+    import dataclasses
+
+    n = tables.resolution
+    k = next(k for k in range(1, n + 1) if n % k == 0 and n // k <= FURNACE_MAX_RESOLUTION)
+    if k == 1 or n // k < 64:
+        return tables
+    coarse = tables.spectrum.reshape(n // k, k, n // k, k).mean(axis=(1, 3))
+    return dataclasses.replace(tables, spectrum=coarse, alias=None, direct=None)
+
+
 def white_furnace(tables: "Tables", units: str | None = None) -> dict[str, float]:
     """The largest (glossy less its loss + diffraction) / Fresnel reflectance over the sampled incidences.
 
     :data:`FURNACE_THETA_DEG` × :data:`FURNACE_PHI_DEG` × :data:`FURNACE_LAM_NM`; the
-    diffraction is :func:`.brdf.diffraction_efficiency`.  Returns
-    ``albedo_over_fresnel`` and where it is largest (``theta_deg``, ``lambda_nm``).
+    diffraction is :func:`.brdf.diffraction_efficiency` (on :func:`_furnace_tables`:
+    a 4096² spectrum would cost minutes).  Returns ``albedo_over_fresnel`` and
+    where it is largest (``theta_deg``, ``lambda_nm``).
     """
     import numpy as np
 
     from . import brdf
+
+    tables = _furnace_tables(tables)
 
     lam = np.asarray(FURNACE_LAM_NM)
     best = {"albedo_over_fresnel": 0.0, "theta_deg": 0.0, "lambda_nm": float(lam[0])}

@@ -169,3 +169,19 @@ def test_panel_says_outside_first_order(tmp_path, user_dir):
     finally:
         structcolor.unregister()
         bpy.ops.wm.read_homefile(use_factory_startup=True)
+
+
+def test_furnace_on_coarse_blocks_equals_the_full_sum(monkeypatch):
+    """The furnace sums 512² tables over 4 × 4 blocks: the same largest ratio as over every texel (1e-3)."""
+    from structcolor.precompute import first_order as fo
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.tables import build_tables
+
+    t = build_tables(sinusoidal_grating(PERIOD_M, 30e-9, size_px=256), BuildParams(
+        period_mean_m=PERIOD_M, period_std_m=0.1 * PERIOD_M, medium_ior=1.0, resolution=512), units="physical")
+    assert fo._furnace_tables(t).resolution == fo.FURNACE_MAX_RESOLUTION < t.resolution
+    coarse = fo.white_furnace(t, "physical")
+    monkeypatch.setattr(fo, "FURNACE_MAX_RESOLUTION", 512)
+    full = fo.white_furnace(t, "physical")
+    assert coarse["albedo_over_fresnel"] == pytest.approx(full["albedo_over_fresnel"], rel=1e-3)
+    assert (coarse["theta_deg"], coarse["lambda_nm"]) == (full["theta_deg"], full["lambda_nm"])

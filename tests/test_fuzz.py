@@ -249,7 +249,8 @@ class TestLimits:
         out, err = capsys.readouterr()
         data = json.loads(out)
         assert rc == 0 and data["pixel_size_m"][0] == pytest.approx(2.6667e-7, rel=1e-3)
-        assert "--pixel-size ignored" in data["note"] and err.count("\n") == 1 and "--pixel-size ignored" in err
+        # one note on the pixel size (info adds its first-order note on a line of its own)
+        assert "--pixel-size ignored" in data["note"] and sum("--pixel-size ignored" in line for line in err.splitlines()) == 1
 
     def test_build_memory_refused_with_the_need(self, monkeypatch):
         monkeypatch.setattr(limits, "available_memory_bytes", lambda: 50 * 1024**2)
