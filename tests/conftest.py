@@ -64,6 +64,8 @@ SLOW_TESTS = frozenset({
     "test_first_order.py::test_limit_brackets_rcwa",  # RCWA (grcwa) solves and 1024² grating builds
     "test_specular_loss.py::test_loss_matches_rcwa_zeroth_order_at_0_to_40_degrees",
     "test_band_power.py::test_default_layer_blur_matches_rcwa",
+    "test_first_order.py::test_glossy_albedo_matches_a_fine_grid",  # 4 × 1.2M glossy evaluations
+    "test_first_order.py::test_furnace_on_coarse_blocks_equals_the_full_sum",
 })
 
 

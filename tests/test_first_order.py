@@ -115,9 +115,9 @@ def test_glossy_albedo_matches_a_fine_grid():
     for theta in (0.0, 45.0, 75.0, 89.0):
         wi = brdf.direction(theta, 0.0)
         got = glossy_albedo_rgb_free(t, wi, np.array([1e6]), "physical")[0]  # λ = 1 mm: nothing lost
-        tho = np.radians(np.linspace(max(theta - 30.0, 0.0), 90.0, 3000))
+        tho = np.radians(np.linspace(max(theta - 30.0, 0.0), 90.0, 1200))
         half = 180.0 if theta < 30.0 else 30.0  # about the normal the lobe spans every azimuth
-        pho = np.radians(180.0 + np.linspace(-half, half, 2400))
+        pho = np.radians(180.0 + np.linspace(-half, half, 1000))
         tt, pp = np.meshgrid(tho, pho, indexing="ij")
         wo = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=-1).reshape(-1, 3)
         dw = (tho[1] - tho[0]) * (pho[1] - pho[0]) * np.sin(tt).ravel()
