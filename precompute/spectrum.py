@@ -259,8 +259,9 @@ def _layer_blur(psd: NDArray[np.float64], band: NDArray[np.float64], sigma_px: f
     The blur spreads each line over ±σ_m (0.41 cycles/µm by default: wider
     than a ±10 % band about a 450 nm period), so the second band-pass cuts
     most of a sharp grating's power; the paper's relative units normalise
-    that away, physical units would lose it (a shallow 450 nm sinusoid kept
-    0.32–0.60× its diffraction).  The blurred, band-passed spectrum is
+    that away, physical units would lose it (unnormalised, a shallow 450 nm
+    sinusoid keeps 0.42 of its band power and 0.32–0.60× of its
+    diffraction).  The blurred, band-passed spectrum is
     therefore rescaled to the power the band holds without the blur,
     ``Σ band · PSD``: the blur reshapes the spectrum inside the band, it does
     not change how much the surface scatters.  Returns the spectrum
@@ -274,8 +275,10 @@ def _layer_blur(psd: NDArray[np.float64], band: NDArray[np.float64], sigma_px: f
     blurred *= band
     blurred = np.where(np.isfinite(blurred) & (blurred > 0), blurred, 0.0)
     target, got = float(unblurred.sum()), float(blurred.sum())
-    if not (got > 0.0 and math.isfinite(target / got)):  # nothing left in the band (or nothing there): keep it unblurred
-        return unblurred, (0.0 if target > 0.0 else 1.0)
+    if not target > 0.0:  # no power in the band: nothing to keep
+        return unblurred, 1.0
+    if not (got > 0.0 and math.isfinite(target / got)):  # the blur left nothing in the band: keep it unblurred
+        return unblurred, 0.0
     blurred *= target / got
     return blurred, got / target
 
