@@ -17,7 +17,7 @@ profiles and solver set-up as ``bench/rcwa.py``), air (n1 = 1) and water
     the first-order reflected scatter ``efficiency / R_flat``.
 
 Usage: ``.venv/bin/python bench/first_order.py [validity|specular]`` (both by
-default; ≈ 3 min on 2 cores); writes ``results/first_order.json`` and prints
+default; 6.5 CPU-minutes); writes ``results/first_order.json`` and prints
 Markdown tables (bench/README.md holds them).
 """
 
