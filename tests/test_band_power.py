@@ -28,11 +28,12 @@ GEOMETRIES = [(0.0, 400.0), (30.0, 500.0), (60.0, 600.0), (45.0, 450.0)]
 
 
 @functools.lru_cache(maxsize=None)
-def _tables(layers_sigma_per_um: float, filt: str = "ideal"):
+def _tables(layers_sigma_per_um: float, filt: str = "ideal", shipped: bool = False):
+    """Physical-unit tables of the grating; ``shipped``: the coherence window and scattering blur as shipped, else off."""
     hf = sinusoidal_grating(PERIOD_M, DEPTH_M, size_px=512)  # 32 whole periods
+    rest = {} if shipped else {"coherence_fwhm_m": float("inf"), "scatter_blur": 0.0}
     params = BuildParams(period_mean_m=PERIOD_M, period_std_m=0.1 * PERIOD_M, medium_ior=1.0, material_ior=1.56,
-                         layers_sigma_per_um=layers_sigma_per_um, filter=filt, coherence_fwhm_m=float("inf"),
-                         scatter_blur=0.0, resolution=512)
+                         layers_sigma_per_um=layers_sigma_per_um, filter=filt, resolution=512, **rest)
     return build_tables(hf, params, units="physical")
 
 
@@ -62,11 +63,13 @@ def test_manifest_says_what_the_layer_blur_kept():
     assert "without the blur" in blurred.manifest["band"]["power"]
 
 
+@pytest.mark.parametrize("shipped", [False, True])
 @pytest.mark.parametrize("theta, lam", GEOMETRIES)
-def test_default_layer_blur_keeps_the_diffracted_power(theta, lam):
-    """Diffraction efficiency of the default layer blur within 10 % of the ``--layers-sigma 0`` build."""
-    blurred = _efficiency(_tables(BuildParams().layers_sigma_per_um), theta, lam)
-    sharp = _efficiency(_tables(0.0), theta, lam)
+def test_default_layer_blur_keeps_the_diffracted_power(theta, lam, shipped):
+    """Diffraction efficiency of the default layer blur within 10 % of the ``--layers-sigma 0`` build
+    (measured 0.954–1.017×), the other options off or as shipped."""
+    blurred = _efficiency(_tables(BuildParams().layers_sigma_per_um, shipped=shipped), theta, lam)
+    sharp = _efficiency(_tables(0.0, shipped=shipped), theta, lam)
     assert sharp > 0 and abs(blurred / sharp - 1.0) <= 0.10, blurred / sharp
 
 
