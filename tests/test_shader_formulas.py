@@ -205,7 +205,7 @@ def test_specular_keep_strip(tmp_path):
     for n1 in (1.0, 1.33):
         b = np.zeros_like(a)
         b[..., 0] = n1
-        got = render_strip(tmp_path, 6, a, b)
+        got = render_strip(tmp_path, 8, a, b)
         af = _f32(a)
         lift = lambda c: np.stack([np.sqrt(1.0 - c * c), np.zeros_like(c), c], axis=-1)  # noqa: E731
         want = np.stack([brdf.specular_loss_rgb(float(s2) * 1e-18, lift(x), lift(y), float(np.float32(n1)))
