@@ -16,9 +16,9 @@ shortest visible λ: a build is *within first order* when
 The albedo bound (glossy + diffraction ≤ the Fresnel reflectance + 2 %) is
 what the glossy's scatter loss (:func:`.brdf.specular_loss`) is for, but the
 loss is Bennett–Porteus' while the diffraction is the spectrum's own, and the
-two need not balance at every angle (a shallow 230 nm grating in water reads
-1.022 F), and once the loss reaches 1 (a deep scan in physical units) nothing
-is left to give up.  So each build runs the white furnace of
+two need not balance at every angle (a 30 nm-deep 450 nm sinusoid in air
+reads 1.067 F in relative units), and once the loss reaches 1 (a deep scan in
+physical units) nothing is left to give up.  So each build runs the white furnace of
 tests/test_physics.py on its own tables at a few incidences, azimuths and
 wavelengths (:func:`white_furnace`, ≈ 0.1 s on any tables) and records the
 largest ratio; the ``paper`` model, which has no loss term, is not held to it.
@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from .table_layout import Tables
 
 __all__ = ["FIRST_ORDER_LIMIT", "FIRST_ORDER_RULE", "ALBEDO_BOUND", "rayleigh_parameter", "first_order_check", "first_order_note",
-           "glossy_albedo_rgb_free", "white_furnace", "scan_first_order"]
+           "glossy_directional_albedo", "white_furnace", "scan_first_order"]
 
 #: Largest ``4π n1 σ_band / λ`` at which first-order (Rayleigh–Rice) efficiency stays within 10 % of RCWA
 #: (measured: ``bench/first_order.py validity``).
@@ -149,7 +149,7 @@ FURNACE_MAX_RESOLUTION = 128
 _HERMITE_NODES = 24
 
 
-def glossy_albedo_rgb_free(tables: "Tables", wi: "NDArray[np.float64]", lam_nm: "NDArray[np.float64]", units: str | None = None) -> "NDArray[np.float64]":
+def glossy_directional_albedo(tables: "Tables", wi: "NDArray[np.float64]", lam_nm: "NDArray[np.float64]", units: str | None = None) -> "NDArray[np.float64]":
     """∫ glossy · what it keeps · cos θo dωo for light from ``wi``, per wavelength (shape ``(L,)``).
 
     A Beckmann lobe's ``D(h) cos θh dωh`` is a 2-D Gaussian of variance α²/2
@@ -219,7 +219,7 @@ def white_furnace(tables: "Tables", units: str | None = None) -> dict[str, float
         fres = float(brdf.fresnel_dielectric(math.cos(math.radians(theta)), tables.n1, tables.n2))
         if not fres > 0.0:
             continue
-        glossy = glossy_albedo_rgb_free(tables, brdf.direction(theta, 0.0), lam, units)  # rotation-invariant
+        glossy = glossy_directional_albedo(tables, brdf.direction(theta, 0.0), lam, units)  # rotation-invariant
         for phi in FURNACE_PHI_DEG:
             ratio = (glossy + brdf.diffraction_efficiency(tables, brdf.direction(theta, phi), lam, units)) / fres
             k = int(np.argmax(ratio))

@@ -44,7 +44,7 @@ def test_deep_grating_build_is_outside_first_order_shallow_is_not(cli, tmp_path,
     assert fo["within"] is False and fo["rayleigh_parameter"] == pytest.approx(rayleigh_parameter(60e-9 / 8**0.5, 1.0), rel=1e-3)
     notes = [line for line in deep.stderr.splitlines() if "first order" in line]
     assert len(notes) == 1 and "outside first order" in notes[0] and "0.70" in notes[0], deep.stderr
-    # the furnace (1.035 F at 60°, 700 nm in physical units) decides the note's second half
+    # the furnace (1.037 F at 60°, 700 nm in physical units) decides the note's second half
     assert fo["albedo_bound_holds"] is (fo["albedo_over_fresnel"] <= 1.02)
     assert ("the albedo bound holds" in notes[0]) is fo["albedo_bound_holds"]
     assert units == "relative" or not fo["albedo_bound_holds"]
@@ -106,7 +106,7 @@ def test_albedo_bound_is_the_furnace_of_the_tables(tmp_path):
 
 def test_glossy_albedo_matches_a_fine_grid():
     """The furnace's Gauss–Hermite glossy albedo against a fine (θo, φo) grid about the lobe, 0–89°."""
-    from structcolor.precompute.first_order import glossy_albedo_rgb_free
+    from structcolor.precompute.first_order import glossy_directional_albedo
     from structcolor.precompute.params import BuildParams
     from structcolor.precompute.tables import build_tables
 
@@ -114,7 +114,7 @@ def test_glossy_albedo_matches_a_fine_grid():
         period_mean_m=PERIOD_M, period_std_m=0.1 * PERIOD_M, medium_ior=1.33, resolution=64), units="physical")
     for theta in (0.0, 45.0, 75.0, 89.0):
         wi = brdf.direction(theta, 0.0)
-        got = glossy_albedo_rgb_free(t, wi, np.array([1e6]), "physical")[0]  # λ = 1 mm: nothing lost
+        got = glossy_directional_albedo(t, wi, np.array([1e6]), "physical")[0]  # λ = 1 mm: nothing lost
         tho = np.radians(np.linspace(max(theta - 30.0, 0.0), 90.0, 1200))
         half = 180.0 if theta < 30.0 else 30.0  # about the normal the lobe spans every azimuth
         pho = np.radians(180.0 + np.linspace(-half, half, 1000))
