@@ -16,8 +16,8 @@ runs a few of these cases.
 
 ``--defaults`` measures what a user gets instead: sinusoids built with the
 default options of ``structcolor build`` (only the period given: layer blur,
-coherence window, scattering blur and resolution as shipped) beside the
-ideal-grating build, in water (T 190–230 nm, θi 45–88°) and in air
+coherence window, scattering blur and resolution as shipped), the same with
+``--layers-sigma 0`` (an ideal grating has one layer) and the ideal-grating build, in water (T 190–230 nm, θi 45–88°) and in air
 (T 300–600 nm, θi 0–80°), every first order that propagates up to
 |sin θo| = 0.97 and some that do not (RCWA gives them nothing); writes
 ``results/rcwa_defaults.json`` (≈ 10 min on 2 cores).
@@ -163,12 +163,14 @@ def run_defaults(cases: list[tuple] | None = None) -> list[dict]:
     for medium, n1, t_nm, d_nm, theta, lam in (default_cases() if cases is None else cases):
         ref = rcwa_diffracted_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, n1)
         ideal = structcolor_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, "rayleigh-rice", n1, "ideal")
+        one = structcolor_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, "rayleigh-rice", n1, "no-layers")
         dflt = structcolor_fraction("sinusoid", t_nm * 1e-9, d_nm * 1e-9, theta, lam, "rayleigh-rice", n1, "default")
         so = first_order_sin(theta, lam, t_nm, n1)
         rows.append({"medium": medium, "n1": n1, "period_nm": t_nm, "depth_nm": d_nm, "theta_i_deg": theta,
                      "lambda_nm": lam, "sin_theta_o": so, "propagating": abs(so) < 1.0, "rcwa": ref,
-                     "ideal": ideal, "default": dflt,
+                     "ideal": ideal, "no_layers": one, "default": dflt,
                      "ideal_over_rcwa": ideal / ref if abs(so) < 1.0 else None,
+                     "no_layers_over_rcwa": one / ref if abs(so) < 1.0 else None,
                      "default_over_rcwa": dflt / ref if abs(so) < 1.0 else None})
     return rows
 
@@ -184,19 +186,23 @@ def main_defaults() -> None:
         return [float(v.min()), float(np.median(v)), float(v.max())] if v.size else []
 
     within = sum(abs(r["default_over_rcwa"] - 1.0) <= 0.10 for r in prop)
+    within_one = sum(abs(r["no_layers_over_rcwa"] - 1.0) <= 0.10 for r in prop)
     summary = {"cases": len(rows), "propagating": len(prop), "default_within_10pct": within,
+               "no_layers_within_10pct": within_one,
                "default_over_rcwa": span("default_over_rcwa", prop), "ideal_over_rcwa": span("ideal_over_rcwa", prop),
+               "no_layers_over_rcwa": span("no_layers_over_rcwa", prop),
                "evanescent_rcwa_max": max((r["rcwa"] for r in evan), default=0.0),
                "evanescent_default_max": max((r["default"] for r in evan), default=0.0),
+               "evanescent_no_layers_max": max((r["no_layers"] for r in evan), default=0.0),
                "seconds": time.perf_counter() - t0}
     (ROOT / "bench" / "results" / "rcwa_defaults.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=2))
-    print("| medium | T nm | depth nm | θi | λ nm | sin θo | RCWA | ideal/RCWA | default/RCWA | default |")
+    print("| medium | T nm | depth nm | θi | λ nm | sin θo | RCWA | ideal/RCWA | no layers/RCWA | default/RCWA |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ratio = (lambda k: f"{r[k]:.3f}" if r[k] is not None else "—")
         print(f"| {r['medium']} | {r['period_nm']:.0f} | {r['depth_nm']:.0f} | {r['theta_i_deg']:.0f}° | {r['lambda_nm']:.0f} | "
-              f"{r['sin_theta_o']:+.3f} | {r['rcwa']:.2e} | {ratio('ideal_over_rcwa')} | {ratio('default_over_rcwa')} | "
-              f"{r['default']:.2e} |")
+              f"{r['sin_theta_o']:+.3f} | {r['rcwa']:.2e} | {ratio('ideal_over_rcwa')} | {ratio('no_layers_over_rcwa')} | "
+              f"{ratio('default_over_rcwa')} |")
     print(json.dumps(summary))
 
 
