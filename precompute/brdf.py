@@ -53,8 +53,8 @@ Blinn–Phong exponent, ``α = sqrt(2/(e+2))``) with the model's Fresnel at
 ``wo·h`` and the height-correlated Smith shadowing Cycles uses.  In the
 ``rayleigh-rice`` model the glossy loses what the diffraction scatters
 (first-order perturbation theory, the Debye–Waller / total-integrated-scatter
-loss ``1 − (4π n1 σ cos θo/λ)²``, σ² the spectrum's height variance:
-:func:`specular_loss`), so glossy + diffraction stays within the Fresnel
+loss ``1 − (4π n1 σ/λ)² cos θi cos θo``, σ² the spectrum's height variance:
+:func:`specular_loss`, reciprocal), so glossy + diffraction stays within the Fresnel
 reflectance of the interface (the white furnace in tests/test_physics.py).
 
 :func:`material_rgb_per_sr` is the one BRDF both shading paths estimate:
@@ -407,9 +407,9 @@ def diffraction_per_sr(
 ) -> NDArray[np.float64]:
     """First-order diffraction BRDF ρ_d (1/sr) with the scattering blur, shape ``(..., L)``.
 
-    The blur's smooth-spectrum form, per wavelength: ``K(λ) · g_A(wi, wo) ·
-    c² (G_{c σ_f} * PSD)(c f)`` (:func:`blurred_psd_m4`, :func:`direct_path_geometry`),
-    what the direct path's table holds summed over λ.  The order-by-order
+    The direct path's form of the blur, per wavelength: ``K(λ) · (h̄ P + v · ∇_s P)``
+    with ``P = c² (G_{c σ_f} * PSD)(c f)`` (:func:`blurred_psd_m4`) and ``(h̄, v)``
+    :func:`direct_path_geometry`: what the direct table holds summed over λ.  The order-by-order
     blur (what the lobes draw) is :func:`rendered_diffraction_rgb_per_sr`.
     ``period_scale`` c and ``orientation_deg`` ψ: the structure scaled
     laterally by c and turned by ψ, ``PSD_c(f) = c² PSD(c f)`` in the turned
@@ -418,10 +418,25 @@ def diffraction_per_sr(
     c = check_period_scale(period_scale)
     wi, wo = structure_frame(wi, wo, orientation_deg)
     lam = np.atleast_1d(np.asarray(lam_nm, dtype=np.float64))
-    f = probed_frequency_per_m(wi, wo, lam, tables.n1)
-    psd = np.stack([blurred_psd_m4(tables, f[..., k, 0], f[..., k, 1], lam[k], units, c) for k in range(lam.size)], axis=-1)
-    geo, _ = direct_path_geometry(wi, wo, tables.n1, tables.n2, tables.model, tables.blur_alpha)
-    return geo[..., None] * spectral_prefactor(lam, tables.n1, tables.model) * psd
+    s, *_ = _split(wi, wo)
+    alpha = tables.blur_alpha
+    mean, v = direct_path_geometry(wi, wo, tables.n1, tables.n2, tables.model, alpha)
+    step = 0.25 * alpha
+
+    def psd_at(sxy: NDArray, k: int) -> NDArray[np.float64]:
+        f = -sxy * (tables.n1 / (lam[k] * 1e-9))  # f = −n1 s/λ
+        return blurred_psd_m4(tables, f[..., 0], f[..., 1], lam[k], units, c)
+
+    out = []
+    for k in range(lam.size):
+        val = mean * psd_at(s[..., :2], k)
+        if np.any(v != 0):  # the first-order term in the blurred spectrum's slope (direct_path_geometry)
+            ex, ey = np.array([step, 0.0]), np.array([0.0, step])
+            d_x = (psd_at(s[..., :2] + ex, k) - psd_at(s[..., :2] - ex, k)) / (2.0 * step)
+            d_y = (psd_at(s[..., :2] + ey, k) - psd_at(s[..., :2] - ey, k)) / (2.0 * step)
+            val = np.maximum(val + v[..., 0] * d_x + v[..., 1] * d_y, 0.0)
+        out.append(val)
+    return spectral_prefactor(lam, tables.n1, tables.model) * np.stack(out, axis=-1)
 
 
 def beckmann_D(cos_m: ArrayLike, alpha: float) -> NDArray[np.float64]:
@@ -540,13 +555,14 @@ def inv_lambda2_rgb() -> NDArray[np.float64]:
     return np.array(_inv_lambda2_rgb())
 
 
-def _loss_exponent(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
-    """``(4π n1 σ cos θo)²`` in µm² (divide by λ² in µm² for the total integrated scatter)."""
+def _loss_exponent(sigma2_m2: float, wi: ArrayLike, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
+    """``(4π n1 σ)² cos θi cos θo`` in µm² (divide by λ² in µm² for the scatter loss)."""
+    cos_i = np.clip(np.asarray(wi, dtype=np.float64)[..., 2], 0.0, 1.0)
     cos_o = np.clip(np.asarray(wo, dtype=np.float64)[..., 2], 0.0, 1.0)
-    return (4.0 * np.pi * n1 * cos_o) ** 2 * (max(float(sigma2_m2), 0.0) * 1e12)
+    return (4.0 * np.pi * n1) ** 2 * (cos_i * cos_o) * (max(float(sigma2_m2), 0.0) * 1e12)
 
 
-def specular_loss(sigma2_m2: float, wo: ArrayLike, lam_nm: ArrayLike, n1: float) -> NDArray[np.float64]:
+def specular_loss(sigma2_m2: float, wi: ArrayLike, wo: ArrayLike, lam_nm: ArrayLike, n1: float) -> NDArray[np.float64]:
     """What the glossy keeps of the specular reflection: ``max(0, 1 − TIS)``, shape ``(..., L)``.
 
     First-order perturbation theory (the Debye–Waller factor to first order,
@@ -554,22 +570,30 @@ def specular_loss(sigma2_m2: float, wo: ArrayLike, lam_nm: ArrayLike, n1: float)
     ``TIS = (4π n1 σ cos θ / λ)²`` of its specular reflection into the
     diffraction, and the specular beam loses it.  The same order as the
     Rayleigh–Rice diffraction (both ∝ σ²), so glossy + diffraction stays at
-    the Fresnel reflectance (tests/test_physics.py's furnace).  θ is the view
-    direction's (a closure's weight cannot depend on the light; the highlight
-    is near-specular, θo ≈ θi).
+    the Fresnel reflectance (tests/test_physics.py's furnace).
+
+    Off the mirror direction the glossy lobe pairs two angles; the loss
+    takes ``cos² θ → cos θi cos θo`` (the geometric mean of the two
+    directions' exponents), so the glossy stays reciprocal, ρ(wi, wo) =
+    ρ(wo, wi) (a loss of cos θo alone is 0.3–3.3 % non-reciprocal near specular).  The
+    shader's glossy closure, whose weight cannot depend on the light, takes
+    its mirror direction, where cos θi = cos θo and the two agree.  Against
+    RCWA's zeroth order the cos² law is what it is: bench/README.md's table
+    (``bench/first_order.py specular``) shows where it over- and
+    underestimates.
     """
-    a = _loss_exponent(sigma2_m2, wo, n1)[..., None]
+    a = _loss_exponent(sigma2_m2, wi, wo, n1)[..., None]
     lam_um = np.asarray(lam_nm, dtype=np.float64) * 1e-3
     return np.clip(1.0 - a / (lam_um * lam_um), 0.0, 1.0)
 
 
-def specular_loss_rgb(sigma2_m2: float, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
+def specular_loss_rgb(sigma2_m2: float, wi: ArrayLike, wo: ArrayLike, n1: float) -> NDArray[np.float64]:
     """:func:`specular_loss` against a white D65 light, per linear Rec.709 channel, shape ``(..., 3)``.
 
-    TIS is linear in λ⁻², so its channel average is ``(4π n1 σ cos θo)² ⟨λ⁻²⟩``
+    TIS is linear in λ⁻², so its channel average is ``(4π n1 σ)² cos θi cos θo ⟨λ⁻²⟩``
     exactly (:func:`inv_lambda2_rgb`); clamped to [0, 1] per channel.
     """
-    a = _loss_exponent(sigma2_m2, wo, n1)[..., None]
+    a = _loss_exponent(sigma2_m2, wi, wo, n1)[..., None]
     return np.clip(1.0 - a * inv_lambda2_rgb(), 0.0, 1.0)
 
 
@@ -603,7 +627,7 @@ def glossy_rgb_per_sr(
     if tables.model != "rayleigh-rice":
         return np.repeat(spec, 3, axis=-1)
     sigma2 = loss_strength(strength) * scattered_variance_m2(tables, units, period_scale)
-    return spec * specular_loss_rgb(sigma2, wo, tables.n1)
+    return spec * specular_loss_rgb(sigma2, wi, wo, tables.n1)
 
 
 def integrate_rgb_diffraction(

@@ -50,7 +50,7 @@ class TestStrength:
         t = load_tables(small_egg_tables)
         wi, wo = brdf.direction(30.0, 0.0), brdf.direction(30.0, 180.0)
         glossy = brdf.glossy_rgb_per_sr(t, wi, wo)
-        assert np.all(brdf.specular_loss_rgb(3 * brdf.scattered_variance_m2(t), wo, t.n1)[..., 2] == 0.0)  # a real test
+        assert np.all(brdf.specular_loss_rgb(3 * brdf.scattered_variance_m2(t), wi, wo, t.n1)[..., 2] == 0.0)  # a real test
         scene, mat = _mirror_patch(small_egg_tables, "direct")
         means = {}
         for strength in (1.0, 3.0):
@@ -97,7 +97,7 @@ class TestStrength:
         assert mat.node_tree.nodes[scm.CYCLES_OUTPUT].inputs["Surface"].links[0].from_socket.name == scm.FALLBACK_OUTPUT
         np.testing.assert_array_equal(means[3.0], means[1.0])
         t = load_tables(small_egg_tables)
-        keep = brdf.specular_loss_rgb(brdf.scattered_variance_m2(t), (0.0, 0.0, 1.0), t.n1)
+        keep = brdf.specular_loss_rgb(brdf.scattered_variance_m2(t), (0.0, 0.0, 1.0), (0.0, 0.0, 1.0), t.n1)
         assert keep[2] < 0.6  # a loss worth taking back
         assert means[0.5][2] > 1.5 * means[1.0][2]
 

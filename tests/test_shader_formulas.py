@@ -191,6 +191,34 @@ def test_glossy_strip(tmp_path, n1, n2):
         assert np.all(got[..., 0] == 0.0)
 
 
+def test_specular_keep_strip(tmp_path):
+    """sc_specular_keep against brdf.specular_loss_rgb: random (cos θi, cos θo) and their swaps, normal
+    incidence, grazing, band RMS 0–80 nm (the clamp at 0 included), air and water; reciprocal exactly, and
+    at the mirror pair equal to Bennett–Porteus' 1 − (4π n1 σ cos θ/λ)² averaged per channel."""
+    rng = np.random.default_rng(24)
+    ci, co = rng.uniform(0.0, 1.0, 24), rng.uniform(0.0, 1.0, 24)
+    ci = np.concatenate([ci, co, [1.0, 1.0, 0.0, 1e-4, 0.5, 0.5, 0.9, 0.2]])
+    co = np.concatenate([co, ci[:24], [1.0, 0.0, 0.0, 1.0, 0.5, 0.5, 0.2, 0.9]])
+    rms_nm = np.tile(rng.uniform(0.0, 20.0, 24), 2)  # a pair and its swap see the same surface
+    rms_nm = np.concatenate([rms_nm, [80.0, 8.0, 3.0, 5.0, 0.0, 12.0, 10.0, 10.0]])
+    a = np.stack([ci, co, rms_nm**2], axis=-1).reshape(4, 14, 3)
+    for n1 in (1.0, 1.33):
+        b = np.zeros_like(a)
+        b[..., 0] = n1
+        got = render_strip(tmp_path, 8, a, b)
+        af = _f32(a)
+        lift = lambda c: np.stack([np.sqrt(1.0 - c * c), np.zeros_like(c), c], axis=-1)  # noqa: E731
+        want = np.stack([brdf.specular_loss_rgb(float(s2) * 1e-18, lift(x), lift(y), float(np.float32(n1)))
+                         for x, y, s2 in zip(af[..., 0].ravel(), af[..., 1].ravel(), af[..., 2].ravel())]).reshape(got.shape)
+        _close(got, want, rtol=1e-4, atol=1e-6)
+        assert np.all((got >= 0.0) & (got <= 1.0)) and got.min() == 0.0  # 80 nm RMS at normal incidence: nothing kept
+        flat = got.reshape(-1, 3)
+        np.testing.assert_array_equal(flat[:24], flat[24:48])  # swapped directions: the same, bit for bit
+        # the mirror pair (cos 0.5, 0.5), σ = 12 nm: Bennett–Porteus per channel
+        mirror = 1.0 - (4 * np.pi * n1 * 12e-3 * 0.5) ** 2 * brdf.inv_lambda2_rgb()
+        _close(flat[53], mirror, rtol=1e-4)
+
+
 def test_beckmann_and_smith_strip(tmp_path):
     """sc_beckmann_d and the Smith Λ fit against brdf.beckmann_D / brdf's Λ, and the fit against the
     exact Beckmann Λ = (erf(a) − 1)/2 + exp(−a²)/(2a√π), a = 1/(α tan θ) (Walter et al. 2007)."""
@@ -249,6 +277,32 @@ def test_spot_falloff_and_prefactor_strip(tmp_path):
     for ch, model in ((1, "rayleigh-rice"), (2, "paper")):
         want = brdf.diffraction_factor(wi, wi, lam, 1.33, 1.56, model) / brdf.direct_geometry(wi, wi, 1.33, 1.56, model)
         _close(got[0, :, ch], want * scale, rtol=1e-4)
+
+
+def test_scattering_blur_formulas_strip(tmp_path):
+    """sc_propagating_mass and sc_blurred_geometry (the direct path's first-order angular factor) against
+    precompute/hemisphere_blur.py, over radii to the horizon and past it, and pairs from normal to
+    89.99° views: far from the horizon (g, α² ∇g), in the horizon band the kernel's mean and slope."""
+    from structcolor.precompute import hemisphere_blur as hb
+
+    alpha = 0.0631
+    r = np.concatenate([[0.0, 0.5, 0.8], np.linspace(0.85, 0.999, 12), [1.0, 1.01]]).reshape(1, -1)
+    a = np.zeros((4, r.size, 3))
+    a[..., 0] = r * np.array([1.0, 0.99, 0.98, 0.97])[:, None]
+    a[..., 0][:, -2:] = [1.0, 1.01]
+    a[..., 1] = alpha
+    got = render_strip(tmp_path, 6, a)
+    a = _f32(a)
+    _close(got[..., 0], hb.propagating_mass(a[..., 0], float(a[0, 0, 1])), rtol=2e-4, atol=1e-6)
+    assert np.all(got[:, -2:, 0] == 0.0)  # at and past the horizon: evanescent
+    n1, n2 = 1.33, 1.56
+    wi, wo = _pairs(n1, n2)
+    scale = 1e3
+    got = render_strip(tmp_path, 7, wi, wo, N1=n1, N2=n2, Alpha=alpha, Scale=scale)
+    mean, v = hb.blurred_geometry(wi, wo, lambda x, y: brdf.direct_geometry(x, y, n1, n2), alpha)
+    _close(got[..., 0], mean, rtol=1e-3, atol=1e-5)
+    _close(got[..., 1:] / scale, v, rtol=5e-3, atol=1e-4)
+    assert np.abs(v).max() > 0 and np.abs(got[..., 0] - brdf.direct_geometry(wi, wo, n1, n2)).max() > 1e-4
 
 
 def test_direct_spot_matches_cycles_spot(tmp_path):
