@@ -138,8 +138,19 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
     # Texture coordinates of the table over s ∈ [−s_max, s_max]² (tables.build_direct_table: rows
     # along s_y; EXR row 0 at v = 1); sc_s_inv = 1/(2 s_max), set from the manifest.
     s_inv = m.value("sc_s_inv", 0.25)
-    uv = m.combine(m.math("MULTIPLY_ADD", sx, s_inv, 0.5),
-                   m.math("MULTIPLY_ADD", sy, m.math("MULTIPLY", s_inv, -1.0), 0.5), 0.0)
+    # The table's blur levels are stacked along its rows (hemisphere_blur.blur_levels_table): read
+    # the level nearest the period scale, k = round(2 log2(c / c_0)) clamped, at
+    # v = (v_level + K − k − 1)/K, v_level kept half a texel inside the level (no bleeding into
+    # the next); the OSL shader blends the two levels about c.
+    n_levels = m.value("sc_levels", 1.0)
+    level_min = m.value("sc_level_min", 1.0)
+    half_texel = m.value("sc_half_texel", 0.5 / 256)
+    k = m.math("ROUND", m.math("MULTIPLY", m.math("LOGARITHM", m.math("DIVIDE", c_scale, level_min), 2.0), 2.0))
+    k = m.math("MINIMUM", m.math("MAXIMUM", k, 0.0), m.math("SUBTRACT", n_levels, 1.0))
+    v_level = m.math("MINIMUM", m.math("MAXIMUM", m.math("MULTIPLY_ADD", sy, m.math("MULTIPLY", s_inv, -1.0), 0.5),
+                                       half_texel), m.math("SUBTRACT", 1.0, half_texel))
+    v_img = m.math("DIVIDE", m.math("SUBTRACT", m.math("ADD", v_level, n_levels), m.math("ADD", k, 1.0)), n_levels)
+    uv = m.combine(m.math("MULTIPLY_ADD", sx, s_inv, 0.5), v_img, 0.0)
     # 0 beyond the table's disk |c s| ≤ s_max (EXTEND would repeat its edge).
     inside = m.math("LESS_THAN", m.math("MULTIPLY", m.math("MULTIPLY_ADD", sx, sx, m.math("MULTIPLY", sy, sy)),
                                         m.math("MULTIPLY", s_inv, s_inv)), 0.25 + 1e-6)
@@ -207,8 +218,12 @@ def build(group: bpy.types.NodeTree, gin: bpy.types.Node, gout: bpy.types.Node) 
 
 
 def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: float = 2.0,
-               specular_keep: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> None:
+               specular_keep: tuple[float, float, float] = (1.0, 1.0, 1.0), levels: tuple[float, ...] = (1.0,),
+               resolution: int = 256) -> None:
     """Point the fallback's Image Texture at the direct table (over |s| ≤ ``s_max``); copy the optics constants.
+
+    ``levels``: the period scales of the table's blur levels (the manifest's ``direct.blur_levels``,
+    stacked along its rows, ``resolution`` rows each).
 
     ``specular_keep``: the highlight's tint at Strength 1, what it keeps of the specular reflection at
     normal view (the glossy's scatter loss, ``brdf.specular_loss_rgb``); the nodes scale its loss by
@@ -222,6 +237,9 @@ def set_tables(group: bpy.types.NodeTree, direct_path: Path, sh: dict, s_max: fl
     group.nodes["sc_r0"].outputs[0].default_value = float(sh.get("r0", r0_of(sh["n1"], sh["n2"])))
     group.nodes["sc_eps"].outputs[0].default_value = (float(sh["n2"]) / float(sh["n1"])) ** 2
     group.nodes["sc_s_inv"].outputs[0].default_value = 0.5 / float(s_max)
+    group.nodes["sc_levels"].outputs[0].default_value = float(len(levels))
+    group.nodes["sc_level_min"].outputs[0].default_value = float(levels[0])
+    group.nodes["sc_half_texel"].outputs[0].default_value = 0.5 / float(resolution)
     bsdf = group.nodes["sc_principled"]
     bsdf.inputs["Roughness"].default_value = math.sqrt(float(sh["glossy_alpha"]))
     bsdf.inputs["IOR"].default_value = float(sh["n2"]) / float(sh["n1"])

@@ -492,7 +492,8 @@ def apply_material(
     if model_index != MODEL_INDEX["rayleigh-rice"] or manifest.get("diffraction_visible", True) is False:
         sigma2 = 0.0
     keep_rgb = tuple(float(x) for x in specular_loss_rgb(sigma2, (0.0, 0.0, 1.0), (0.0, 0.0, 1.0), float(sh["n1"])))
-    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"], specular_keep=keep_rgb)
+    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"], specular_keep=keep_rgb,
+                        levels=tuple(manifest["direct"]["blur_levels"]), resolution=manifest["direct"]["resolution"])
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
