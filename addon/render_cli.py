@@ -21,6 +21,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -75,9 +76,13 @@ def prepare_tables(source: str | None, medium: str | None, cache: str | None = N
     (default: the scan's detected period, or the embedded scan's 230 nm, 72 nm); a DIR keeps its own.
     """
     from ..precompute.params import parse_medium
+    from ..precompute.table_io import source_kind
     from ..precompute.tables import build_tables, cache_folder, cache_key, tables_up_to_date, verify_tables, write_tables
 
-    if source is not None and Path(source).is_dir():
+    kind = None if source is None else source_kind(source)
+    if kind == "missing":
+        raise UserError(f"{source}: no such file or folder")
+    if kind == "folder":
         d = Path(source)
         if period_mean_m is not None or period_std_m is not None:
             raise UserError(f"--period-mean/--period-std: {d} holds built tables; give the scan file to band-pass it")
@@ -96,8 +101,6 @@ def prepare_tables(source: str | None, medium: str | None, cache: str | None = N
         from ..precompute.params import BuildParams
         from ..precompute.readers import read_scan
 
-        if not Path(source).exists():
-            raise UserError(f"{source}: no such file or folder")
         hf = read_scan(source)
         params = BuildParams()
     if medium is not None:
@@ -127,18 +130,71 @@ def _read_exr_rgb(path: str) -> np.ndarray:
         return np.stack([np.asarray(ch[c].pixels, dtype=np.float64) for c in ("R", "G", "B")], axis=-1)
 
 
+#: What the shader prints when Cycles cannot open one of its tables (osl/structcolor.osl): the shade is magenta.
+SHADER_TABLE_ERROR = "structcolor: cannot read the table"
+
+
+class _Watched:
+    """Lines of the render log that report a table the shader could not read."""
+
+    def __init__(self) -> None:
+        self.table_errors: list[str] = []
+
+
 @contextlib.contextmanager
-def _stdout_to_stderr():
-    """Blender's render log goes to fd 1; keep stdout clean for --json."""
+def _render_log_watched():
+    """Blender's render log to stderr (stdout stays clean for --json), read on the way for table errors.
+
+    fds 1 and 2 go into a pipe; a thread copies it to the real stderr and keeps the
+    lines with :data:`SHADER_TABLE_ERROR`, which Cycles prints once per shade that got
+    no table (it renders on).  Nothing is written to a file (a full disk or ``ulimit -f``
+    would lose the log).
+    """
+    import threading
+
+    watched = _Watched()
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved_out, saved_err = os.dup(1), os.dup(2)
+    r, w = os.pipe()
+
+    def pump() -> None:
+        tail = b""
+        while True:
+            try:
+                chunk = os.read(r, 1 << 16)
+            except OSError:
+                break
+            if not chunk:
+                break
+            try:
+                os.write(saved_err, chunk)
+            except OSError:
+                pass  # the terminal went away: keep reading, or the render blocks on a full pipe
+            lines = (tail + chunk).split(b"\n")
+            tail = lines.pop()[-4096:]
+            for line in lines:
+                if SHADER_TABLE_ERROR.encode() in line and len(watched.table_errors) < 8:
+                    watched.table_errors.append(line.decode("utf-8", "replace").strip())
+        if SHADER_TABLE_ERROR.encode() in tail:
+            watched.table_errors.append(tail.decode("utf-8", "replace").strip())
+
+    thread = threading.Thread(target=pump, name="structcolor-render-log", daemon=True)
+    thread.start()
     try:
-        os.dup2(2, 1)
-        yield
+        os.dup2(w, 1)
+        os.dup2(w, 2)
+        os.close(w)
+        yield watched
     finally:
         sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
+        sys.stderr.flush()
+        os.dup2(saved_out, 1)
+        os.dup2(saved_err, 2)  # the pipe's last writer closes: the thread sees its end
+        thread.join(timeout=10)
+        os.close(r)
+        os.close(saved_out)
+        os.close(saved_err)
 
 
 def image_stats(rgb: np.ndarray) -> dict[str, object]:
@@ -152,11 +208,14 @@ def image_stats(rgb: np.ndarray) -> dict[str, object]:
     }
 
 
-def render_scene(scene, output: str, report=None) -> dict[str, object]:
+def render_scene(scene, output: str, report=None, after_render: Callable[[], None] | None = None) -> dict[str, object]:
     """Render the scene; write ``output`` (.exr linear float / .png Standard view). Returns stats.
 
     The lights are synced once, here (:func:`.lights.rendering`): ``mode`` in
-    the result is the light-path mode the render used.
+    the result is the light-path mode the render used.  Nothing is written when
+    the shader reported a table it could not read (the render log says so:
+    magenta shades), or when ``after_render()`` raises (e.g. the tables changed
+    while Cycles read them): a :class:`UserError` says which.
     """
     import bpy
 
@@ -172,10 +231,19 @@ def render_scene(scene, output: str, report=None) -> dict[str, object]:
         scene.render.image_settings.color_depth = "32"
         scene.render.image_settings.exr_codec = "ZIP"
         scene.render.filepath = exr
-        with _stdout_to_stderr():
+        with _render_log_watched() as log:
             t0 = time.perf_counter()
             bpy.ops.render.render(write_still=True)
             seconds = time.perf_counter() - t0
+        if log.table_errors:
+            import re
+
+            quoted = re.search(r"'([^']+)'", log.table_errors[0])
+            name = Path(quoted.group(1)).name if quoted else "a table"
+            raise UserError(f"{output}: not written: Cycles could not read the table {name} while rendering "
+                            "(its shades would be magenta)")
+        if after_render is not None:
+            after_render()
         rgb = _read_exr_rgb(exr)
         from ..precompute.atomic import atomic_file
 
@@ -209,10 +277,17 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Render what parsed options ask for; a user error is one line naming the option (exit 2)."""
+    from ..precompute.errors import os_error_line
+
     try:
         return _run(args)
     except UserError as exc:
         print(f"structcolor render: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the system refused a file (disk full, permissions): the path and why, one line
+        if isinstance(exc, BrokenPipeError):
+            raise
+        print(f"structcolor render: {os_error_line(exc)}", file=sys.stderr)
         return 2
 
 
@@ -240,7 +315,7 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
     try:
         w, h = (int(x) for x in args.resolution.lower().split("x"))
     except ValueError:
-        raise UserError(f"--resolution: '{args.resolution}' is not WxH") from None
+        raise UserError(f"--resolution: '{args.resolution}' is not WxH (e.g. 128x128)") from None
     if not (1 <= w <= 16384 and 1 <= h <= 16384):
         raise UserError(f"--resolution: {w}x{h} is outside 1x1..16384x16384")
     args.size = (w, h)
@@ -270,8 +345,13 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
         from ..precompute.params import parse_medium
 
         parse_medium(args.medium)
-    if args.source is not None and not Path(args.source).exists():
-        raise UserError(f"{args.source}: no such file or folder")
+    if args.source is not None:
+        from ..precompute.table_io import source_kind
+
+        if args.source == "":
+            raise UserError("render: the scan file or table folder is empty text; give a path or leave it out")
+        if source_kind(args.source) == "missing":  # under the folder's lock: never mid-way through a rebuild
+            raise UserError(f"{args.source}: no such file or folder")
     from ..precompute.limits import check_band, parse_length_option
 
     args.period_mean_m = (None if args.period_mean is None
@@ -280,16 +360,55 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
                          else parse_length_option(args.period_std, "period_std_m", "--period-std"))
     if args.period_mean_m is not None and args.period_std_m is not None:
         check_band(args.period_mean_m, args.period_std_m, ("--period-mean", "--period-std"))
+    from ..precompute.limits import check_render_memory
+
+    check_render_memory("--resolution", args.size, bool(args.denoise))  # before bpy is imported
+    check_file_size_limit(args.size)
     return args
+
+
+#: Besides the image, a render writes the compiled shader and a private copy of the tables
+#: (bytes, a bound on the largest of them: direct.exr is 1.2 MB at its default 512²).
+RENDER_SIDE_FILE_BYTES = 64 * 1024**2
+
+
+def check_file_size_limit(size: tuple[int, int]) -> None:
+    """Refuse up front when ``ulimit -f`` cannot hold the files a render writes.
+
+    Cycles writes the shader it compiles to a temporary file from its own Python
+    code: under a small file-size limit that failed inside Blender with two
+    tracebacks.  The bound is the float EXR of ``size`` (16 B a pixel, before
+    compression) or :data:`RENDER_SIDE_FILE_BYTES`, whichever is larger.
+    """
+    import resource
+
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    need = max(16 * size[0] * size[1] + (1 << 16), RENDER_SIDE_FILE_BYTES)
+    if soft != resource.RLIM_INFINITY and soft < need:
+        from ..precompute.limits import format_bytes
+
+        raise UserError(f"render: the file-size limit (ulimit -f) is {format_bytes(soft)}; a {size[0]}x{size[1]} "
+                        f"render writes files of up to {format_bytes(need)} (its image, shader and tables); raise it")
 
 
 def _run(args: argparse.Namespace) -> int:
     check_options(args)
-    cam, sun, (w, h) = args.camera, args.sun, args.size
     table_dir = prepare_tables(args.source, args.medium, args.cache, args.model, args.period_mean_m, args.period_std_m)
-    from ..precompute.tables import verify_tables
+    from ..precompute.table_io import snapshot_tables
 
-    manifest = verify_tables(table_dir)
+    # Cycles opens the table files by path while it renders, long after they were verified: it
+    # reads a private copy, verified, so a rebuild or a move of the folder meanwhile changes nothing.
+    with tempfile.TemporaryDirectory(prefix="structcolor-tables-") as private:
+        snapshot = Path(private) / "tables"
+        manifest = snapshot_tables(table_dir, snapshot)
+        return _render(args, table_dir, snapshot, manifest)
+
+
+def _render(args: argparse.Namespace, table_dir: Path, snapshot: Path, manifest: dict) -> int:
+    """Set up the scene on the private copy ``snapshot`` of ``table_dir`` and render it."""
+    from ..precompute.table_io import snapshot_intact
+
+    cam, sun, (w, h) = args.camera, args.sun, args.size
 
     from . import scene_setup as ss
     from .material import apply_material
@@ -317,7 +436,7 @@ def _run(args: argparse.Namespace) -> int:
         from .material import check_direct_spectral_step
 
         step = check_direct_spectral_step(args.direct_spectral_step or 0.0, "--direct-spectral-step")
-        mat = apply_material(obj, str(table_dir), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
+        mat = apply_material(obj, str(snapshot), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
                              direct_spectral_step=step, report=report, model=args.model, units=args.units,
                              sync=False)  # render_scene syncs, once
         for node in mat.node_tree.nodes:
@@ -330,7 +449,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         sh = manifest["shading"]
         ss.principled_glossy(obj, sh["glossy_alpha"], sh["n1"], sh["n2"])
-    result = render_scene(scene, args.output, report)
+    result = render_scene(scene, args.output, report, after_render=lambda: snapshot_intact(snapshot, table_dir))
     result.update({"tables": str(table_dir), "material": args.material, "messages": messages,
                    "model": args.model or manifest["shading"].get("model", "rayleigh-rice"),
                    "units": args.units or manifest["normalisation"].get("units_used", "relative")})

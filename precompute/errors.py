@@ -8,13 +8,15 @@ as a report.  Anything else is a bug and keeps its traceback.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import sys
 import tempfile
 import threading
 from collections.abc import Iterator
 
-__all__ = ["UserError", "native_output_captured", "library_logs_captured"]
+__all__ = ["UserError", "native_output_captured", "library_logs_captured", "os_error_cause", "os_error_line",
+           "os_errors_named"]
 
 
 class UserError(ValueError):
@@ -22,6 +24,62 @@ class UserError(ValueError):
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(str(message).split()))
+
+
+#: What the system said, in the words a user acts on (errno -> cause).
+_CAUSES = {
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+    errno.ENOENT: "no such file or folder",
+    errno.ENOTDIR: "a part of the path is not a folder",
+    errno.EISDIR: "it is a folder",
+    errno.ENAMETOOLONG: "name too long",
+    errno.ENOSPC: "disk full",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EFBIG: "file too large: the file-size limit (ulimit -f) or the file system's",
+    errno.EIO: "I/O error",
+    errno.EROFS: "read-only file system",
+    errno.ELOOP: "too many levels of symbolic links",
+    errno.EXDEV: "it is on another file system",
+    errno.EMFILE: "too many open files",
+    errno.ENXIO: "no such device",
+    errno.EINVAL: "invalid argument (not a path this file system accepts)",
+}
+
+
+def os_error_cause(exc: OSError) -> str:
+    """The cause of an OS error in words (``disk full``, ``permission denied``, ``name too long`` …)."""
+    cause = _CAUSES.get(exc.errno or -1)
+    if cause is None:
+        cause = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
+    return cause
+
+
+def os_error_line(exc: OSError, path: object = None, action: str = "") -> str:
+    """One line for an OS error: the path (the error's own, else ``path``), what failed and the cause.
+
+    ``action`` is what was tried (``"write"``, ``"read"``); the error's own file name wins
+    over ``path`` since it names the exact file the system refused.
+    """
+    where = exc.filename if exc.filename not in (None, "") else path
+    what = f"cannot {action} ({os_error_cause(exc)})" if action else os_error_cause(exc)
+    return f"{where}: {what}" if where not in (None, "") else what
+
+
+@contextlib.contextmanager
+def os_errors_named(path: object, action: str) -> Iterator[None]:
+    """Turn an :class:`OSError` inside the block into a :class:`UserError` naming ``path`` and the cause.
+
+    For writers that lose the file name (an image library, ``os.write``): ``slice`` under a full
+    disk said only "File too large".
+    """
+    try:
+        yield
+    except OSError as exc:
+        if isinstance(exc, (BrokenPipeError, InterruptedError)):
+            raise
+        where = path if exc.filename in (None, "") or action == "write" else exc.filename
+        raise UserError(f"{where}: cannot {action} ({os_error_cause(exc)})") from exc
 
 
 #: fds 1 and 2 are process-wide: one capture at a time (the add-on reads tables from a worker thread too),

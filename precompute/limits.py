@@ -49,6 +49,8 @@ __all__ = [
     "estimate_build_bytes",
     "available_memory_bytes",
     "check_build_memory",
+    "estimate_render_bytes",
+    "check_render_memory",
     "format_bytes",
 ]
 
@@ -249,8 +251,8 @@ def _cgroup_limit() -> float:
     return math.inf
 
 
-def available_memory_bytes() -> float:
-    """Memory this process may still allocate: free RAM, the cgroup and ``RLIMIT_AS``."""
+def _ram_available_bytes() -> float:
+    """Free RAM (``MemAvailable``) within the cgroup's limit."""
     avail = math.inf
     try:
         with open("/proc/meminfo") as f:
@@ -260,7 +262,11 @@ def available_memory_bytes() -> float:
                     break
     except OSError:
         pass
-    avail = min(avail, _cgroup_limit())
+    return min(avail, _cgroup_limit())
+
+
+def _address_space_left_bytes() -> float:
+    """What ``RLIMIT_AS`` (``ulimit -v``) still allows this process to map."""
     try:
         import resource
 
@@ -268,10 +274,57 @@ def available_memory_bytes() -> float:
         if soft != resource.RLIM_INFINITY:
             with open("/proc/self/statm") as f:
                 used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-            avail = min(avail, float(soft - used))
+            return float(soft - used)
     except (ImportError, OSError, ValueError):
         pass
-    return avail
+    return math.inf
+
+
+def available_memory_bytes() -> float:
+    """Memory this process may still allocate: free RAM, the cgroup and ``RLIMIT_AS``."""
+    return min(_ram_available_bytes(), _address_space_left_bytes())
+
+
+#: A Cycles render's bytes per pixel: Cycles' render buffer (combined pass and sample count),
+#: Blender's render result, the EXR written and read back (float32 RGBA, then float64 RGB here),
+#: the PNG's conversion; measured 100 B/px resident growth from 16² to 2048² (bpy 5.3, 1 spp).
+RENDER_BYTES_PER_PIXEL = 160
+#: Denoising adds its guiding passes (albedo, normal) and OpenImageDenoise's buffers.
+DENOISE_BYTES_PER_PIXEL = 96
+#: What bpy and Cycles take before the first pixel: measured 0.6 GiB resident, 2.15 GiB of address
+#: space (thread stacks and allocator arenas reserved) for a 16² render.
+RENDER_FIXED_RESIDENT_BYTES = 700 * 1024**2
+RENDER_FIXED_ADDRESS_BYTES = int(2.25 * 1024**3)
+
+
+def estimate_render_bytes(size: tuple[int, int], denoise: bool = False) -> tuple[int, int]:
+    """``(resident, address space)`` bytes a Cycles render of ``size = (W, H)`` pixels needs at its peak.
+
+    Pixels × (:data:`RENDER_BYTES_PER_PIXEL` + :data:`DENOISE_BYTES_PER_PIXEL` when
+    denoising), plus bpy's own (:data:`RENDER_FIXED_RESIDENT_BYTES`,
+    :data:`RENDER_FIXED_ADDRESS_BYTES`).  The samples per pixel add no memory: Cycles
+    accumulates them in the same buffer.
+    """
+    px = int(size[0]) * int(size[1])
+    per = px * (RENDER_BYTES_PER_PIXEL + (DENOISE_BYTES_PER_PIXEL if denoise else 0))
+    return RENDER_FIXED_RESIDENT_BYTES + per, RENDER_FIXED_ADDRESS_BYTES + per
+
+
+def check_render_memory(name: str, size: tuple[int, int], denoise: bool = False) -> int:
+    """Refuse a render whose estimated peak exceeds free RAM, the cgroup or ``ulimit -v``; return the estimate.
+
+    Checked before bpy is imported: a 16384² render used to die of ``std::bad_alloc``
+    minutes in.  ``name`` starts the message (the option, ``--resolution``).
+    """
+    resident, address = estimate_render_bytes(size, denoise)
+    ram, space = _ram_available_bytes(), _address_space_left_bytes()
+    for need, have, what in ((resident, ram, "of memory"), (address, space, "of address space (ulimit -v)")):
+        if need > have:
+            raise UserError(
+                f"{name}: rendering {size[0]}x{size[1]} pixels needs about {format_bytes(need)} {what}, "
+                f"and {format_bytes(have)} is available; lower --resolution"
+            )
+    return resident
 
 
 def check_build_memory(where: str, shape: tuple[int, int], resolution: int = 512, direct_resolution: int = 256) -> int:

@@ -15,13 +15,16 @@ from .alias import alias_buckets, build_alias_table
 from .atomic import fault_point, folder_lock, recover_folder, replace_folder
 from .brdf import DEFAULT_MODEL
 from .colour_tables import rgb_weights, wavelengths_nm
-from .errors import UserError, native_output_captured
-from .params import MODELS, BuildParams, cli_options
-from .table_layout import TABLES_FORMAT, UNITS, Tables
-from .validate import is_finite_number as _number
+from .errors import UserError, native_output_captured, os_error_cause, os_error_line, os_errors_named
+from .manifest_schema import MAX_BYTES, ManifestError, check_manifest, params_from_manifest, parse_manifest
+from .params import cli_options
+from .table_layout import TABLES_FORMAT, Tables
 
 __all__ = [
     "TABLE_FILES",
+    "source_kind",
+    "snapshot_tables",
+    "snapshot_intact",
     "read_exr",
     "check_table_target",
     "write_tables",
@@ -143,9 +146,9 @@ def _rebuild_hint(d: Path, manifest: dict | None) -> str:
         src = manifest["scan"].get("source")
     if isinstance(manifest, dict) and isinstance(manifest.get("params"), dict):
         try:  # only options that validate (a damaged manifest's may not): else the generic text
-            BuildParams(**manifest["params"])
+            params_from_manifest(manifest["params"])
             opts = " ".join(shlex.quote(o) for o in cli_options(manifest["params"])) or "(default options)"
-        except (UserError, TypeError, ValueError, KeyError, AttributeError):
+        except (UserError, ManifestError, TypeError, ValueError, KeyError, AttributeError):
             pass
     scan = shlex.quote(src) if isinstance(src, str) and src and not src.startswith(("synthetic", "<")) else "[SCAN]"
     return f"rebuild it: structcolor build {scan} -o {shlex.quote(str(d))} {opts}"
@@ -168,73 +171,98 @@ def read_manifest(folder: str | os.PathLike, recover: bool = True) -> dict:
         what = "no such folder" if not d.exists() else "not a folder" if not d.is_dir() else "no manifest.json"
         raise UserError(f"{d}: not a structcolor table folder ({what}); build one with 'structcolor build SCAN -o {d}'")
     try:
-        manifest = json.loads(mpath.read_bytes().decode("utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise UserError(f"{mpath}: damaged manifest ({reason}); {_rebuild_hint(d, None)}") from exc
+        manifest = parse_manifest(_read_bounded(mpath))
+    except OSError as exc:
+        raise UserError(f"{mpath}: cannot read the manifest ({os_error_cause(exc)}); {_rebuild_hint(d, None)}") from exc
+    except ValueError as exc:
+        raise UserError(f"{mpath}: damaged manifest ({exc}); {_rebuild_hint(d, None)}") from exc
     if not isinstance(manifest, dict):
         raise UserError(f"{mpath}: damaged manifest (not a JSON object); {_rebuild_hint(d, None)}")
     return manifest
-#: Manifest entries the readers rely on: dotted path -> check.
-_SCHEMA: dict[str, Callable[[object], bool]] = {
-    "cache_key": lambda v: isinstance(v, str) and len(v) == 64,
-    "grid.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
-    "grid.f_max_per_m": lambda v: _number(v) and v > 0,
-    "normalisation.psd_scale_m4": lambda v: isinstance(v, dict) and set(UNITS) <= set(v) and all(_number(x) and x >= 0 for x in v.values()),
-    "normalisation.units_used": lambda v: v in UNITS,
-    "normalisation.spectrum_sum": lambda v: _number(v) and v >= 0,
-    "shading.n1": lambda v: _number(v) and 1.0 <= v <= 4.0,
-    "shading.n2": lambda v: _number(v) and 1.0 <= v <= 4.0,
-    "shading.glossy_exponent": lambda v: _number(v) and v >= 0,
-    "shading.glossy_alpha": lambda v: _number(v) and v > 0,
-    "shading.lobe_alpha": lambda v: _number(v) and 0 < v <= 1,
-    "shading.model": lambda v: v in MODELS,
-    "direct.resolution": lambda v: type(v) is int and 1 <= v <= 8192,
-    "direct.s_max": lambda v: _number(v) and v >= 2.0,  # 2 × the largest period scale served (issue 17)
-    "band.period_mean_m": lambda v: _number(v) and v > 0,
-    "band.period_std_m": lambda v: _number(v) and v >= 0,
-    "band.band_m": lambda v: isinstance(v, list) and len(v) == 2 and all(_number(x) and x > 0 for x in v),
-    "medium.reachable_nm": lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)),
-    "diffraction_visible": lambda v: isinstance(v, bool),
-    **{f"files.{role}": (lambda v: isinstance(v, str) and v.endswith(".exr") and Path(v).name == v) for role in TABLE_FILES},
-}
-
-
-def _lookup(manifest: dict, dotted: str) -> object:
-    v: object = manifest
-    for part in dotted.split("."):
-        if not isinstance(v, dict) or part not in v:
-            raise KeyError(dotted)
-        v = v[part]
-    return v
+def _read_bounded(path: Path) -> bytes:
+    """A manifest's bytes, refused past :data:`.manifest_schema.MAX_BYTES` without reading it all."""
+    with open(path, "rb") as f:
+        blob = f.read(MAX_BYTES + 1)
+    return blob
 
 
 def _check_manifest(d: Path, manifest: dict) -> None:
+    """The format number, then every field and relation of :mod:`.manifest_schema`: one line naming the field."""
     mpath = d / "manifest.json"
     fmt = manifest.get("structcolor_tables")
     if fmt != TABLES_FORMAT or type(fmt) is not int:
-        raise UserError(f"{mpath}: tables of format {fmt!r}, this version reads format {TABLES_FORMAT}; {_rebuild_hint(d, manifest)}")
-    for dotted, ok in _SCHEMA.items():
-        try:
-            v = _lookup(manifest, dotted)
-        except KeyError:
-            raise UserError(f"{mpath}: damaged manifest ('{dotted}' is missing); {_rebuild_hint(d, manifest)}") from None
-        if not ok(v):
-            raise UserError(f"{mpath}: damaged manifest ('{dotted}' = {v!r:.40} is invalid); {_rebuild_hint(d, manifest)}")
-    integ = manifest.get("integrity")
-    names = [manifest["files"][role] for role in TABLE_FILES]
-    good = (
-        isinstance(integ, dict) and isinstance(integ.get("sha256"), dict) and isinstance(integ.get("bytes"), dict)
-        and all(isinstance(integ["sha256"].get(n), str) and type(integ["bytes"].get(n)) is int for n in names)
-    )
-    if not good:
-        raise UserError(f"{mpath}: damaged manifest (no content hash for every table file); {_rebuild_hint(d, manifest)}")
+        raise UserError(f"{mpath}: tables of format {fmt!r:.40}, this version reads format {TABLES_FORMAT}; {_rebuild_hint(d, manifest)}")
+    try:
+        check_manifest(manifest)
+    except ManifestError as exc:
+        raise UserError(f"{mpath}: damaged manifest ({exc}); {_rebuild_hint(d, manifest)}") from None
 
 
 def _expected_shape(role: str, manifest: dict) -> tuple[int, ...]:
     n = manifest["grid"]["resolution"]
     r = manifest["direct"]["resolution"]
     return {"spectrum": (n, n), "alias": (n, n, 3), "rgb_weights": (1, wavelengths_nm(1.0).size, 3), "direct": (r, r, 3)}[role]
+
+
+def _spectrum_content(arr: NDArray, manifest: dict, _arrays: dict) -> str | None:
+    """The spectrum's texels sum to the manifest's ``spectrum_sum`` (float32 storage: 1e-5)."""
+    want = float(manifest["normalisation"]["spectrum_sum"])
+    got = float(arr.sum(dtype=np.float64))
+    if not abs(got - want) <= 1e-5 * max(want, 1e-30):
+        return f"its texels sum to {got:.6g}, the manifest's spectrum_sum is {want:.6g}"
+    return None
+
+
+def _alias_content(arr: NDArray, _manifest: dict, arrays: dict) -> str | None:
+    """Buckets of (threshold in [0, 1], texel, alias texel): every texel once, probabilities the spectrum's.
+
+    Sampling a bucket uniformly gives texel k with probability
+    ``(Σ threshold over k's bucket + Σ (1 − threshold) over buckets aliasing to k) / N²``;
+    that must be the spectrum's share of k, so a swapped or foreign file is caught
+    even when its hash was rewritten to match.
+    """
+    spectrum = arrays["spectrum"].astype(np.float64).ravel()
+    m = spectrum.size
+    flat = arr.reshape(-1, 3).astype(np.float64)
+    thr, texel, alias = flat[:, 0], flat[:, 1], flat[:, 2]
+    total = float(spectrum.sum())
+    if not total > 0:
+        return None if not np.any(flat) else "buckets for a spectrum without power"
+    if float(thr.max()) > 1.0:
+        return f"keep thresholds up to {float(thr.max()):.3g}, above 1"
+    for name, idx in (("texel", texel), ("alias texel", alias)):
+        if np.any(idx != np.floor(idx)) or float(idx.max()) >= m:
+            return f"{name} indices that are not whole numbers below {m}"
+    texel_i, alias_i = texel.astype(np.int64), alias.astype(np.int64)
+    if np.any(np.bincount(texel_i, minlength=m) != 1):
+        return "buckets that do not hold every texel once"
+    prob = (np.bincount(texel_i, weights=thr, minlength=m) + np.bincount(alias_i, weights=1.0 - thr, minlength=m)) / m
+    err = float(np.abs(prob - spectrum / total).max())
+    if err > 1e-4 * float(prob.max()) + 1e-6 / m:
+        return f"its sampling probabilities differ from the spectrum's by {err:.3g}"
+    return None
+
+
+def _rgb_weights_content(arr: NDArray, _manifest: dict, _arrays: dict) -> str | None:
+    """The spectral weights are this version's (CIE 1931 2° × D65, a fixed table)."""
+    err = float(np.abs(arr[0].astype(np.float64) - rgb_weights()).max())
+    return None if err <= 1e-6 else f"weights differ from CIE 1931 x D65's by {err:.3g}"
+
+
+def _direct_content(arr: NDArray, manifest: dict, _arrays: dict) -> str | None:
+    """L(s) is zero where the spectrum has no power (its integral over the spectrum)."""
+    if float(manifest["normalisation"]["spectrum_sum"]) <= 0 and np.any(arr):
+        return "light for a spectrum without power"
+    return None
+
+
+#: Checks of each file's content by its role (after channel, shape, finiteness and sign).
+_CONTENT: dict[str, Callable[[NDArray, dict, dict], str | None]] = {
+    "spectrum": _spectrum_content,
+    "alias": _alias_content,
+    "rgb_weights": _rgb_weights_content,
+    "direct": _direct_content,
+}
 
 
 def _verified(folder: str | os.PathLike) -> tuple[dict, dict[str, NDArray[np.float32]]]:
@@ -275,6 +303,9 @@ def _verified_locked(d: Path) -> tuple[dict, dict[str, NDArray[np.float32]]]:
             raise damaged("NaN or Inf texels")
         if arr.size and float(arr.min()) < 0.0:
             raise damaged(f"negative texels (min {float(arr.min()):.3g})")
+        why = _CONTENT[role](arr, manifest, arrays)
+        if why:
+            raise damaged(f"not a {role} table: {why}")
         arrays[role] = arr
     return manifest, arrays
 
@@ -308,6 +339,82 @@ def load_tables(folder: str | os.PathLike, units: str | None = None) -> Tables:
         direct=arrays["direct"],
         model=sh.get("model", DEFAULT_MODEL),
     )
+
+
+def source_kind(path: str | os.PathLike) -> str:
+    """``"folder"``, ``"file"`` or ``"missing"``, decided under the folder's shared lock.
+
+    A rebuild swaps a table folder by two renames under the exclusive lock; in
+    between the path does not exist.  Asked under the lock (after finishing what a
+    killed build left), a folder being rebuilt is a folder, never "missing" nor
+    "a file".
+    """
+    p = Path(path)
+    _recover(p)
+    with folder_lock(p, shared=True):
+        try:
+            st = p.stat()
+        except FileNotFoundError:
+            return "missing"
+        except OSError as exc:
+            raise UserError(os_error_line(exc, p, "access")) from None
+    import stat as _stat
+
+    return "folder" if _stat.S_ISDIR(st.st_mode) else "file"
+
+
+def snapshot_tables(folder: str | os.PathLike, dest: str | os.PathLike) -> dict:
+    """Copy a verified table folder into the new private folder ``dest``; returns its manifest.
+
+    Verification and copy happen under the folder's shared lock (no build swaps it
+    meanwhile); the copy is then checked against the manifest's SHA-256 of each
+    file, so whatever moved or rewrote the folder without the lock is caught too.
+    A render gives Cycles the copy: it reads the files by path long after this.
+    Errors name ``folder`` (and the rebuild), not the private copy.
+    """
+    import shutil
+
+    d, out = Path(folder), Path(dest)
+    _recover(d)
+    with folder_lock(d, shared=True):
+        manifest, _ = _verified_locked(d)
+        with os_errors_named(out, "write a private copy of the tables"):
+            os.mkdir(out, 0o700)
+        names = ["manifest.json", *(manifest["files"][role] for role in TABLE_FILES)]
+        for name in names:
+            try:
+                shutil.copyfile(d / name, out / name)
+            except FileNotFoundError as exc:
+                raise UserError(f"{d / name}: the table file went away while it was read (moved or deleted); "
+                                f"{_rebuild_hint(d, manifest)}") from exc
+            except OSError as exc:
+                raise UserError(os_error_line(exc, out / name, "copy the tables")) from exc
+    snapshot_intact(out, d, manifest)
+    return manifest
+
+
+def snapshot_intact(snapshot: str | os.PathLike, origin: str | os.PathLike, manifest: dict | None = None) -> None:
+    """Raise a :class:`.UserError` unless every table file of ``snapshot`` still has its manifest's size and SHA-256.
+
+    ``origin`` is the folder the snapshot was copied from (the one the message names).
+    """
+    s, d = Path(snapshot), Path(origin)
+    if manifest is None:
+        try:
+            manifest = read_manifest(s, recover=False)
+            _check_manifest(s, manifest)
+        except UserError as exc:
+            raise UserError(f"{d}: the private copy of the tables changed during the render ({exc})") from None
+    integ = manifest["integrity"]
+    for role in TABLE_FILES:
+        name = manifest["files"][role]
+        try:
+            good = (s / name).stat().st_size == integ["bytes"][name] and _sha256(s / name) == integ["sha256"][name]
+        except OSError:
+            good = False
+        if not good:
+            raise UserError(f"{d / name}: the copy of this table changed or went away during the render; "
+                            f"nothing written; {_rebuild_hint(d, manifest)}")
 
 
 def tables_up_to_date(folder: str | os.PathLike, key: str) -> bool:
