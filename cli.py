@@ -69,9 +69,11 @@ def _angles(text: str, name: str) -> tuple[float, float]:
         raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)") from None
     if len(parts) != 2 or not all(math.isfinite(p) for p in parts):
         raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)")
-    theta = LIMITS["theta_deg"]
+    theta, phi = LIMITS["theta_deg"], LIMITS["phi_deg"]
     if not theta.lo <= parts[0] <= theta.hi:
         raise UserError(f"{name}: θ = {parts[0]:g}° is outside {theta.lo:g}..{theta.hi:g} (directions point away from the surface)")
+    if not phi.lo <= parts[1] <= phi.hi:
+        raise UserError(f"{name}: φ = {parts[1]:g}° is outside {phi.lo:g}..{phi.hi:g}")
     return parts[0], parts[1]
 
 
@@ -187,20 +189,20 @@ def build_params_from_args(args: argparse.Namespace):
     from .precompute.params import BuildParams, parse_medium
 
     kw: dict[str, object] = {}
-    if getattr(args, "period_mean", None):
+    if getattr(args, "period_mean", None) is not None:
         kw["period_mean_m"] = parse_length_option(args.period_mean, "period_mean_m", "--period-mean")
-    if getattr(args, "period_std", None):
+    if getattr(args, "period_std", None) is not None:
         kw["period_std_m"] = parse_length_option(args.period_std, "period_std_m", "--period-std")
-    if getattr(args, "filter", None):
+    if getattr(args, "filter", None) is not None:
         kw["filter"] = args.filter
     if getattr(args, "layers_sigma", None) is not None:
         kw["layers_sigma_per_um"] = check("layers_sigma_per_um", args.layers_sigma, "--layers-sigma")
-    if getattr(args, "coherence_fwhm", None):
+    if getattr(args, "coherence_fwhm", None) is not None:
         kw["coherence_fwhm_m"] = (
             float("inf") if args.coherence_fwhm in ("inf", "off")
             else parse_length_option(args.coherence_fwhm, "coherence_fwhm_m", "--coherence-fwhm")
         )
-    if getattr(args, "medium", None):
+    if getattr(args, "medium", None) is not None:
         kw["medium_ior"] = parse_medium(args.medium)
     if getattr(args, "material_ior", None) is not None:
         kw["material_ior"] = check("material_ior", args.material_ior, "--material-ior")
@@ -213,7 +215,9 @@ def build_params_from_args(args: argparse.Namespace):
     if getattr(args, "no_level", False):
         kw["level"] = False
     if getattr(args, "period_scale_max", None) is not None:
-        kw["period_scale_max"] = float(args.period_scale_max)
+        from .precompute.validate import check_number
+
+        kw["period_scale_max"] = float(check_number(args.period_scale_max, "--period-scale-max", 1.0, 4.0))
     if getattr(args, "model", None):
         kw["model"] = args.model
     if getattr(args, "units", None):
@@ -319,8 +323,11 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     wi = brdf.direction(*_angles(args.wi, "--wi"))
     wo = brdf.direction(*_angles(args.wo, "--wo"))
     lam = np.asarray(_wavelengths(args.wavelengths))
+    from .precompute.limits import check
+
+    c = check("period_scale", args.period_scale, "--period-scale")
+    psi = check("orientation_deg", args.orientation, "--orientation")
     tables = load_tables(args.dir, units=args.units).with_model(args.model)
-    c, psi = args.period_scale, args.orientation
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam, period_scale=c, orientation_deg=psi)
     spec = float(brdf.glossy_per_sr(tables, wi, wo))
     if tables.model == "rayleigh-rice":  # the glossy less what the diffraction scatters
@@ -390,8 +397,11 @@ def cmd_slice(args: argparse.Namespace) -> int:
     out = check_output_file(args.output, "-o", (".png",))
     tables = load_tables(args.dir)
     image = slice_image(tables, theta, phi, args.size)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_png(out, image)
+    from .precompute.errors import os_errors_named
+
+    with os_errors_named(out, "write"):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_png(out, image)
     _emit({"output": str(out.resolve())}, args.json)
     return 0
 
@@ -537,7 +547,8 @@ def _debug_requested(argv: list[str]) -> bool:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
-    A user error is one line on stderr and exit 2.  Anything else (a bug, or a
+    A user error is one line on stderr and exit 2; so is an error of the system
+    (a full disk, a missing folder, no permission: the path and the cause).  Anything else (a bug, or a
     failure no check foresaw) is one line too, exit 1, naming ``--debug``: with
     ``--debug`` (or ``STRUCTCOLOR_DEBUG=1``) the traceback and every Python
     warning are printed as well; without it warnings are not shown.
@@ -565,9 +576,10 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(exc, BrokenPipeError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `... | head`: the reader left
                 return 141
-            where = f"{exc.filename}: " if exc.filename else ""
-            sys.stderr.write(f"structcolor: {where}{exc.strerror or exc}\n")
-            return 1
+            from .precompute.errors import os_error_line
+
+            sys.stderr.write(f"structcolor: {os_error_line(exc)}\n")
+            return 2
         except MemoryError:
             if debug:
                 traceback.print_exc()
@@ -589,4 +601,15 @@ def _dispatch(argv: list[str]) -> int:
     if extra:  # named by the verb's own parser ("structcolor render: unrecognized arguments: ...")
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    _refuse_empty_values(parser, args)
     return int(args.func(args) or 0)
+
+
+def _refuse_empty_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """An option or argument given as empty text (``--medium ""``, ``brdf ""``) is an error, not its default."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for action in sub.choices[args.command]._actions:
+        value = getattr(args, action.dest, None)
+        if isinstance(value, str) and not value.strip():
+            name = "/".join(action.option_strings) or action.metavar or action.dest
+            raise UserError(f"{name}: empty value; give one or leave the option out")

@@ -328,6 +328,10 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
     for what, theta in (("--camera", args.camera[0]), ("--sun", args.sun[0] if args.sun else 0.0)):
         if not 0.0 <= theta < 90.0:
             raise UserError(f"{what}: θ = {theta:g}° is outside [0, 90) (measured from the normal)")
+    phi = LIMITS["phi_deg"]
+    for what, angles in (("--camera", args.camera), ("--sun", args.sun)):
+        if angles is not None and not phi.lo <= angles[1] <= phi.hi:
+            raise UserError(f"{what}: φ = {angles[1]:g}° is outside {phi.lo:g}..{phi.hi:g}")
     if args.point_at_camera is not None:
         args.point_at_camera = _strength(args.point_at_camera, "--point-at-camera")
     if args.lobe_roughness is not None:
@@ -367,9 +371,9 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
-#: Besides the image, a render writes the compiled shader and a private copy of the tables
-#: (bytes, a bound on the largest of them: direct.exr is 1.2 MB at its default 512²).
-RENDER_SIDE_FILE_BYTES = 64 * 1024**2
+#: Besides the image, Cycles writes the shader it compiles (its source and bytecode, a few
+#: hundred kB) to temporary files; the private copy of the tables is checked as it is written.
+RENDER_SIDE_FILE_BYTES = 4 * 1024**2
 
 
 def check_file_size_limit(size: tuple[int, int]) -> None:
@@ -387,8 +391,8 @@ def check_file_size_limit(size: tuple[int, int]) -> None:
     if soft != resource.RLIM_INFINITY and soft < need:
         from ..precompute.limits import format_bytes
 
-        raise UserError(f"render: the file-size limit (ulimit -f) is {format_bytes(soft)}; a {size[0]}x{size[1]} "
-                        f"render writes files of up to {format_bytes(need)} (its image, shader and tables); raise it")
+        raise UserError(f"the file-size limit (ulimit -f) is {format_bytes(soft)}; a {size[0]}x{size[1]} render "
+                        f"writes files of up to {format_bytes(need)} (its image and compiled shader); raise it")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -15,7 +15,7 @@ import tempfile
 import threading
 from collections.abc import Iterator
 
-__all__ = ["UserError", "native_output_captured", "library_logs_captured", "os_error_cause", "os_error_line",
+__all__ = ["UserError", "native_output_captured", "library_logs_captured", "os_error_cause", "os_error_line", "errno_from_text",
            "os_errors_named"]
 
 
@@ -53,6 +53,15 @@ def os_error_cause(exc: OSError) -> str:
     if cause is None:
         cause = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
     return cause
+
+
+def errno_from_text(text: str) -> int:
+    """The errno whose standard message a library put in its own error text (0 if none)."""
+    low = text.lower()
+    for code in _CAUSES:
+        if os.strerror(code).lower() in low:
+            return code
+    return errno.EIO if "write" in low or "read" in low else 0
 
 
 def os_error_line(exc: OSError, path: object = None, action: str = "") -> str:

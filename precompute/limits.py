@@ -27,6 +27,9 @@ table resolution       16 … 4096 texels            a 4096² table is 128 MiB
 direct resolution      16 … 2048 texels
 refractive index       1 … 4                       n₁ (medium) and n₂ (material)
 angles θ               0 … 90°                     directions above the surface
+azimuths φ, turn ψ     −360 … 360°                 one turn either way
+period scale c         0.001 … 1000                ``brdf --period-scale``; tables serve
+                                                   c up to their period_scale_max
 grid                   1 … 6000 × 6000 pixels      see ``heightfield.MAX_PIXELS``
 =====================  ==========================  ================================
 """
@@ -92,6 +95,9 @@ LIMITS: dict[str, Range] = {
     "glossy_exponent": Range("glossy-exponent", 0.0, 1e6),
     "scatter_blur": Range("scatter-blur", 0.0, 1.0),
     "theta_deg": Range("θ", 0.0, 90.0, "°"),
+    "phi_deg": Range("φ", -360.0, 360.0, "°"),
+    "orientation_deg": Range("orientation", -360.0, 360.0, "°"),
+    "period_scale": Range("period-scale", 1e-3, 1e3),
     # Directions the shader samples per shading point: K lobes + the glossy closure (counted twice)
     # stay within Cycles' 64 closures; the OSL's SC_MAX_LOBES (tests/test_params_described.py).
     "lobes": Range("lobes", 0, 48, "directions"),

@@ -15,7 +15,7 @@ from .alias import alias_buckets, build_alias_table
 from .atomic import fault_point, folder_lock, recover_folder, replace_folder
 from .brdf import DEFAULT_MODEL
 from .colour_tables import rgb_weights, wavelengths_nm
-from .errors import UserError, native_output_captured, os_error_cause, os_error_line, os_errors_named
+from .errors import UserError, errno_from_text, native_output_captured, os_error_cause, os_error_line, os_errors_named
 from .manifest_schema import MAX_BYTES, ManifestError, check_manifest, params_from_manifest, parse_manifest
 from .params import cli_options
 from .table_layout import TABLES_FORMAT, Tables
@@ -47,7 +47,14 @@ def _write_exr(path: Path, data: NDArray) -> None:
         raise RuntimeError(f"refusing to write NaN/Inf into {path.name}")
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     channels = {"RGB": arr} if arr.ndim == 3 else {"Y": arr}
-    OpenEXR.File(header, channels).write(str(path))
+    try:
+        with native_output_captured() as captured:
+            OpenEXR.File(header, channels).write(str(path))
+    except OSError:
+        raise
+    except Exception as exc:  # OpenEXR reports the system's refusal as text ("File too large.")
+        text = f"{exc} {captured.text}"
+        raise OSError(errno_from_text(text), text.strip()[:200], str(path)) from exc
 
 
 def _sha256(path: Path) -> str:
@@ -90,9 +97,10 @@ def check_table_target(out_dir: str | os.PathLike, name: str = "output folder") 
     A new path (its parent writable or creatable), an empty folder or a
     table folder (even a damaged one) are fine.
     """
-    from .validate import check_folder_target
+    from .validate import _check_names, check_folder_target
 
     out = Path(out_dir)
+    _check_names(out, name)
     if out.is_symlink() and not out.exists():
         raise UserError(f"{name}: '{out}' is a broken link")
     check_folder_target(out, name)
@@ -121,16 +129,27 @@ def write_tables(tables: Tables, out_dir: str | os.PathLike) -> Path:
 
     def fill(tmp: Path) -> None:
         sha, size = {}, {}
+
+        def refused(exc: OSError, name: str) -> UserError:  # the folder the user named, not the temporary one
+            return UserError(f"{Path(out_dir) / name}: cannot write ({os_error_cause(exc)}); "
+                             "nothing was replaced")
+
         for role, data in arrays.items():
             if data is None:
                 raise ValueError(f"write_tables: no '{role}' table to write")
             name = names[role]
-            _write_exr(tmp / name, data)
-            sha[name], size[name] = _sha256(tmp / name), (tmp / name).stat().st_size
+            try:
+                _write_exr(tmp / name, data)
+                sha[name], size[name] = _sha256(tmp / name), (tmp / name).stat().st_size
+            except OSError as exc:
+                raise refused(exc, name) from exc
             fault_point(f"file:{name}")
         manifest["files"] = names
         manifest["integrity"] = {"sha256": sha, "bytes": size}
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, allow_nan=False), encoding="utf-8")
+        try:
+            (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, allow_nan=False), encoding="utf-8")
+        except OSError as exc:
+            raise refused(exc, "manifest.json") from exc
         fault_point("file:manifest.json")
 
     out = replace_folder(out_dir, fill, check_table_target)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 
 from .errors import UserError
@@ -65,27 +66,90 @@ def check_number(
     return int(x) if integer else x
 
 
-def _first_existing(path: Path) -> Path:
+def _exists(p: Path, name: str) -> bool:
+    """``p.exists()``, with the system's refusal (name too long, permission) as one line naming ``name``."""
+    try:
+        os.stat(p)
+    except (FileNotFoundError, NotADirectoryError):
+        return False
+    except OSError as exc:
+        from .errors import os_error_cause
+
+        raise UserError(f"{name}: '{p}': {os_error_cause(exc)}") from None
+    return True
+
+
+def _first_existing(path: Path, name: str = "path") -> Path:
     p = path
-    while not p.exists() and p != p.parent:
+    while not _exists(p, name) and p != p.parent:
         p = p.parent
     return p
 
 
-def check_folder_target(path: str | os.PathLike, name: str) -> Path:
-    """A folder we may create or write into: an existing folder we can write, or creatable under one."""
+#: What a writer adds to a name for its temporary sibling (``.NAME.tmp-PID-TOKEN.SUFFIX``).
+_TEMP_NAME_EXTRA = 40
+#: A Windows drive path (``Z:\r.png``, ``C:/out``): on other systems it names a file in the current folder.
+_DRIVE = re.compile(r"^[A-Za-z]:[\\/]")
+
+
+def _check_names(p: Path, name: str) -> None:
+    """Refuse a path the file system will refuse (a part, or the whole, too long) or a foreign drive path."""
+    if os.name != "nt" and _DRIVE.match(str(p)):
+        raise UserError(f"{name}: '{p}' is a Windows path; give a path of this system")
+    try:
+        name_max = os.pathconf(_first_existing(p.parent, name), "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    for part in p.parts:
+        if len(os.fsencode(part)) + _TEMP_NAME_EXTRA > name_max:
+            raise UserError(f"{name}: '{part[:40]}…' is too long a name ({len(os.fsencode(part))} bytes; "
+                            f"at most {name_max - _TEMP_NAME_EXTRA} here)")
+    if len(os.fsencode(os.path.abspath(p))) + _TEMP_NAME_EXTRA > 4096:
+        raise UserError(f"{name}: the path is too long ({len(os.fsencode(os.path.abspath(p)))} bytes)")
+
+
+def _probe_writable(folder: Path, target: Path, name: str) -> None:
+    """Make and remove an empty folder in ``folder``: the one proof that files can be made there.
+
+    ``os.access`` says yes to root everywhere and knows nothing of read-only or
+    virtual file systems (``/proc``); nothing is left behind.
+    """
+    import secrets
+
+    probe = folder / f".structcolor-probe-{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        os.mkdir(probe)
+    except OSError as exc:
+        from .errors import os_error_cause
+
+        raise UserError(f"{name}: cannot create '{target}' in '{folder}' ({os_error_cause(exc)})") from None
+    try:
+        os.rmdir(probe)
+    except OSError:
+        pass
+
+
+def check_folder_target(path: str | os.PathLike, name: str, _for: Path | None = None) -> Path:
+    """A folder we may create or write into: an existing folder we can write, or creatable under one.
+
+    Checked before any work: the names' lengths, that the nearest existing folder
+    can hold a new entry (a probe folder made and removed), a foreign drive path.
+    """
     p = Path(path).expanduser()
-    if p.exists():
+    _check_names(p, name)
+    if _exists(p, name):
         if not p.is_dir():
             raise UserError(f"{name}: '{p}' is a file, not a folder")
         if not os.access(p, os.W_OK | os.X_OK):
             raise UserError(f"{name}: cannot write in '{p}' (permission denied)")
+        _probe_writable(p, _for or p, name)
         return p
-    base = _first_existing(p.parent)
+    base = _first_existing(p.parent, name)
     if not base.is_dir():
         raise UserError(f"{name}: cannot create '{p}': '{base}' is a file")
     if not os.access(base, os.W_OK | os.X_OK):
         raise UserError(f"{name}: cannot create '{p}' in '{base}' (permission denied)")
+    _probe_writable(base, _for or p, name)
     return p
 
 
@@ -94,9 +158,10 @@ def check_output_file(path: str | os.PathLike, name: str, suffixes: tuple[str, .
     p = Path(path).expanduser()
     if p.suffix.lower() not in suffixes:
         raise UserError(f"{name}: '{path}' must end in {' or '.join(suffixes)}")
+    _check_names(p, name)
     if p.is_dir():
         raise UserError(f"{name}: '{path}' is a folder; give a file name ending in {' or '.join(suffixes)}")
-    if p.exists() and not os.access(p, os.W_OK):
+    if _exists(p, name) and not os.access(p, os.W_OK):
         raise UserError(f"{name}: cannot overwrite '{path}' (permission denied)")
-    check_folder_target(p.parent if str(p.parent) else Path("."), name)
+    check_folder_target(p.parent if str(p.parent) else Path("."), name, _for=p)
     return p

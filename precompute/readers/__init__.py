@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError, library_logs_captured
+from ..errors import UserError, library_logs_captured, os_error_cause, os_errors_named
 from ..heightfield import HeightField
 
 #: Loggers of the reader libraries: their warnings about damaged files are captured, not printed.
@@ -111,7 +111,7 @@ def _check_path(path: str | os.PathLike) -> Path:
     except FileNotFoundError:
         raise UserError(f"{p}: no such file") from None
     except OSError as exc:
-        raise UserError(f"{p}: cannot access ({exc.strerror or exc})") from None
+        raise UserError(f"{p}: cannot access ({os_error_cause(exc)})") from None
     if stat.S_ISDIR(st.st_mode):
         raise UserError(f"{p}: is a folder, not a scan file")
     if not stat.S_ISREG(st.st_mode):
@@ -150,6 +150,8 @@ def _call(reader: Reader, p: Path, func: Callable[..., object], *args: object, *
                         "more data than fits; the file is damaged)") from exc
     except RecursionError as exc:
         raise UserError(f"{p.name}: {reader.name}: cannot read (nesting too deep; the file is damaged)") from exc
+    except OSError as exc:  # the system's refusal (I/O error, permission), not the file's damage
+        raise UserError(f"{p}: cannot read ({os_error_cause(exc)})") from exc
     except Exception as exc:  # noqa: BLE001 - third-party parsers raise anything on damage
         text = " ".join(str(exc).split())[:120]
         raise UserError(f"{p.name}: {reader.name}: cannot read ({type(exc).__name__}: {text}); "
@@ -180,14 +182,16 @@ def read_scan(
         Unreadable, truncated or unknown file, missing channel, no pixel size.
     """
     p = _check_path(path)
-    reader = _find_reader(p)
+    with os_errors_named(p, "read"):
+        reader = _find_reader(p)
     return _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
 
 
 def list_channels(path: str | os.PathLike) -> list[str]:
     """Channel names in a file (one entry for single-channel formats)."""
     p = _check_path(path)
-    reader = _find_reader(p)
+    with os_errors_named(p, "read"):
+        reader = _find_reader(p)
     if reader.channels is None:
         return [_call(reader, p, reader.read).channel]
     return _call(reader, p, reader.channels)
