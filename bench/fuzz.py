@@ -110,6 +110,8 @@ class Result:
     leftover: list[str] = field(default_factory=list)
     verdict: str = ""
     problems: list[str] = field(default_factory=list)
+    #: What ``info --json`` printed (the first 4 kB): a read must show a plausible scan.
+    stdout: str = ""
 
 
 # ----------------------------------------------------------------------------------- mutations
@@ -263,6 +265,7 @@ TARGETED: dict[str, list[tuple[str, object]]] = {
         ("rows huge", _sub(rb"Number of rows: (\d+)", _HUGE)),
         ("X Amplitude=0", _sub(rb"X Amplitude: ([\d.]+)", b"0")),
         ("header size huge", _sub(rb"Image header size: (\d+)", _HUGE)),
+        ("Z Amplitude 1e300", _sub(rb"Z Amplitude: ([\d.]+)", b"1e300")),
     ],
     ".jpk": [
         (f"ulength={v}", (lambda v: lambda d: _set_double(d, _tiff_tag_value_offset(d, 32834), v))(v))
@@ -291,6 +294,8 @@ TARGETED: dict[str, list[tuple[str, object]]] = {
     ".txt": [
         ("Width=0", _sub(rb"Width ?: ([\d.]+)", b"0")),
         ("Image Width huge", _sub(rb"Image Width : (\d+)", _HUGE)),
+        ("cut to 1 kB", lambda d: d[:1024]),
+        ("a height 1.6e299", _sub(rb"\n(-?[\d.]+e[-+]?\d+)\t", b"1.6e+299")),
     ],
 }
 
@@ -310,12 +315,12 @@ def _file_cases(path: Path, rng: random.Random, per_file: int) -> list[Case]:
     # Every BUILD_EVERY-th mutation is built (tables at 64²), so header-derived values
     # (pixel size, heights) go through the whole pipeline; the rest are read by ``info``.
     build = ["build", "{file}", "-o", "{out}", "--resolution", "64"]
-    out = [Case(f"{path.name}:{kinds[i % 3]}:{i}", build if i % BUILD_EVERY == BUILD_EVERY - 1 else ["info", "{file}"],
+    out = [Case(f"{path.name}:{kinds[i % 3]}:{i}", build if i % BUILD_EVERY == BUILD_EVERY - 1 else ["info", "{file}", "--json"],
                 suffix=path.name, source=src, recipe=f"{kinds[i % 3]}:{rng.randrange(2**32)}") for i in range(per_file)]
     data = path.read_bytes()
     for j, (label, edit) in enumerate(_targeted(path)):
         if edit(data) != data:  # type: ignore[operator]
-            out.append(Case(f"{path.name}:field:{label}", ["info", "{file}"], suffix=path.name, source=src,
+            out.append(Case(f"{path.name}:field:{label}", ["info", "{file}", "--json"], suffix=path.name, source=src,
                             recipe=f"field:{j}"))
     return out
 
@@ -447,9 +452,9 @@ def _worker() -> int:
         work = Path(tempfile.mkdtemp(prefix="case-", dir=os.environ.get("SCFUZZ_BASE")))
         try:
             argv, _ = _materialise(case, work)
-            err = io.StringIO()
+            err, out = io.StringIO(), io.StringIO()
             t0 = time.perf_counter()
-            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
                 try:
                     rc = main(argv)
                 except SystemExit as exc:  # argparse
@@ -466,7 +471,8 @@ def _worker() -> int:
             shutil.rmtree(work, ignore_errors=True)
         rss = peak_rss_bytes()
         sys.__stdout__.write(json.dumps({"name": case.name, "rc": rc, "stderr": err.getvalue(),
-                                         "seconds": seconds, "maxrss_bytes": rss, "leftover": left}) + "\n")
+                                         "seconds": seconds, "maxrss_bytes": rss, "leftover": left,
+                                         "stdout": out.getvalue()[:4096]}) + "\n")
         sys.__stdout__.flush()
     return 0
 
@@ -493,8 +499,39 @@ def classify(r: Result) -> Result:
         r.problems.append(f"left behind {r.leftover}")
     if r.maxrss_bytes > PEAK_RSS_BOUND_BYTES:
         r.problems.append(f"peak RSS {r.maxrss_bytes / 2**30:.2f} GiB")
+    if r.rc == 0 and r.stdout.lstrip().startswith("{"):
+        why = implausible_read(r.stdout)
+        if why:
+            r.problems.append(f"implausible read: {why}")
     r.verdict = "bad" if r.problems else ("read" if r.rc == 0 else "clear")
     return r
+
+
+#: Largest |height| a read may show (``precompute.limits.LIMITS["file_height_m"]``, written out: independent).
+PLAUSIBLE_HEIGHT_M = 1e3
+
+
+def implausible_read(stdout: str) -> str:
+    """What is wrong with the scan ``info --json`` reported as read ("" when nothing, or not info's JSON)."""
+    import math
+
+    try:
+        data = json.loads(stdout)
+    except ValueError:
+        return "stdout is not JSON"
+    if not isinstance(data, dict) or "shape" not in data:
+        return ""
+    rows, cols = data["shape"]
+    if rows < 2 or cols < 2:
+        return f"a {rows}x{cols} grid"
+    for key in ("height_min_m", "height_max_m"):
+        v = data.get(key)
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > PLAUSIBLE_HEIGHT_M:
+            return f"{key} = {v}"
+    px = data.get("pixel_size_m") or []
+    if len(px) != 2 or not all(isinstance(p, (int, float)) and math.isfinite(p) and p > 0 for p in px):
+        return f"pixel size {px}"
+    return ""
 
 
 def _spawn(base: Path) -> subprocess.Popen:

@@ -28,10 +28,14 @@ __all__ = [
     "remove_line_offsets",
     "filled",
     "check_plausible_heights",
+    "check_plausible_scan",
 ]
 
 #: Largest height range (metres) an AFM can record; beyond it the unit is wrong.
 MAX_PLAUSIBLE_RANGE_M = 1e-3
+#: Largest ratio of the two pixel sizes: a file's declared scan size over a cut grid (a
+#: 1 x 76 grid of a 10 µm scan) gives one absurd axis; real scans stay within 1:16.
+MAX_PIXEL_ASPECT = 100.0
 #: Scans larger than this many pixels are refused (an 8000² float64 pipeline
 #: needs several GiB); users crop or downsample first.
 MAX_PIXELS = 6000 * 6000
@@ -183,6 +187,35 @@ def check_plausible_heights(hf: HeightField) -> None:
             "(more than 1 mm): the file's Z unit is probably nanometres or raw counts; "
             "convert it or give the unit"
         )
+
+
+def check_plausible_scan(hf: HeightField) -> None:
+    """What every scan must be before it is shown or built: refused by ``info`` as by ``build``.
+
+    At least 2 rows and 2 columns (one line is a profile, or a cut file); every
+    height within :data:`.limits.LIMITS` ``["file_height_m"]`` (wide: unit-less
+    lists and non-height channels read as "metres" still show; a build refuses
+    more, :func:`check_plausible_heights`); the two pixel sizes within
+    :data:`MAX_PIXEL_ASPECT` of each other (a declared scan size divided over a
+    grid that the file does not hold).
+    """
+    from .limits import LIMITS
+
+    name = hf.source or hf.format
+    rows, cols = hf.shape
+    if rows < 2 or cols < 2:
+        raise UserError(f"{name}: the scan is {rows}x{cols} pixels; a height-field needs at least 2 rows and "
+                        "2 columns (a line profile, or the file is cut short)")
+    top = float(np.nanmax(np.abs(hf.heights_m)))
+    limit = LIMITS["file_height_m"].hi
+    if not np.isfinite(top) or top > limit:
+        raise UserError(f"{name}: heights up to {top:.3g} m are implausible for a scan (more than "
+                        f"{limit:g} m): the file's Z scale or unit is damaged")
+    dy, dx = hf.pixel_size_m
+    if max(dy, dx) > MAX_PIXEL_ASPECT * min(dy, dx):
+        raise UserError(f"{name}: pixel size {dy:.3g} m x {dx:.3g} m ({rows}x{cols} pixels) is inconsistent: "
+                        f"one axis more than {MAX_PIXEL_ASPECT:g}x the other (the declared scan size does not "
+                        "fit the grid; the file is cut or damaged)")
 
 
 def _coords(shape: tuple[int, int]) -> tuple[NDArray, NDArray]:

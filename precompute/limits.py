@@ -16,6 +16,11 @@ pixel size             1 pm … 100 µm               no AFM resolves finer; 600
 pixel size read        1 fm … 10 m                 wider, so unit-less XYZ lists (1 m
 from a file                                        steps) still read; beyond it the
                                                    header is damaged (1e-300, 1e300)
+heights read           |h| ≤ 1 km                  a file's Z scale beyond it is
+from a file                                        damaged (±1.6e299 m); builds
+                                                   also need a range ≤ 1 mm
+grid read              ≥ 2 × 2, pixel aspect       one row is a profile or a cut
+from a file            ≤ 100                       file
 period mean μ          1 nm … 1 mm                 the scan limits it further
                                                    (Nyquist, scan length)
 period spread σ        0 ≤ σ < μ                   the band 1/(μ+σ)…1/(μ−σ) must be
@@ -83,6 +88,7 @@ class Range:
 LIMITS: dict[str, Range] = {
     "pixel_size_m": Range("pixel-size", 1e-12, 1e-4, "m"),
     "file_pixel_size_m": Range("pixel size", 1e-15, 10.0, "m"),
+    "file_height_m": Range("height", -1e3, 1e3, "m"),
     "period_mean_m": Range("period-mean", 1e-9, 1e-3, "m"),
     "period_std_m": Range("period-std", 0.0, 1e-3, "m"),
     "layers_sigma_per_um": Range("layers-sigma", 0.0, 100.0, "cycles/µm"),

@@ -34,7 +34,7 @@ from .direct_table import (
     relative_scale_m4,
 )
 from .errors import UserError
-from .heightfield import HeightField, check_plausible_heights
+from .heightfield import HeightField, check_plausible_heights, check_plausible_scan
 from .limits import check, check_band, check_build_memory
 from .params import SCATTER_BLUR_REF_NM, VISIBLE_NM, BuildParams, default_period_std_m
 from .reach import (REACH_POWER_FRACTION, VISIBLE_WEIGHT_FRACTION, reach_at_scale, reach_over_scales, reach_summary,
@@ -119,6 +119,7 @@ def build_tables(
         model=params.model if model is None else model,
     )
     units, glossy_exponent, model = params.units, params.glossy_exponent, params.model
+    check_plausible_scan(hf)
     check_plausible_heights(hf)
     for px in hf.pixel_size_m:  # a file may read with 1 m steps (unit-less XYZ); tables need an AFM's scale
         check("pixel_size_m", px, f"{hf.source or hf.format}: pixel size",

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError, library_logs_captured, os_error_cause, os_errors_named
-from ..heightfield import HeightField
+from ..heightfield import HeightField, check_plausible_scan
 
 #: Loggers of the reader libraries: their warnings about damaged files are captured, not printed.
 THIRD_PARTY_LOGGERS = ("tifffile", "h5py", "igor2", "gwyfile")
@@ -179,12 +179,15 @@ def read_scan(
     Raises
     ------
     UserError
-        Unreadable, truncated or unknown file, missing channel, no pixel size.
+        Unreadable, truncated or unknown file, missing channel, no pixel size;
+        an implausible result (:func:`~precompute.heightfield.check_plausible_scan`).
     """
     p = _check_path(path)
     with os_errors_named(p, "read"):
         reader = _find_reader(p)
-    return _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
+    hf = _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
+    check_plausible_scan(hf)  # what info shows, build would accept as a scan
+    return hf
 
 
 def list_channels(path: str | os.PathLike) -> list[str]:
