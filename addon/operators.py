@@ -19,7 +19,7 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
-from ..precompute.errors import UserError
+from ..precompute.errors import UserError, os_error_line
 from . import jobs, portable, state
 from .properties import MATERIAL_MARKER, active_material, copy_settings, is_structcolor, settings_for
 from .state import build_params, in_blender_terms as _in_blender_terms, load_scan_into, scan_spec
@@ -184,6 +184,8 @@ class _TableBuild:
     def _fail(self, exc: BaseException) -> set[str]:
         if isinstance(exc, UserError):
             self.report({"ERROR"}, _in_blender_terms(str(exc)))
+        elif isinstance(exc, OSError):  # the system refused a file (disk full, permission): the path and why
+            self.report({"ERROR"}, f"structcolor: {os_error_line(exc)}")
         else:
             traceback.print_exception(exc)
             self.report({"ERROR"}, f"structcolor: {type(exc).__name__}: {exc} (details in the system console)")
@@ -381,7 +383,11 @@ class STRUCTCOLOR_OT_clear_cache(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        freed, kept = jobs.clear_cache(_tables_in_use())
+        try:
+            freed, kept = jobs.clear_cache(_tables_in_use())
+        except OSError as exc:
+            self.report({"ERROR"}, f"structcolor: {os_error_line(exc)}")
+            return {"CANCELLED"}
         self.report({"INFO"}, f"structcolor: freed {jobs.human_size(freed)}"
                     + (f"; kept {kept} table set(s) used by this file" if kept else ""))
         return {"FINISHED"}
@@ -462,8 +468,11 @@ class STRUCTCOLOR_OT_preset_save(bpy.types.Operator):
 
         try:
             path = save_preset(settings_for(context), self.name, self.description, self.overwrite)
-        except (UserError, OSError) as exc:
+        except UserError as exc:
             self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except OSError as exc:
+            self.report({"ERROR"}, f"structcolor: preset '{self.name}': {os_error_line(exc)}")
             return {"CANCELLED"}
         settings_for(context).preset = self.name
         self.report({"INFO"}, f"structcolor: saved preset '{self.name}' to {path}")

@@ -59,6 +59,7 @@ from .resolver import (  # noqa: F401  (re-exported: the add-on's and the tests'
     _read_manifest,
     apply_guard,
     check_render,
+    check_render_after,
     current_dir,
     extract_packed,
     lift_guard,
@@ -74,6 +75,7 @@ __all__ = [
     "resolve_material",
     "missing_tables",
     "check_render",
+    "check_render_after",
     "collect",
     "pack",
     "unpack",
@@ -309,8 +311,13 @@ def _render_init(*args) -> None:
     check_render(*args)
 
 
+@bpy.app.handlers.persistent
+def _render_post(*args) -> None:
+    check_render_after(*args)
+
+
 _HANDLERS = (("load_post", _load_post), ("save_pre", _save_pre), ("save_post", _save_post),
-             ("save_post_fail", _save_post), ("render_init", _render_init))
+             ("save_post_fail", _save_post), ("render_init", _render_init), ("render_post", _render_post))
 
 
 def register_handlers() -> None:
@@ -336,8 +343,10 @@ class _TablesOp:
     def _run(self, fn):
         try:
             result = fn()
-        except OSError as exc:
-            self.report({"ERROR"}, str(exc))
+        except OSError as exc:  # ours name the material; the system's get the path and the cause
+            from ..precompute.errors import os_error_line
+
+            self.report({"ERROR"}, os_error_line(exc) if exc.errno else str(exc))
             return {"CANCELLED"}
         self.report({"INFO"}, f"structcolor: {len(result)} table set(s): {', '.join(str(r) for r in result) or 'none'}")
         return {"FINISHED"}

@@ -46,6 +46,7 @@ __all__ = [
     "resolve_material",
     "missing_tables",
     "check_render",
+    "check_render_after",
     "extract_packed",
     "unpack_root",
     "rebuild_hint",
@@ -450,6 +451,23 @@ def check_render(*args) -> None:
         raise SystemExit(2)  # Blender prints the handler error and quits with this status
 
 
+def check_render_after(*args) -> None:
+    """``render_post``: in a background render, exit with status 2 if a table went away while Cycles read it.
+
+    A move or rebuild of the folder during the render leaves shades magenta
+    (the shader's error line) and Blender would still exit 0: the tables are
+    looked for again once the frame is rendered.
+    """
+    scene = args[0] if args and isinstance(args[0], bpy.types.Scene) else None
+    lines = missing_tables(scene)
+    if not lines:
+        return
+    for line in lines:
+        _log(line.replace("is not on this machine", "went away during the render; the frame is wrong:", 1))
+    if bpy.app.background:
+        raise SystemExit(2)
+
+
 # ----------------------------------------------------------------------------- packed-file guard
 #
 # A packed file on a node without the add-on and with auto-run off cannot work (OSL reads files,
@@ -592,6 +610,7 @@ if not __package__ and bpy.data.filepath:
 
     bpy.app.handlers.load_post.append(_lift)  # after loading: now the guard text can go too
     bpy.app.handlers.render_init.append(check_render)
+    bpy.app.handlers.render_post.append(check_render_after)
     bpy.app.handlers.save_pre.append(_guard_pre)
     bpy.app.handlers.save_post.append(_lift)
     bpy.app.handlers.save_post_fail.append(_lift)
