@@ -330,7 +330,7 @@ def check_render_memory(name: str, size: tuple[int, int], denoise: bool = False)
     """
     resident, address = estimate_render_bytes(size, denoise)
     ram, space = _ram_available_bytes(), _address_space_left_bytes()
-    for need, have, what in ((resident, ram, "of memory"), (address, space, "of address space (ulimit -v)")):
+    for need, have, what in ((address, space, "of address space (ulimit -v)"), (resident, ram, "of memory")):
         if need > have:
             raise UserError(
                 f"{name}: rendering {size[0]}x{size[1]} pixels needs about {format_bytes(need)} {what}, "

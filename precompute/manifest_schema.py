@@ -265,6 +265,28 @@ def _lookup(manifest: dict, dotted: str) -> object:
     return v
 
 
+def _missing(manifest: dict, dotted: str) -> ManifestError:
+    """The error for a field not found: its deepest parent that is not a table, or the field itself."""
+    parts = dotted.split(".")
+    node: object = manifest
+    for i, part in enumerate(parts[:-1]):
+        node = node.get(part) if isinstance(node, dict) else None  # type: ignore[union-attr]
+        if node is not None and not isinstance(node, dict) or node is None and isinstance(node, type(None)):
+            where = ".".join(parts[: i + 1])
+            return ManifestError(where, f"= {_shown(node)} is not a table of fields" if node is not None
+                                 else "is missing" if not _has(manifest, where) else "= None is not a table of fields")
+    return ManifestError(dotted, "is missing")
+
+
+def _has(manifest: dict, dotted: str) -> bool:
+    node: object = manifest
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
 def _same(a: object, b: object, rel: float = 1e-9) -> bool:
     return is_finite_number(a) and is_finite_number(b) and math.isclose(float(a), float(b), rel_tol=rel, abs_tol=0.0)  # type: ignore[arg-type]
 
@@ -373,7 +395,7 @@ def check_manifest(m: dict) -> None:
         try:
             v = _lookup(m, dotted)
         except KeyError:
-            raise ManifestError(dotted, "is missing") from None
+            raise _missing(m, dotted) from None
         why = check(v)
         if why:
             raise ManifestError(dotted, why)

@@ -43,6 +43,9 @@ SLOW_TESTS = frozenset({
     "test_fuzz.py::test_subprocess_build_refused_under_a_small_address_space",
     "test_fuzz.py::test_subprocess_nid_huge_group_count_reads_quickly",
     "test_lights.py::test_spot_is_a_point_light_times_blenders_cone",  # Cycles renders
+    "test_manifest_schema.py::test_every_field_damaged_gives_one_line_or_the_same_result",  # 420 brdf runs
+    "test_os_errors.py::test_file_size_limit_is_one_line_without_traceback",  # the script under RLIMIT_FSIZE
+    "test_os_errors.py::test_render_memory_is_refused_up_front",  # the script under RLIMIT_AS
     "test_period_scale.py::test_period_scale_lobes_equal_rescaled_scan",
     "test_period_scale.py::test_cli_build_and_brdf_take_the_scale",
     "test_cli.py::test_user_errors_exit_2_with_one_line[args2-period-mean]",  # generates the default 1536² scan first
