@@ -1,0 +1,115 @@
+"""A render owns its tables until Cycles has read them: races with rebuilds and moves (20 tiny renders).
+
+Cycles opens the table files by path while it renders, after they were verified.
+Each race starts the real ``./structcolor render DIR`` (16 x 16 px, 1 spp, a sun)
+and, while it runs, either rebuilds ``DIR`` in a loop (two renames per swap) or
+moves ``DIR`` away.  Whatever the timing, a render that exits 0 has written the
+image of the tables (pixel for pixel the undisturbed render's), and one that does
+not has written nothing: never a magenta image with exit 0.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy")
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = str(ROOT / "structcolor")
+#: Races of each kind (rebuild loop, folder moved).
+RACES = 10
+
+
+def _start(d: Path, out: Path) -> subprocess.Popen:
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    return subprocess.Popen([CLI, "render", str(d), "-o", str(out), "--resolution", "16x16", "--samples", "1",
+                             "--sun", "45,180,3", "--mode", "direct"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _pixels(path: Path) -> np.ndarray:
+    import OpenEXR
+
+    with OpenEXR.File(str(path)) as f:
+        ch = f.channels()
+        return np.asarray((ch.get("RGBA") or ch["RGB"]).pixels, dtype=np.float64)[..., :3]
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """A small table folder, its Tables in memory (to rewrite it) and the undisturbed render's pixels."""
+    from structcolor.precompute.params import BuildParams
+    from structcolor.precompute.synthetic import egg_sac_like
+    from structcolor.precompute.tables import build_tables, write_tables
+
+    root = tmp_path_factory.mktemp("races")
+    d = root / "tables"
+    tables = build_tables(egg_sac_like(size_px=128, extent_m=10e-6),
+                          BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32, direct_resolution=32))
+    write_tables(tables, d)
+    p = _start(d, root / "ref.exr")
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    ref = _pixels(root / "ref.exr")
+    assert ref.mean() > 0 and ref[..., 1].mean() > 0.2 * ref[..., 0].mean()  # lit, and not magenta
+    return root, d, tables, ref
+
+
+def _judge(p: subprocess.Popen, out: Path, ref: np.ndarray) -> str:
+    _, err = p.communicate(timeout=300)
+    if p.returncode == 0:
+        assert out.is_file(), err
+        np.testing.assert_array_equal(_pixels(out), ref, err_msg=f"exit 0 with another image: {err[-500:]}")
+        out.unlink()
+        return "rendered"
+    lines = [ln for ln in err.splitlines() if ln.startswith("structcolor")]
+    assert p.returncode == 2 and "Traceback" not in err and len(lines) == 1, err
+    assert not out.exists()
+    return "refused"
+
+
+def test_render_during_a_loop_of_rebuilds(scene):
+    from structcolor.precompute.tables import write_tables
+
+    root, d, tables, ref = scene
+    stop = threading.Event()
+    swaps = [0]
+
+    def rebuild() -> None:
+        while not stop.is_set():
+            write_tables(tables, d)  # the same tables, swapped in by two renames each time
+            swaps[0] += 1
+            time.sleep(0.02)  # a loop, not a CPU hog that slows the renders it races
+
+    t = threading.Thread(target=rebuild)
+    t.start()
+    try:
+        outcomes = [_judge(_start(d, root / f"r{i}.exr"), root / f"r{i}.exr", ref) for i in range(RACES)]
+    finally:
+        stop.set()
+        t.join()
+    assert swaps[0] > 10 * RACES  # the renders did run during rebuilds
+    assert outcomes.count("rendered") >= RACES // 2, outcomes  # the lock makes them wait, not fail
+
+
+def test_render_whose_folder_is_moved_after_it_started(scene):
+    root, d, _, ref = scene
+    moved = root / "moved"
+    outcomes = []
+    for i in range(RACES):
+        out = root / f"m{i}.exr"
+        p = _start(d, out)
+        time.sleep(0.3 + 0.5 * i)  # from before the tables are verified to after Cycles has read them
+        os.rename(d, moved)
+        try:
+            outcomes.append(_judge(p, out, ref))
+        finally:
+            os.rename(moved, d)
+    assert "rendered" in outcomes, outcomes  # late moves change nothing
