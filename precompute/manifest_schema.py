@@ -266,25 +266,16 @@ def _lookup(manifest: dict, dotted: str) -> object:
 
 
 def _missing(manifest: dict, dotted: str) -> ManifestError:
-    """The error for a field not found: its deepest parent that is not a table, or the field itself."""
+    """The error for a field not found: a parent that is there but not a table (``"shading": null``), else the field."""
     parts = dotted.split(".")
     node: object = manifest
     for i, part in enumerate(parts[:-1]):
-        node = node.get(part) if isinstance(node, dict) else None  # type: ignore[union-attr]
-        if node is not None and not isinstance(node, dict) or node is None and isinstance(node, type(None)):
-            where = ".".join(parts[: i + 1])
-            return ManifestError(where, f"= {_shown(node)} is not a table of fields" if node is not None
-                                 else "is missing" if not _has(manifest, where) else "= None is not a table of fields")
-    return ManifestError(dotted, "is missing")
-
-
-def _has(manifest: dict, dotted: str) -> bool:
-    node: object = manifest
-    for part in dotted.split("."):
         if not isinstance(node, dict) or part not in node:
-            return False
+            break
         node = node[part]
-    return True
+        if not isinstance(node, dict):
+            return ManifestError(".".join(parts[: i + 1]), f"= {_shown(node)} is not a table of fields")
+    return ManifestError(dotted, "is missing")
 
 
 def _same(a: object, b: object, rel: float = 1e-9) -> bool:
@@ -299,7 +290,6 @@ def _rule_params(m: dict) -> None:
 
     p = params_from_manifest(m["params"])
     same = {
-        "grid.resolution": p.resolution,  # type: ignore[attr-defined]
         "shading.n1": p.medium_ior,  # type: ignore[attr-defined]
         "shading.n2": p.material_ior,  # type: ignore[attr-defined]
         "shading.glossy_exponent": p.glossy_exponent,  # type: ignore[attr-defined]

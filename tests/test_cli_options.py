@@ -240,7 +240,7 @@ def test_output_paths_of_slice_build_and_demo_are_checked_first(capsys, tables, 
 
 
 def test_a_refusing_system_is_one_line(capsys, tables, tmp_path, monkeypatch):
-    """Disk full while writing: one line naming the file, exit 1 (not bad input), no traceback."""
+    """Disk full while writing: one line naming the file and the cause, exit 2, no traceback."""
     import errno
 
     from structcolor.precompute import slices
@@ -249,9 +249,9 @@ def test_a_refusing_system_is_one_line(capsys, tables, tmp_path, monkeypatch):
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
     monkeypatch.setattr(slices, "write_png", full)
-    assert main(["slice", str(tables), "--wi", "60,180", "-o", str(tmp_path / "s.png"), "--size", "8"]) == 1
+    assert main(["slice", str(tables), "--wi", "60,180", "-o", str(tmp_path / "s.png"), "--size", "8"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "No space left on device" in err and "s.png" in err
+    assert err.count("\n") == 1 and "disk full" in err and "s.png" in err
 
 
 def test_render_band_options_build_the_embedded_scan_at_that_band(tmp_path):

@@ -238,7 +238,7 @@ CASES = {
     "format as text": (lambda d: _edit_manifest(d, lambda m: m.update(structcolor_tables=str(TABLES_FORMAT))), "manifest.json", "format '"),
     "format None": (lambda d: _edit_manifest(d, lambda m: m.pop("structcolor_tables")), "manifest.json", "format None"),
     "no grid": (lambda d: _edit_manifest(d, lambda m: m.pop("grid")), "manifest.json", "'grid.resolution' is missing"),
-    "grid is a string": (lambda d: _edit_manifest(d, lambda m: m.update(grid="x")), "manifest.json", "grid.resolution"),
+    "grid is a string": (lambda d: _edit_manifest(d, lambda m: m.update(grid="x")), "manifest.json", "'grid' = 'x'"),
     "NaN-free bad number": (lambda d: _edit_manifest(d, lambda m: m["shading"].update(n1=-1)), "manifest.json", "shading.n1"),
     "file name with a path": (lambda d: _edit_manifest(d, lambda m: m["files"].update(alias="../x.exr")), "manifest.json", "files.alias"),
     "no hashes": (lambda d: _edit_manifest(d, lambda m: m.pop("integrity")), "manifest.json", "content hash"),
@@ -301,7 +301,8 @@ def test_damaged_folder_names_the_options_it_was_built_with(damaged):
     (damaged / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(UserError) as e:
         load_tables(damaged)
-    assert "with the options it was built with" in str(e.value) and "many" not in str(e.value)
+    rebuild = str(e.value).split("rebuild it:", 1)[1]
+    assert "with the options it was built with" in rebuild and "many" not in rebuild
 
 
 def test_render_rebuilds_a_damaged_cache_entry(tmp_path, monkeypatch):
