@@ -113,3 +113,28 @@ def test_render_whose_folder_is_moved_after_it_started(scene):
         finally:
             os.rename(moved, d)
     assert "rendered" in outcomes, outcomes  # late moves change nothing
+
+
+@pytest.mark.parametrize("edit", ["s_max", "swapped", "r0"])
+def test_render_of_a_damaged_manifest_is_one_line(scene, tmp_path, edit):
+    """These rendered black (s_max 1e30), garbage (swapped files, hashes rewritten) or ended as exit 1 (r0 text)."""
+    import hashlib
+    import json
+    import shutil
+
+    _, src, _, _ = scene
+    d = tmp_path / "tables"
+    shutil.copytree(src, d)
+    m = json.loads((d / "manifest.json").read_text())
+    if edit == "s_max":
+        m["direct"]["s_max"] = 1e30
+    elif edit == "r0":
+        m["shading"]["r0"] = "abc"
+    else:
+        m["files"]["alias"], m["files"]["direct"] = m["files"]["direct"], m["files"]["alias"]
+        for name in m["files"].values():
+            m["integrity"]["sha256"][name] = hashlib.sha256((d / name).read_bytes()).hexdigest()
+            m["integrity"]["bytes"][name] = (d / name).stat().st_size
+    (d / "manifest.json").write_text(json.dumps(m))
+    p = _start(d, tmp_path / "r.exr")
+    assert _judge(p, tmp_path / "r.exr", np.zeros(0)) == "refused"

@@ -408,5 +408,5 @@ def test_every_manifest_entry_damaged_gives_one_line_or_works(source, tmp_path, 
                 assert rc == 0, (path, bad, err)
                 assert np.all(np.isfinite(json.loads(out)["rgb_per_sr"]))
                 seen["brdf"] += 1
-    # both outcomes happen: entries that matter and entries that do not
-    assert seen["refused"] > 100 and seen["loaded"] > 50 and seen["brdf"] > 5, seen
+    # both outcomes happen: the schema refuses every typed field; free-form notes (relative_peak) still load
+    assert seen["refused"] > 400 and seen["loaded"] > 20 and seen["brdf"] > 5, seen
