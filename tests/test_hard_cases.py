@@ -425,8 +425,8 @@ class TestScans:
         hf = make_heightfield(np.random.default_rng(0).normal(size=shape) * 1e-8, 25e-9)
         try:
             t = build_tables(hf, P.replace(period_mean_m=period))
-        except UserError as exc:
-            assert "period-mean" in str(exc)
+        except UserError as exc:  # a single row or column is refused as such before any period is looked for
+            assert "period-mean" in str(exc) or ("at least 2 rows" in str(exc) and min(shape) == 1)
         else:
             assert_tables_finite(t)
 
@@ -587,7 +587,7 @@ class TestBadInput:
             real(path, data)
 
         monkeypatch.setattr(table_io, "_write_exr", flaky)
-        with pytest.raises(OSError, match="simulated"):
+        with pytest.raises(UserError, match=r"tables/rgb_weights\.exr: cannot write \(disk full \(simulated\)\)"):
             write_tables(new, out)
         assert calls["n"] == 3
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
