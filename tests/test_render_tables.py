@@ -138,3 +138,26 @@ def test_render_of_a_damaged_manifest_is_one_line(scene, tmp_path, edit):
     (d / "manifest.json").write_text(json.dumps(m))
     p = _start(d, tmp_path / "r.exr")
     assert _judge(p, tmp_path / "r.exr", np.zeros(0)) == "refused"
+
+
+def test_headless_render_exits_2_when_its_tables_went_away(scene, tmp_path, capsys):
+    """The add-on's background render: tables moved after the render started are found missing after it."""
+    import shutil
+
+    import bpy
+
+    from structcolor.addon import portable, resolver, scene_setup
+    from structcolor.addon.material import apply_material
+
+    _, src, _, _ = scene
+    d = tmp_path / "tables"
+    shutil.copytree(src, d)
+    sc = scene_setup.new_scene()
+    obj = scene_setup.add_mesh(sc, "plane")
+    apply_material(obj, str(d))
+    assert bpy.app.background and ("render_post", portable._render_post) in portable._HANDLERS
+    resolver.check_render_after(sc)  # tables in place: nothing to say
+    os.rename(d, tmp_path / "moved")
+    with pytest.raises(SystemExit) as e:
+        resolver.check_render_after(sc)
+    assert e.value.code == 2 and "went away during the render" in capsys.readouterr().err
