@@ -469,12 +469,29 @@ def cmd_render(args: argparse.Namespace) -> int:
     return int(render_cli.run(args) or 0)
 
 
+def check_render_size(resolution: str, samples: int | str, denoise: bool = False) -> tuple[int, int]:
+    """``WxH`` within 1..16384 a side and samples within Cycles' range; the render's memory refused up front."""
+    from .precompute.limits import check_render_memory
+    from .precompute.validate import check_number
+
+    try:
+        w, h = (int(x) for x in str(resolution).lower().split("x"))
+    except ValueError:
+        raise UserError(f"--resolution: '{resolution}' is not WxH (e.g. 128x128)") from None
+    if not (1 <= w <= 16384 and 1 <= h <= 16384):
+        raise UserError(f"--resolution: {w}x{h} is outside 1x1..16384x16384")
+    check_number(samples, "--samples", 1, CYCLES_MAX_SAMPLES, integer=True)
+    check_render_memory("--resolution", (w, h), denoise)  # before bpy is imported
+    return w, h
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Tables and a BRDF slice of the default scan (or FILE), then a render."""
     from .demo import run
     from .precompute.validate import check_folder_target
 
     check_folder_target(args.output, "-o")  # before the scan is read or made
+    check_render_size(args.resolution, args.samples)  # before the tables are built, not at the render after them
     return int(run(args.output, load_scan_or_default(args.file), user_file=args.file is not None,
                    samples=args.samples, resolution=args.resolution) or 0)
 

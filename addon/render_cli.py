@@ -312,13 +312,9 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
     most = int(LIMITS["lobes"].hi)
     args.lobes = check_number(args.lobes, "--lobes", 0, most, integer=True)
     args.lobes_diffuse = check_number(args.lobes_diffuse, "--lobes-diffuse", 0, most, integer=True)
-    try:
-        w, h = (int(x) for x in args.resolution.lower().split("x"))
-    except ValueError:
-        raise UserError(f"--resolution: '{args.resolution}' is not WxH (e.g. 128x128)") from None
-    if not (1 <= w <= 16384 and 1 <= h <= 16384):
-        raise UserError(f"--resolution: {w}x{h} is outside 1x1..16384x16384")
-    args.size = (w, h)
+    from ..cli import check_render_size
+
+    args.size = check_render_size(args.resolution, args.samples, bool(args.denoise))
     args.camera = _floats(args.camera, (2,), "--camera")
     if args.sun is not None:
         if len(args.sun.split(",")) != 3:  # no hidden default strength
@@ -364,9 +360,6 @@ def check_options(args: argparse.Namespace) -> argparse.Namespace:
                          else parse_length_option(args.period_std, "period_std_m", "--period-std"))
     if args.period_mean_m is not None and args.period_std_m is not None:
         check_band(args.period_mean_m, args.period_std_m, ("--period-mean", "--period-std"))
-    from ..precompute.limits import check_render_memory
-
-    check_render_memory("--resolution", args.size, bool(args.denoise))  # before bpy is imported
     check_file_size_limit(args.size)
     return args
 
