@@ -97,13 +97,15 @@ def check_table_target(out_dir: str | os.PathLike, name: str = "output folder") 
     A new path (its parent writable or creatable), an empty folder or a
     table folder (even a damaged one) are fine.
     """
-    from .validate import _check_names, check_folder_target
+    from .validate import _check_names, _probe_writable, check_folder_target
 
     out = Path(out_dir)
     _check_names(out, name)
     if out.is_symlink() and not out.exists():
         raise UserError(f"{name}: '{out}' is a broken link")
     check_folder_target(out, name)
+    if out.is_dir():  # a replacement is filled beside the folder, then renamed: its parent must take new entries
+        _probe_writable(out.parent if str(out.parent) else Path("."), out, name)
     if out.is_dir() and not (out / "manifest.json").exists() and any(out.iterdir()):
         raise UserError(f"{name}: '{out}' is a folder that does not hold structcolor tables; refusing to replace it (choose a new or empty folder)")
 
