@@ -117,6 +117,21 @@ def pair(item: Check, n: int = 2, nullable: bool = False) -> Check:
     return check
 
 
+def numbers(item: Check, min_len: int, max_len: int) -> Check:
+    """A list of ``min_len`` … ``max_len`` values each passing ``item``."""
+
+    def check(v: object) -> str | None:
+        if not isinstance(v, list) or not min_len <= len(v) <= max_len:
+            return f"= {_shown(v)} is not a list of {min_len} to {max_len} values"
+        for x in v:
+            why = item(x)
+            if why:
+                return f"= {_shown(v)}: an item {why}"
+        return None
+
+    return check
+
+
 def table_file() -> Check:
     """A bare ``*.exr`` file name inside the folder (no path)."""
 
@@ -232,11 +247,11 @@ FIELDS: dict[str, Check] = {
     "shading.model": text(choices=("rayleigh-rice", "paper")),
     "shading.glossy_fresnel": text(64),
     "shading.scatter_blur_s": number(0, 1),
-    "shading.scatter_blur_per_m": number(0, 1e15),
-    "shading.scatter_blur_ref_nm": number(0, 1e4, lo_open=True),
+    "shading.scatter_blur": text(),
     "direct.resolution": number(LIMITS["direct_resolution"].lo, LIMITS["direct_resolution"].hi * 4, integer=True),
     "direct.s_max": number(2.0, 8.0),  # 2 × the largest period scale served (1 … 4)
     "direct.period_scale_max": number(1.0, 4.0),
+    "direct.blur_levels": numbers(number(0, 8.0, lo_open=True), 1, 16),  # period scales the L(s) levels serve
     "direct.blur_sigma_s": number(0, 1),
     "direct.lam_step_nm": number(0, 100, lo_open=True),
     "direct.units": text(choices=("relative", "physical")),

@@ -222,7 +222,7 @@ def _check_manifest(d: Path, manifest: dict) -> None:
 def _expected_shape(role: str, manifest: dict) -> tuple[int, ...]:
     n = manifest["grid"]["resolution"]
     r = manifest["direct"]["resolution"]
-    return {"spectrum": (n, n), "alias": (n, n, 3), "rgb_weights": (1, wavelengths_nm(1.0).size, 3), "direct": (r, r, 3)}[role]
+    return {"spectrum": (n, n), "alias": (n, n, 3), "rgb_weights": (1, wavelengths_nm(1.0).size, 3), "direct": (r * len(manifest["direct"]["blur_levels"]), r, 3)}[role]
 
 
 def _spectrum_content(arr: NDArray, manifest: dict, _arrays: dict) -> str | None:
