@@ -252,7 +252,7 @@ FIELDS: dict[str, Check] = {
     "direct.s_max": number(2.0, 8.0),  # 2 × the largest period scale served (1 … 4)
     "direct.period_scale_max": number(1.0, 4.0),
     "direct.blur_levels": numbers(number(0, 8.0, lo_open=True), 1, 16),  # period scales the L(s) levels serve
-    "direct.blur_sigma_s": number(0, 1),
+    "direct.blur_sigma_s": numbers(number(0, 8.0), 1, 16),  # per blur level
     "direct.lam_step_nm": number(0, 100, lo_open=True),
     "direct.units": text(choices=("relative", "physical")),
     "medium.diffraction_visible": flag(),
@@ -310,6 +310,7 @@ def _rule_params(m: dict) -> None:
         "shading.glossy_exponent": p.glossy_exponent,  # type: ignore[attr-defined]
         "shading.glossy_alpha": blinn_phong_to_beckmann(p.glossy_exponent),  # type: ignore[attr-defined]
         "shading.r0": r0_from_ior(p.medium_ior, p.material_ior),  # type: ignore[attr-defined]
+        "shading.scatter_blur_s": p.scatter_blur_s,  # type: ignore[attr-defined]
         "direct.period_scale_max": p.period_scale_max,  # type: ignore[attr-defined]
         "direct.s_max": 2.0 * p.period_scale_max,  # type: ignore[attr-defined]
         "direct.resolution": direct_table_resolution(p),  # type: ignore[arg-type]
@@ -318,6 +319,14 @@ def _rule_params(m: dict) -> None:
         got = _lookup(m, dotted)
         if not _same(got, want):
             raise ManifestError(dotted, f"= {got!r} disagrees with the build parameters (they give {want:.6g})")
+    from .hemisphere_blur import level_scales
+
+    levels = level_scales(p.period_scale_max)  # type: ignore[attr-defined]
+    for dotted, want_list in (("direct.blur_levels", levels),
+                              ("direct.blur_sigma_s", [c * p.scatter_blur_s for c in levels])):  # type: ignore[attr-defined]
+        got = _lookup(m, dotted)
+        if len(got) != len(want_list) or not all(_same(a, b) for a, b in zip(got, want_list)):  # type: ignore[arg-type]
+            raise ManifestError(dotted, f"= {_shown(got)} disagrees with the build parameters")
     for dotted, want in (("shading.model", p.model), ("normalisation.units_used", p.units),  # type: ignore[attr-defined]
                          ("direct.units", p.units)):  # type: ignore[attr-defined]
         if _lookup(m, dotted) != want:

@@ -26,7 +26,7 @@ BRDF = ("--wi", "60,180", "--wo", "30,180", "--json")
 
 @pytest.fixture(scope="module")
 def square_tables(tmp_path_factory) -> Path:
-    """A small egg-sac build whose spectrum and direct table are both 64² (a swap keeps every shape)."""
+    """A small egg-sac build, spectrum and direct table 64 texels a side."""
     from structcolor.precompute.params import BuildParams
     from structcolor.precompute.synthetic import egg_sac_like
     from structcolor.precompute.tables import build_tables, write_tables
@@ -38,6 +38,17 @@ def square_tables(tmp_path_factory) -> Path:
     m = json.loads((d / "manifest.json").read_text())
     assert m["grid"]["resolution"] == m["direct"]["resolution"] == 64 and m["diffraction_visible"]
     return d
+
+
+def _square(d: Path, role: str) -> None:
+    """Cut the direct table to its scale-1 level, 64², as a one-level table would be (a swap then keeps every shape)."""
+    from structcolor.precompute.table_io import _write_exr, read_exr
+
+    m = json.loads((d / "manifest.json").read_text())
+    levels = m["direct"]["blur_levels"]
+    n = m["direct"]["resolution"]
+    k = levels.index(1.0)
+    _write_exr(d / m["files"][role], read_exr(d / m["files"][role])[k * n:(k + 1) * n])
 
 
 @pytest.fixture()
@@ -101,7 +112,8 @@ def test_damaged_manifest_field_is_one_line_naming_it(cli, tables, dotted, value
 
 
 def test_swapped_alias_and_direct_with_rewritten_hashes(cli, tables):
-    """Same shape, hashes rewritten: only the role check by content tells (used to render mean_rgb [0.0018, 9814, 9059])."""
+    """Hashes rewritten: the shape (several blur levels) or, cut to one level, the content tells
+    (used to render mean_rgb [0.0018, 9814, 9059])."""
     _edit(tables, "files.alias", "direct.exr")
     _edit(tables, "files.direct", "alias.exr")
     m = json.loads((tables / "manifest.json").read_text())
@@ -109,7 +121,10 @@ def test_swapped_alias_and_direct_with_rewritten_hashes(cli, tables):
                       "bytes": {k: v for k, v in m["integrity"]["bytes"].items()}}
     (tables / "manifest.json").write_text(json.dumps(m))
     _rehash(tables)
-    _one_line(cli("brdf", tables, *BRDF), "not a alias table")
+    _one_line(cli("brdf", tables, *BRDF), "damaged table file")
+    _square(tables, "alias")  # the file the alias role now names: 64 x 64 x 3, like an alias table
+    _rehash(tables)
+    _one_line(cli("brdf", tables, *BRDF), "direct.exr", "not a alias table")
 
 
 @pytest.mark.parametrize(
