@@ -27,8 +27,8 @@ CLI = str(ROOT / "structcolor")
 RACES = 10
 
 
-def _start(d: Path, out: Path) -> subprocess.Popen:
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+def _start(d: Path, out: Path, tmpdir: Path | None = None) -> subprocess.Popen:
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", **({"TMPDIR": str(tmpdir)} if tmpdir else {}))
     return subprocess.Popen([CLI, "render", str(d), "-o", str(out), "--resolution", "16x16", "--samples", "1",
                              "--sun", "45,180,3", "--mode", "direct"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
@@ -95,24 +95,45 @@ def test_render_during_a_loop_of_rebuilds(scene):
     finally:
         stop.set()
         t.join()
+    print(f"rebuild loop: {outcomes}, {swaps[0]} swaps")  # shown with -s
     assert swaps[0] > 10 * RACES  # the renders did run during rebuilds
     assert outcomes.count("rendered") >= RACES // 2, outcomes  # the lock makes them wait, not fail
 
 
-def test_render_whose_folder_is_moved_after_it_started(scene):
+def _wait_for_copy(tmpdir: Path, d: Path, p: subprocess.Popen, timeout_s: float = 120.0) -> bool:
+    """Wait until the render's private copy of ``d`` is complete (its direct table at full size), or it ended."""
+    size = (d / "direct.exr").stat().st_size
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s and p.poll() is None:
+        if any(f.stat().st_size == size for f in tmpdir.glob("structcolor-tables-*/tables/direct.exr")):
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_render_whose_folder_is_moved_after_it_started(scene, tmp_path):
+    """Half the moves come at fixed times from the start (before or after the tables are read, as the machine's
+    load has it), half just after the render has its copy, 0 … 0.8 s before Cycles reads the files."""
     root, d, _, ref = scene
     moved = root / "moved"
-    outcomes = []
+    early, late = [], []
     for i in range(RACES):
         out = root / f"m{i}.exr"
-        p = _start(d, out)
-        time.sleep(0.3 + 0.5 * i)  # from before the tables are verified to after Cycles has read them
+        tmpdir = tmp_path / f"tmp{i}"
+        tmpdir.mkdir()
+        p = _start(d, out, tmpdir)
+        if i < RACES // 2:
+            time.sleep(0.3 + 0.5 * i)
+        else:
+            assert _wait_for_copy(tmpdir, d, p), "the render made no private copy of the tables"
+            time.sleep(0.2 * (i - RACES // 2))
         os.rename(d, moved)
         try:
-            outcomes.append(_judge(p, out, ref))
+            (early if i < RACES // 2 else late).append(_judge(p, out, ref))
         finally:
             os.rename(moved, d)
-    assert "rendered" in outcomes, outcomes  # late moves change nothing
+    print(f"moved folder: fixed times {early}, after the copy {late}")  # shown with -s
+    assert late == ["rendered"] * len(late)  # the copy is the render's: a move after it changes nothing
 
 
 @pytest.mark.parametrize("edit", ["s_max", "swapped", "r0"])
