@@ -132,6 +132,16 @@ def numbers(item: Check, min_len: int, max_len: int) -> Check:
     return check
 
 
+class optional:  # noqa: N801 - reads as a check maker in FIELDS
+    """A field older folders of the same format may lack (a reader derives it then); if present, ``check``."""
+
+    def __init__(self, check: Check) -> None:
+        self.check = check
+
+    def __call__(self, v: object) -> str | None:
+        return self.check(v)
+
+
 def table_file() -> Check:
     """A bare ``*.exr`` file name inside the folder (no path)."""
 
@@ -227,7 +237,7 @@ FIELDS: dict[str, Check] = {
     "grid.resolution": limit("resolution", integer=True),
     "grid.f_max_per_m": number(0, 1e15, lo_open=True),
     "grid.texel_per_m": number(0, 1e15, lo_open=True),
-    "grid.power_band_per_m": pair(number(0, 1e16)),
+    "grid.power_band_per_m": optional(pair(number(0, 1e16))),  # the add-on derives it from the spectrum if absent
     "grid.layout": text(),
     "normalisation.spectrum_units": text(),
     "normalisation.psd_scale_m4.physical": number(0, 1.0),
@@ -409,7 +419,10 @@ def check_manifest(m: dict) -> None:
         try:
             v = _lookup(m, dotted)
         except KeyError:
-            raise _missing(m, dotted) from None
+            error = _missing(m, dotted)
+            if isinstance(check, optional) and error.field == dotted:
+                continue
+            raise error from None
         why = check(v)
         if why:
             raise ManifestError(dotted, why)
