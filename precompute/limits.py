@@ -303,19 +303,20 @@ def available_memory_bytes() -> float:
 RENDER_BYTES_PER_PIXEL = 160
 #: Denoising adds its guiding passes (albedo, normal) and OpenImageDenoise's buffers.
 DENOISE_BYTES_PER_PIXEL = 96
-#: What bpy and Cycles take before the first pixel: measured 0.6 GiB resident, 2.15 GiB of address
-#: space (thread stacks and allocator arenas reserved) for a 16² render.
-RENDER_FIXED_RESIDENT_BYTES = 700 * 1024**2
-RENDER_FIXED_ADDRESS_BYTES = int(2.25 * 1024**3)
+#: What bpy and Cycles add from the check (bpy already imported) to a 16² render's peak, with margin:
+#: measured +200 MiB resident and +0.9 GiB of address space (thread stacks, allocator arenas).
+RENDER_FIXED_RESIDENT_BYTES = 320 * 1024**2
+RENDER_FIXED_ADDRESS_BYTES = int(1.1 * 1024**3)
 
 
 def estimate_render_bytes(size: tuple[int, int], denoise: bool = False) -> tuple[int, int]:
     """``(resident, address space)`` bytes a Cycles render of ``size = (W, H)`` pixels needs at its peak.
 
     Pixels × (:data:`RENDER_BYTES_PER_PIXEL` + :data:`DENOISE_BYTES_PER_PIXEL` when
-    denoising), plus bpy's own (:data:`RENDER_FIXED_RESIDENT_BYTES`,
-    :data:`RENDER_FIXED_ADDRESS_BYTES`).  The samples per pixel add no memory: Cycles
-    accumulates them in the same buffer.
+    denoising), plus what starting the render adds (:data:`RENDER_FIXED_RESIDENT_BYTES`,
+    :data:`RENDER_FIXED_ADDRESS_BYTES`), beyond what the process holds when it checks
+    (bpy imported).  The samples per pixel add no memory: Cycles accumulates them in
+    the same buffer.
     """
     px = int(size[0]) * int(size[1])
     per = px * (RENDER_BYTES_PER_PIXEL + (DENOISE_BYTES_PER_PIXEL if denoise else 0))

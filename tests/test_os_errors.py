@@ -131,6 +131,9 @@ def test_render_memory_is_refused_up_front(tmp_path):
         r = _limited(["render", "-o", str(tmp_path / "big.png"), "--resolution", size], address=3 * 1024**3)
         _one_line(r, "--resolution", size, "needs about", "address space (ulimit -v)")
     assert list(tmp_path.iterdir()) == []
+    r = _limited(["render", "-o", str(tmp_path / "small.png"), "--resolution", "16x16", "--samples", "1"],
+                 address=3 * 1024**3)
+    assert r.returncode == 0 and (tmp_path / "small.png").is_file(), r.stderr  # what fits is not refused
 
 
 def test_render_memory_estimate_is_the_documented_sum():
