@@ -153,8 +153,8 @@ def table_file() -> Check:
     return check
 
 
-def plain(depth: int = 2) -> Check:
-    """Free-form notes (a dict of text, finite numbers, flags and nulls, nested at most ``depth``)."""
+def plain(depth: int = 2, nullable: bool = False) -> Check:
+    """Free-form notes (a dict of text, finite numbers, flags and nulls, nested at most ``depth``; or null)."""
 
     def leaf_ok(v: object, d: int) -> bool:
         if v is None or isinstance(v, bool) or is_finite_number(v):
@@ -167,7 +167,8 @@ def plain(depth: int = 2) -> Check:
             return len(v) <= 64 and all(leaf_ok(x, d - 1) for x in v)
         return False
 
-    return lambda v: None if isinstance(v, dict) and leaf_ok(v, depth) else "is not a table of notes (text, numbers)"
+    return lambda v: (None if (v is None and nullable) or (isinstance(v, dict) and leaf_ok(v, depth))
+                      else "is not a table of notes (text, numbers)")
 
 
 def params_from_manifest(v: object) -> "object":
@@ -274,6 +275,14 @@ FIELDS: dict[str, Check] = {
     "files.alias": table_file(),
     "files.rgb_weights": table_file(),
     "files.direct": table_file(),
+    "first_order.rayleigh_parameter": number(0, 1e12),
+    "first_order.limit": number(0, 1e3, lo_open=True),
+    "first_order.within": flag(),
+    "first_order.albedo_over_fresnel": number(0, 1e12, nullable=True),
+    "first_order.albedo_at": plain(nullable=True),  # where the white furnace was read (null when it was not)
+    "first_order.albedo_bound_holds": flag(),
+    "first_order.model": text(choices=("rayleigh-rice", "paper")),
+    "first_order.rule": text(),
     "seconds": number(0, 1e9),
 }
 
@@ -338,7 +347,7 @@ def _rule_params(m: dict) -> None:
         if len(got) != len(want_list) or not all(_same(a, b) for a, b in zip(got, want_list)):  # type: ignore[arg-type]
             raise ManifestError(dotted, f"= {_shown(got)} disagrees with the build parameters")
     for dotted, want in (("shading.model", p.model), ("normalisation.units_used", p.units),  # type: ignore[attr-defined]
-                         ("direct.units", p.units)):  # type: ignore[attr-defined]
+                         ("direct.units", p.units), ("first_order.model", p.model)):  # type: ignore[attr-defined]
         if _lookup(m, dotted) != want:
             raise ManifestError(dotted, f"= {_lookup(m, dotted)!r} disagrees with the build parameters ({want!r})")
     if m["cache_key"] != cache_key(m["scan"]["content_sha256"], p):  # type: ignore[arg-type]
@@ -377,6 +386,14 @@ def _rule_reach(m: dict) -> None:
                             "medium.f_min_power_per_m in n1")
 
 
+def _rule_first_order(m: dict) -> None:
+    """``within`` is the Rayleigh parameter against its limit (what ``info``/``build`` report from it)."""
+    fo = m["first_order"]
+    if fo["within"] != (fo["rayleigh_parameter"] <= fo["limit"]):
+        raise ManifestError("first_order.within", f"= {fo['within']!r} disagrees with rayleigh_parameter "
+                            f"{fo['rayleigh_parameter']:g} against limit {fo['limit']:g}")
+
+
 def _rule_band(m: dict) -> None:
     """The band in metres is the band in cycles/m inverted; the files are four different ones."""
     lo, hi = m["band"]["band_per_m"]
@@ -388,7 +405,7 @@ def _rule_band(m: dict) -> None:
 
 
 #: Relations between fields (each raises :class:`ManifestError`), checked after :data:`FIELDS`.
-RULES: tuple[Callable[[dict], None], ...] = (_rule_params, _rule_power, _rule_reach, _rule_band)
+RULES: tuple[Callable[[dict], None], ...] = (_rule_params, _rule_power, _rule_reach, _rule_first_order, _rule_band)
 
 
 def _integrity(m: dict) -> None:

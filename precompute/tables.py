@@ -34,6 +34,7 @@ from .direct_table import (
     relative_scale_m4,
 )
 from .errors import UserError
+from .first_order import first_order_check, white_furnace
 from .heightfield import HeightField, check_plausible_heights, check_plausible_scan
 from .limits import check, check_band, check_build_memory
 from .hemisphere_blur import blur_levels_table, level_scales
@@ -89,6 +90,12 @@ __all__ = [
     "direct_table_resolution",
     "MIN_BAND_RMS_M",
 ]
+
+#: What the manifest's ``band.power`` says of the layer blur (``spectrum._layer_blur``).
+LAYER_BLUR_POWER_RULE = (
+    "in-band power after the layer blur and the second band-pass equals the band's power without the blur "
+    "(the blurred spectrum rescaled by 1 / layer_blur_kept); band_rms_m is the scan's RMS in the band"
+)
 
 #: Band RMS below this (a femtometre, 10⁴ under any AFM's noise floor) is rounding
 #: residue of the levelling (flat, constant or planar scans), not structure: no power.
@@ -188,6 +195,7 @@ def build_tables(
             retro_visible=retro_reach_visible(reach["f_min_power_per_m"], n1, RELATIVE_PEAK_MAX_THETA_DEG))
         direct = np.where(np.isfinite(unit * scales[units]), unit * scales[units], 0.0).astype(np.float32)
     scan_hash = hf.content_hash()
+    band_rms = math.sqrt(max(variance, 0.0))
     manifest = {
         "structcolor_tables": TABLES_FORMAT,
         "generator": f"structcolor {__version__}",
@@ -212,7 +220,9 @@ def build_tables(
             "band_per_m": [f_lo, f_hi],
             "band_m": [1.0 / f_hi, 1.0 / f_lo],
             "band_variance_m2": variance,
-            "band_rms_m": math.sqrt(max(variance, 0.0)),
+            "band_rms_m": band_rms,
+            "layer_blur_kept": spec.layer_blur_kept,
+            "power": LAYER_BLUR_POWER_RULE,
         },
         "grid": {
             "resolution": spec.resolution,
@@ -266,9 +276,7 @@ def build_tables(
         },
         "seconds": 0.0,
     }
-    manifest["seconds"] = time.perf_counter() - t0
-    report(1.0, "tables done")
-    return Tables(
+    tables = Tables(
         spectrum=spectrum,
         f_max_per_m=spec.f_max_per_m,
         psd_scale_m4=scales,
@@ -281,3 +289,9 @@ def build_tables(
         direct=direct,
         model=model,
     )
+    report(0.95, "white furnace")
+    furnace = white_furnace(tables, units) if model == "rayleigh-rice" else None
+    manifest["first_order"] = first_order_check(band_rms, params.medium_ior, furnace, model)
+    manifest["seconds"] = time.perf_counter() - t0
+    report(1.0, "tables done")
+    return tables
