@@ -235,6 +235,8 @@ FIELDS: dict[str, Check] = {
     "band.band_m": pair(number(0, 1.0, lo_open=True)),
     "band.band_variance_m2": number(0, 1e-6),
     "band.band_rms_m": number(0, 1e-3),
+    "band.layer_blur_kept": number(0, 1.001),  # share of the band's power the layer blur kept (1 up to rounding)
+    "band.power": text(),
     "grid.resolution": limit("resolution", integer=True),
     "grid.f_max_per_m": number(0, 1e15, lo_open=True),
     "grid.texel_per_m": number(0, 1e15, lo_open=True),

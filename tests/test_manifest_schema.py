@@ -172,11 +172,11 @@ def _leaves(node: object, prefix: str = "") -> set[str]:
 def test_every_field_a_build_writes_is_declared(square_tables):
     """Adding a manifest field is one line in FIELDS: this fails until it is there."""
     m = json.loads((square_tables / "manifest.json").read_text())
-    written = {f for f in _leaves(m) if not f.startswith(("integrity.", "params.", "normalisation.relative_peak."))}
+    notes = ("normalisation.relative_peak", "first_order.albedo_at")  # free-form tables, checked as a whole
+    written = {f for f in _leaves(m) if not f.startswith(("integrity.", "params.", *(n + "." for n in notes)))}
     declared = set(FIELDS) | {"structcolor_tables"}
     assert written - declared == set(), "fields written but not in manifest_schema.FIELDS"
-    assert {f for f in FIELDS if f not in written and f != "normalisation.relative_peak"} == set(), \
-        "FIELDS that no build writes"
+    assert {f for f in FIELDS if f not in written and f not in notes} == set(), "FIELDS that no build writes"
 
 
 def test_parse_refuses_what_no_build_writes():
@@ -205,7 +205,7 @@ def test_every_declared_field_refuses_a_wrong_type(square_tables):
             for p in parents:
                 node = node[p]
             node[last] = bad
-            if dotted == "normalisation.relative_peak" and isinstance(bad, dict):
+            if dotted in ("normalisation.relative_peak", "first_order.albedo_at") and isinstance(bad, dict):
                 continue  # free-form notes: any small table of numbers is one
             with pytest.raises(ManifestError) as e:
                 check_manifest(m)
