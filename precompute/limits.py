@@ -16,6 +16,11 @@ pixel size             1 pm … 100 µm               no AFM resolves finer; 600
 pixel size read        1 fm … 10 m                 wider, so unit-less XYZ lists (1 m
 from a file                                        steps) still read; beyond it the
                                                    header is damaged (1e-300, 1e300)
+heights read           |h| ≤ 1 km                  a file's Z scale beyond it is
+from a file                                        damaged (±1.6e299 m); builds
+                                                   also need a range ≤ 1 mm
+grid read              ≥ 2 × 2, pixel aspect       one row is a profile or a cut
+from a file            ≤ 100                       file
 period mean μ          1 nm … 1 mm                 the scan limits it further
                                                    (Nyquist, scan length)
 period spread σ        0 ≤ σ < μ                   the band 1/(μ+σ)…1/(μ−σ) must be
@@ -27,6 +32,9 @@ table resolution       16 … 4096 texels            a 4096² table is 128 MiB
 direct resolution      16 … 2048 texels
 refractive index       1 … 4                       n₁ (medium) and n₂ (material)
 angles θ               0 … 90°                     directions above the surface
+azimuths φ, turn ψ     −360 … 360°                 one turn either way
+period scale c         0.001 … 1000                ``brdf --period-scale``; tables serve
+                                                   c up to their period_scale_max
 grid                   1 … 6000 × 6000 pixels      see ``heightfield.MAX_PIXELS``
 =====================  ==========================  ================================
 """
@@ -49,6 +57,8 @@ __all__ = [
     "estimate_build_bytes",
     "available_memory_bytes",
     "check_build_memory",
+    "estimate_render_bytes",
+    "check_render_memory",
     "format_bytes",
 ]
 
@@ -78,6 +88,7 @@ class Range:
 LIMITS: dict[str, Range] = {
     "pixel_size_m": Range("pixel-size", 1e-12, 1e-4, "m"),
     "file_pixel_size_m": Range("pixel size", 1e-15, 10.0, "m"),
+    "file_height_m": Range("height", -1e3, 1e3, "m"),
     "period_mean_m": Range("period-mean", 1e-9, 1e-3, "m"),
     "period_std_m": Range("period-std", 0.0, 1e-3, "m"),
     "layers_sigma_per_um": Range("layers-sigma", 0.0, 100.0, "cycles/µm"),
@@ -90,6 +101,9 @@ LIMITS: dict[str, Range] = {
     "glossy_exponent": Range("glossy-exponent", 0.0, 1e6),
     "scatter_blur": Range("scatter-blur", 0.0, 1.0),
     "theta_deg": Range("θ", 0.0, 90.0, "°"),
+    "phi_deg": Range("φ", -360.0, 360.0, "°"),
+    "orientation_deg": Range("orientation", -360.0, 360.0, "°"),
+    "period_scale": Range("period-scale", 1e-3, 1e3),
     # Directions the shader samples per shading point: K lobes + the glossy closure (counted twice)
     # stay within Cycles' 64 closures; the OSL's SC_MAX_LOBES (tests/test_params_described.py).
     "lobes": Range("lobes", 0, 48, "directions"),
@@ -249,8 +263,8 @@ def _cgroup_limit() -> float:
     return math.inf
 
 
-def available_memory_bytes() -> float:
-    """Memory this process may still allocate: free RAM, the cgroup and ``RLIMIT_AS``."""
+def _ram_available_bytes() -> float:
+    """Free RAM (``MemAvailable``) within the cgroup's limit."""
     avail = math.inf
     try:
         with open("/proc/meminfo") as f:
@@ -260,7 +274,11 @@ def available_memory_bytes() -> float:
                     break
     except OSError:
         pass
-    avail = min(avail, _cgroup_limit())
+    return min(avail, _cgroup_limit())
+
+
+def _address_space_left_bytes() -> float:
+    """What ``RLIMIT_AS`` (``ulimit -v``) still allows this process to map."""
     try:
         import resource
 
@@ -268,10 +286,58 @@ def available_memory_bytes() -> float:
         if soft != resource.RLIM_INFINITY:
             with open("/proc/self/statm") as f:
                 used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-            avail = min(avail, float(soft - used))
+            return float(soft - used)
     except (ImportError, OSError, ValueError):
         pass
-    return avail
+    return math.inf
+
+
+def available_memory_bytes() -> float:
+    """Memory this process may still allocate: free RAM, the cgroup and ``RLIMIT_AS``."""
+    return min(_ram_available_bytes(), _address_space_left_bytes())
+
+
+#: A Cycles render's bytes per pixel: Cycles' render buffer (combined pass and sample count),
+#: Blender's render result, the EXR written and read back (float32 RGBA, then float64 RGB here),
+#: the PNG's conversion; measured 100 B/px resident growth from 16² to 2048² (bpy 5.3, 1 spp).
+RENDER_BYTES_PER_PIXEL = 160
+#: Denoising adds its guiding passes (albedo, normal) and OpenImageDenoise's buffers.
+DENOISE_BYTES_PER_PIXEL = 96
+#: What bpy and Cycles add from the check (bpy already imported) to a 16² render's peak, with margin:
+#: measured +200 MiB resident and +0.9 GiB of address space (thread stacks, allocator arenas).
+RENDER_FIXED_RESIDENT_BYTES = 320 * 1024**2
+RENDER_FIXED_ADDRESS_BYTES = int(1.1 * 1024**3)
+
+
+def estimate_render_bytes(size: tuple[int, int], denoise: bool = False) -> tuple[int, int]:
+    """``(resident, address space)`` bytes a Cycles render of ``size = (W, H)`` pixels needs at its peak.
+
+    Pixels × (:data:`RENDER_BYTES_PER_PIXEL` + :data:`DENOISE_BYTES_PER_PIXEL` when
+    denoising), plus what starting the render adds (:data:`RENDER_FIXED_RESIDENT_BYTES`,
+    :data:`RENDER_FIXED_ADDRESS_BYTES`), beyond what the process holds when it checks
+    (bpy imported).  The samples per pixel add no memory: Cycles accumulates them in
+    the same buffer.
+    """
+    px = int(size[0]) * int(size[1])
+    per = px * (RENDER_BYTES_PER_PIXEL + (DENOISE_BYTES_PER_PIXEL if denoise else 0))
+    return RENDER_FIXED_RESIDENT_BYTES + per, RENDER_FIXED_ADDRESS_BYTES + per
+
+
+def check_render_memory(name: str, size: tuple[int, int], denoise: bool = False) -> int:
+    """Refuse a render whose estimated peak exceeds free RAM, the cgroup or ``ulimit -v``; return the estimate.
+
+    Checked before bpy is imported: a 16384² render used to die of ``std::bad_alloc``
+    minutes in.  ``name`` starts the message (the option, ``--resolution``).
+    """
+    resident, address = estimate_render_bytes(size, denoise)
+    ram, space = _ram_available_bytes(), _address_space_left_bytes()
+    for need, have, what in ((address, space, "of address space (ulimit -v)"), (resident, ram, "of memory")):
+        if need > have:
+            raise UserError(
+                f"{name}: rendering {size[0]}x{size[1]} pixels needs about {format_bytes(need)} {what}, "
+                f"and {format_bytes(have)} is available; lower --resolution"
+            )
+    return resident
 
 
 def check_build_memory(where: str, shape: tuple[int, int], resolution: int = 512, direct_resolution: int = 256) -> int:

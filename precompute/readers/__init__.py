@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError, library_logs_captured
-from ..heightfield import HeightField
+from ..errors import UserError, library_logs_captured, os_error_cause, os_errors_named
+from ..heightfield import HeightField, check_plausible_scan
 
 #: Loggers of the reader libraries: their warnings about damaged files are captured, not printed.
 THIRD_PARTY_LOGGERS = ("tifffile", "h5py", "igor2", "gwyfile")
@@ -113,7 +113,7 @@ def _check_path(path: str | os.PathLike) -> Path:
     except FileNotFoundError:
         raise UserError(f"{p}: no such file") from None
     except OSError as exc:
-        raise UserError(f"{p}: cannot access ({exc.strerror or exc})") from None
+        raise UserError(f"{p}: cannot access ({os_error_cause(exc)})") from None
     if stat.S_ISDIR(st.st_mode):
         raise UserError(f"{p}: is a folder, not a scan file")
     if not stat.S_ISREG(st.st_mode):
@@ -152,6 +152,8 @@ def _call(reader: Reader, p: Path, func: Callable[..., object], *args: object, *
                         "more data than fits; the file is damaged)") from exc
     except RecursionError as exc:
         raise UserError(f"{p.name}: {reader.name}: cannot read (nesting too deep; the file is damaged)") from exc
+    except OSError as exc:  # the system's refusal (I/O error, permission), not the file's damage
+        raise UserError(f"{p}: cannot read ({os_error_cause(exc)})") from exc
     except Exception as exc:  # noqa: BLE001 - third-party parsers raise anything on damage
         text = " ".join(str(exc).split())[:120]
         raise UserError(f"{p.name}: {reader.name}: cannot read ({type(exc).__name__}: {text}); "
@@ -179,11 +181,15 @@ def read_scan(
     Raises
     ------
     UserError
-        Unreadable, truncated or unknown file, missing channel, no pixel size.
+        Unreadable, truncated or unknown file, missing channel, no pixel size;
+        an implausible result (:func:`~precompute.heightfield.check_plausible_scan`).
     """
     p = _check_path(path)
-    reader = _find_reader(p)
-    return _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
+    with os_errors_named(p, "read"):
+        reader = _find_reader(p)
+    hf = _call(reader, p, reader.read, channel=channel, pixel_size_m=pixel_size_m)
+    check_plausible_scan(hf)  # what info shows, build would accept as a scan
+    return hf
 
 
 #: Words in a channel's name that say it holds no heights, whatever unit its file gives it (an Igor
@@ -245,7 +251,8 @@ def check_heights(hf: HeightField, channels: list[str] | None = None) -> None:
 def list_channels(path: str | os.PathLike) -> list[str]:
     """Channel names in a file (one entry for single-channel formats)."""
     p = _check_path(path)
-    reader = _find_reader(p)
+    with os_errors_named(p, "read"):
+        reader = _find_reader(p)
     if reader.channels is None:
         return [_call(reader, p, reader.read).channel]
     return _call(reader, p, reader.channels)
