@@ -263,7 +263,10 @@ def test_render_with_scale_equals_render_of_rescaled_scan(tmp_path_factory, tmp_
 @pytest.mark.parametrize("c,psi", [(1.25, 0.0), (0.8, 30.0)])
 def test_fallback_takes_period_scale_and_orientation(grating, egg, tmp_path, c, psi):
     """The group's Eevee output (plain nodes, rendered by Cycles without OSL) reads c² L(c s) in the
-    frame turned by ψ: its diffraction against brdf.direct_diffraction_rgb_per_sr (glossy off)."""
+    frame turned by ψ: its diffraction against brdf.direct_diffraction_rgb_per_sr (glossy off), within
+    12 % of the peak.  The preview reads the blur level nearest c and g at (ωi, ωo) alone, without the
+    direct path's blend of two levels and its first-order angular terms of the blur (NumPy: the nearest
+    level with g alone reads 0.89–0.93× the direct path's colour at the grating's (55°, 30°))."""
     tables = egg if psi == 0.0 else grating
     wi_deg, wo_deg = ((60, 0), (60, 0)) if psi == 0.0 else ((55, 30), (55, 30))
     scene, mat = _patch(tables, wi_deg, wo_deg, mode="direct", samples=2, res=8, period_scale=c, orientation=psi)
@@ -278,7 +281,7 @@ def test_fallback_takes_period_scale_and_orientation(grating, egg, tmp_path, c, 
     ref = brdf.direct_diffraction_rgb_per_sr(t, wi, wo, period_scale=c, orientation_deg=psi) * SUN * wi[2]
     unscaled = brdf.direct_diffraction_rgb_per_sr(t, wi, wo) * SUN * wi[2]
     assert np.abs(unscaled - ref).max() > 0.2 * ref.max()  # the inputs matter here
-    assert np.all(np.abs(mean - ref) <= 0.05 * ref.max()), (mean, ref)
+    assert np.all(np.abs(mean - ref) <= 0.12 * ref.max()), (mean, ref)
 
 
 @pytest.fixture(scope="module")
