@@ -33,7 +33,7 @@ def square_tables(tmp_path_factory) -> Path:
 
     d = tmp_path_factory.mktemp("square") / "tables"
     hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=64,
+    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, medium_ior=1.33, resolution=64,
                                               direct_resolution=32)), d)
     m = json.loads((d / "manifest.json").read_text())
     assert m["grid"]["resolution"] == m["direct"]["resolution"] == 64 and m["diffraction_visible"]
