@@ -437,9 +437,12 @@ def _render(args: argparse.Namespace, table_dir: Path, snapshot: Path, manifest:
         from .material import check_direct_spectral_step
 
         step = check_direct_spectral_step(args.direct_spectral_step or 0.0, "--direct-spectral-step")
-        mat = apply_material(obj, str(snapshot), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
-                             direct_spectral_step=step, report=report, model=args.model, units=args.units,
-                             base_alpha=getattr(args, "base_alpha", None), sync=False)  # render_scene syncs, once
+        try:
+            mat = apply_material(obj, str(snapshot), lobes=args.lobes, lobes_diffuse=args.lobes_diffuse, mode=args.mode,
+                                 direct_spectral_step=step, report=report, model=args.model, units=args.units,
+                                 base_alpha=getattr(args, "base_alpha", None), sync=False)  # render_scene syncs, once
+        except UserError as exc:  # name the user's folder, not the private copy
+            raise UserError(str(exc).replace(str(snapshot), str(table_dir))) from None
         for node in mat.node_tree.nodes:
             if node.type == "GROUP":
                 node.inputs["Seed"].default_value = float(args.seed)

@@ -321,6 +321,7 @@ def test_period_scale_on_a_sharp_grating_renders_the_rebuilt_structure(chirped, 
     img = _render(scene, tmp_path)
     if mode == "direct":
         mean = img.reshape(-1, 3).mean(axis=0)
-        assert np.all(np.abs(mean - ref) <= 0.06 * ref + 1e-9), (mean, ref)
+        # per channel within 6 %, and 1 % of the brightest for a channel that is only the line's tail
+        assert np.all(np.abs(mean - ref) <= 0.06 * ref + 0.01 * ref.max()), (mean, ref)
     else:
-        _check_mean(img, ref, systematic=0.06)
+        _check_mean(img, ref, systematic=0.06, floor=0.01 * ref.max())
