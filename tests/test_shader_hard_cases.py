@@ -256,10 +256,10 @@ def test_glossy_survives_max_lobes(egg, tmp_path):
         ((88, 180), (75, 0), 1),
         # Both grazing (retro-reflection at 85°, the tube's flanks): few, strong near-delta lobes
         # reach ωi, so the per-pixel values are heavy-tailed and one render's pixel spread
-        # understates its error.  Independent seeds give an honest standard error: 4 seeds ×
-        # 512 spp measured [1.055, 0.986, 1.117] ± [0.058, 0.048, 0.044] × reference.  (The former
+        # understates its error.  Independent seeds give an honest standard error (16 seeds × 512 spp:
+        # the lobes moved by the blur's kernel reach the sun less often than the near-delta ones did).  (The former
         # off-plane pair (80°, 90°)/(85°, 0°) is nearly black, 2e-6 /sr: GGX tails dominate it.)
-        ((85, 0), (85, 0), 8),
+        ((85, 0), (85, 0), 16),
     ],
 )
 def test_lobes_near_horizon_no_negative_or_nan(egg, tmp_path, wi_deg, wo_deg, seeds, request):
@@ -278,7 +278,7 @@ def test_lobes_near_horizon_no_negative_or_nan(egg, tmp_path, wi_deg, wo_deg, se
         return
     means = []
     for seed in range(seeds):
-        scene, mat, _ = _patch(egg, wi_deg, wo_deg, samples=1024, res=16, lobes=16)
+        scene, mat, _ = _patch(egg, wi_deg, wo_deg, samples=512, res=16, lobes=16)
         scene.cycles.seed = seed
         _group(mat).inputs["Seed"].default_value = float(seed)
         stats, img = _render(scene, tmp_path)
