@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The scene's sun, point and spot lights on the shader's direct-light slots.
+"""The scene's sun, point, spot and area lights on the shader's direct-light slots.
 
 :func:`sync_lights` decides which light goes into which slot of every
 structcolor material (``Light<i>Type``, ``Position``, ``Direction``, ``Color``,
-``Spot``), resolves the ``auto`` light-path mode, keeps the no-OSL preview's
+``Spot``, ``Axis``), resolves the ``auto`` light-path mode, keeps the no-OSL preview's
 key light and sets up light linking for the hybrid mode (:mod:`.linking`).
 :func:`light_params` is the radiometry: what a Cycles light of each type
 gives the direct path.
@@ -49,6 +49,7 @@ __all__ = [
     "clear_slot",
     "slot_driver_light",
     "all_simple",
+    "light_edge",
     "MAX_DIRECT_LIGHTS",
     "MODE_INDEX",
     "POINT_INTENSITY_PER_WATT",
@@ -61,13 +62,21 @@ Report = Callable[[str, str], None]
 MAX_DIRECT_LIGHTS = 8
 #: Shader's Mode input per resolved light-path mode.
 MODE_INDEX = {"lobes": 0, "direct": 1, "hybrid": 2}
-#: Shader's Light<i>Type per Blender light type (0: the slot is unused).
+#: Shader's Light<i>Type per Blender light type (0: the slot is unused); area lights by shape
+#: (:data:`AREA_SHAPE_INDEX`).
 LIGHT_TYPE_INDEX = {"SUN": 1, "POINT": 2, "SPOT": 3}
+#: Shader's Light<i>Type of an area light per shape: 4 a rectangle, 5 an ellipse (their square and
+#: disk are the equal-sided cases).
+AREA_SHAPE_INDEX = {"SQUARE": 4, "RECTANGLE": 4, "DISK": 5, "ELLIPSE": 5}
 #: Radiant intensity (W/sr) of a Cycles point/spot light per watt of power: P / (4 pi) (measured: a
 #: glossy patch lit by a point light renders the same through the closure and the direct path).
 POINT_INTENSITY_PER_WATT = 1.0 / (4.0 * math.pi)
 #: The same factor as driver-expression text (tests/test_lights.py holds the two equal).
 POINT_INTENSITY_PER_WATT_EXPR = "0.07957747154594767"
+#: An area light's radiance per watt and square metre of its (normalised) area: Cycles' Lambertian
+#: emitter, P = pi L A (measured: a diffuse patch under an area light renders the same through the
+#: closure and the direct path, tests/test_area_lights.py).
+AREA_RADIANCE_PER_WATT = 1.0 / math.pi
 #: What an unused slot holds: type 0, no colour, no cone.
 _EMPTY_SLOT = (0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-1.0, 1.0, 0.0))
 
@@ -78,7 +87,9 @@ _DIRECTION = (
     "cos(c)*sin(a) - sin(c)*sin(b)*cos(a)",
     "-cos(b)*cos(a)",
 )
-_SLOT_SOCKETS = ("Position", "Direction", "Color", "Spot")
+# World X axis of the same rotation (its first column): an area light's X edge.
+_X_AXIS = ("cos(c)*cos(b)", "sin(c)*cos(b)", "-sin(b)")
+_SLOT_SOCKETS = ("Position", "Direction", "Color", "Spot", "Axis")
 
 
 def _path(sn, name: str) -> str:
@@ -135,7 +146,28 @@ def slot_driver_light(sn, i: int):
 
 
 def _signature(ob) -> str:
-    return f"{ob.name}|{ob.data.name}|{ob.data.type}"
+    light = ob.data
+    if light.type == "AREA":  # the shape and normalisation change the drivers' expressions
+        return f"{ob.name}|{light.name}|AREA|{light.shape}|{bool(light.normalize)}"
+    return f"{ob.name}|{light.name}|{light.type}"
+
+
+def _area_extent_y(light) -> str:
+    """The light property that sizes an area light along its Y axis (a square and a disk: ``size``)."""
+    return "size_y" if light.shape in ("RECTANGLE", "ELLIPSE") else "size"
+
+
+def _area_color_expression(light) -> str:
+    """Driver text of an area light's radiance per channel: c e 2^x / (pi A) (``normalize`` off: / pi).
+
+    Variables: c colour, e power (W), x exposure, s and t the sizes along X and Y, u and v the
+    object's world scale along X and Y.  :func:`light_params` computes the same in Python.
+    """
+    k = f"{AREA_RADIANCE_PER_WATT!r}"
+    if not light.normalize:
+        return f"c*e*pow(2.0, x)*{k}"
+    round_ = " * 0.7853981633974483" if light.shape in ("DISK", "ELLIPSE") else ""
+    return f"c*e*pow(2.0, x)*{k}/max(abs(s*u*t*v){round_}, 1e-12)"
 
 
 def drive_slot(sn, i: int, ob) -> bool:
@@ -147,6 +179,7 @@ def drive_slot(sn, i: int, ob) -> bool:
     light = ob.data
     p_pos, p_dir = _path(sn, f"Light{i}Position"), _path(sn, f"Light{i}Direction")
     p_col, p_spot = _path(sn, f"Light{i}Color"), _path(sn, f"Light{i}Spot")
+    p_axis = _path(sn, f"Light{i}Axis")
     for k, axis in enumerate("XYZ"):
         drv = _new_driver(tree, p_pos, k, "x")
         _transform_var(drv, "x", ob, f"LOC_{axis}")
@@ -154,19 +187,44 @@ def drive_slot(sn, i: int, ob) -> bool:
         drv = _new_driver(tree, p_dir, k, _DIRECTION[k])
         for name, rot in (("a", "ROT_X"), ("b", "ROT_Y"), ("c", "ROT_Z")):
             _transform_var(drv, name, ob, rot)
-    scale = "" if light.type == "SUN" else f"*{POINT_INTENSITY_PER_WATT_EXPR}"
-    for k in range(3):
-        drv = _new_driver(tree, p_col, k, f"c*e{scale}")
-        _prop_var(drv, "c", light, f"color[{k}]")
-        _prop_var(drv, "e", light, "energy")
+    if light.type == "AREA":
+        for k in range(3):
+            drv = _new_driver(tree, p_col, k, _area_color_expression(light))
+            _prop_var(drv, "c", light, f"color[{k}]")
+            _prop_var(drv, "e", light, "energy")
+            _prop_var(drv, "x", light, "exposure")
+            _prop_var(drv, "s", light, "size")
+            _prop_var(drv, "t", light, _area_extent_y(light))
+            _transform_var(drv, "u", ob, "SCALE_X")
+            _transform_var(drv, "v", ob, "SCALE_Y")
+    else:
+        scale = "" if light.type == "SUN" else f"*{POINT_INTENSITY_PER_WATT_EXPR}"
+        for k in range(3):
+            drv = _new_driver(tree, p_col, k, f"c*e{scale}")
+            _prop_var(drv, "c", light, f"color[{k}]")
+            _prop_var(drv, "e", light, "energy")
     for k in range(2):
         tree.driver_remove(p_spot, k)
+    for k in range(3):
+        tree.driver_remove(p_axis, k)
     if light.type == "SPOT":
         drv = _new_driver(tree, p_spot, 0, "cos(0.5*s)")
         _prop_var(drv, "s", light, "spot_size")
         drv = _new_driver(tree, p_spot, 1, "max((1.0 - cos(0.5*s))*b, 0.000001)")
         _prop_var(drv, "s", light, "spot_size")
         _prop_var(drv, "b", light, "spot_blend")
+    if light.type == "AREA":
+        drv = _new_driver(tree, p_spot, 0, "abs(t*v)")
+        _prop_var(drv, "t", light, _area_extent_y(light))
+        _transform_var(drv, "v", ob, "SCALE_Y")
+        drv = _new_driver(tree, p_spot, 1, "s")
+        _prop_var(drv, "s", light, "spread")
+        for k in range(3):
+            drv = _new_driver(tree, p_axis, k, f"({_X_AXIS[k]})*abs(s*u)")
+            for name, rot in (("b", "ROT_Y"), ("c", "ROT_Z")):
+                _transform_var(drv, name, ob, rot)
+            _prop_var(drv, "s", light, "size")
+            _transform_var(drv, "u", ob, "SCALE_X")
     tree[tag] = _signature(ob)
     return True
 
@@ -196,11 +254,15 @@ def all_simple(tree) -> bool:
 def light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple]:
     """What light ``ob`` gives a direct-light slot: ``(type, position, axis, colour, spot)``.
 
-    ``type`` is :data:`LIGHT_TYPE_INDEX`; ``axis`` the world −Z the light shines
-    along; ``colour`` the sun's irradiance (W/m²) or the point/spot's radiant
-    intensity (W/sr, :data:`POINT_INTENSITY_PER_WATT` per watt) per channel;
-    ``spot`` ``(cos(size/2), smoothstep width, 0)`` of a spot's cone (no cone
-    otherwise).  The drivers of :func:`drive_slot` rebuild the same values.
+    ``type`` is :data:`LIGHT_TYPE_INDEX` (:data:`AREA_SHAPE_INDEX` for an area
+    light); ``axis`` the world −Z the light shines along; ``colour`` the sun's
+    irradiance (W/m²), the point/spot's radiant intensity (W/sr,
+    :data:`POINT_INTENSITY_PER_WATT` per watt) or the area light's radiance
+    (W/(m² sr): power × 2^exposure / (π × area), Cycles' convention; without
+    ``normalize`` / π only) per channel; ``spot`` ``(cos(size/2), smoothstep
+    width, 0)`` of a spot's cone, ``(size along Y, spread, 0)`` of an area light
+    (no cone otherwise).  The area light's X edge is :func:`light_edge`.  The
+    drivers of :func:`drive_slot` rebuild the same values.
     """
     from mathutils import Vector
 
@@ -208,6 +270,14 @@ def light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple]
     mw = ob.matrix_world
     pos = tuple(mw.translation)
     axis = tuple((mw.to_3x3() @ Vector((0.0, 0.0, -1.0))).normalized())
+    if light.type == "AREA":
+        len_u, len_v = _area_lengths(ob)
+        rad = light.energy * 2.0 ** light.exposure * AREA_RADIANCE_PER_WATT
+        if light.normalize:
+            area = len_u * len_v * (math.pi / 4.0 if light.shape in ("DISK", "ELLIPSE") else 1.0)
+            rad /= max(area, 1e-12)
+        col = tuple(c * rad for c in light.color)
+        return AREA_SHAPE_INDEX[light.shape], pos, axis, col, (len_v, float(light.spread), 0.0)
     scale = light.energy if light.type == "SUN" else light.energy * POINT_INTENSITY_PER_WATT
     col = tuple(c * scale for c in light.color)
     spot = (-1.0, 1.0, 0.0)
@@ -217,6 +287,32 @@ def light_params(ob: bpy.types.Object) -> tuple[int, tuple, tuple, tuple, tuple]
     return LIGHT_TYPE_INDEX[light.type], pos, axis, col, spot
 
 
+def _area_lengths(ob: bpy.types.Object) -> tuple[float, float]:
+    """An area light's sizes along its X and Y axes in world units (Cycles: the object's scale times size)."""
+    light = ob.data
+    m = ob.matrix_world.to_3x3()
+    sx, sy = m.col[0].length, m.col[1].length
+    return abs(light.size * sx), abs(getattr(light, _area_extent_y(light)) * sy)
+
+
+def light_edge(ob: bpy.types.Object) -> tuple[float, float, float]:
+    """An area light's X edge in world space (the shader's ``Light<i>Axis``); zero for the other lights."""
+    if ob.data.type != "AREA":
+        return (0.0, 0.0, 0.0)
+    x = ob.matrix_world.to_3x3().col[0].normalized()
+    return tuple(x * _area_lengths(ob)[0])
+
+
+def _point_equivalent(ob: bpy.types.Object, params: tuple) -> tuple:
+    """An area light's parameters as the point light of its on-axis intensity (L·A): the no-OSL preview's one light."""
+    t, pos, axis, col, _spot = params
+    if t < AREA_SHAPE_INDEX["SQUARE"]:
+        return params
+    len_u, len_v = _area_lengths(ob)
+    area = len_u * len_v * (math.pi / 4.0 if t == AREA_SHAPE_INDEX["DISK"] else 1.0)
+    return LIGHT_TYPE_INDEX["POINT"], pos, axis, tuple(c * area for c in col), _EMPTY_SLOT[4]
+
+
 def key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
     """The brightest sun/point/spot light at the world origin: the no-OSL preview's one light."""
     best, best_e = None, 0.0
@@ -224,6 +320,9 @@ def key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
         light = ob.data
         if light.type == "SUN":
             e = light.energy
+        elif light.type == "AREA":
+            d2 = max(ob.matrix_world.translation.length_squared, 1e-6)
+            e = light.energy * AREA_RADIANCE_PER_WATT / d2  # on-axis irradiance of its intensity P/π
         else:
             d2 = max(ob.matrix_world.translation.length_squared, 1e-6)
             e = light.energy * POINT_INTENSITY_PER_WATT / d2  # irradiance: intensity per d²
@@ -251,18 +350,25 @@ def _world_has_light(scene: bpy.types.Scene) -> bool:
     return False
 
 
+def _is_direct(light) -> bool:
+    """The direct path takes suns, points, spots and area lights; a portal emits nothing."""
+    if light.type == "AREA":
+        return light.shape in AREA_SHAPE_INDEX and not getattr(light.cycles, "is_portal", False)
+    return light.type in LIGHT_TYPE_INDEX
+
+
 def scene_lights(scene: bpy.types.Scene) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
-    """The scene's rendered lights: (sun/point/spot, the others)."""
+    """The scene's rendered lights: (those the direct path takes, the others)."""
     direct, other = [], []
     for ob in scene.objects:
         if ob.type != "LIGHT" or ob.hide_render:
             continue
-        (direct if ob.data.type in LIGHT_TYPE_INDEX else other).append(ob)
+        (direct if _is_direct(ob.data) else other).append(ob)
     return direct, other
 
 
 def resolve_mode(scene: bpy.types.Scene, mode: str) -> str:
-    """'auto' → 'direct' (only sun/point/spot), 'lobes' (none of them) or 'hybrid' (both kinds)."""
+    """'auto' → 'direct' (only sun/point/spot/area lights), 'lobes' (none of them) or 'hybrid' (also a lit world)."""
     if mode != "auto":
         return mode
     direct, other = scene_lights(scene)
@@ -299,7 +405,7 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
     mats = [m for m in bpy.data.materials if MODE_PROP in m.keys()]
     excluded: dict[str, list[bpy.types.Object]] = {}  # light name -> objects it must not light twice
     key = key_light(direct)
-    key_params = light_params(key) if key is not None else None
+    key_params = _point_equivalent(key, light_params(key)) if key is not None else None
     for mat in mats:
         sn = script_node(mat)
         if sn is None:
@@ -308,19 +414,22 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
         set_input(sn, "Mode", MODE_INDEX[mode])
         used = direct[:MAX_DIRECT_LIGHTS] if mode in ("direct", "hybrid") else []
         if mode in ("direct", "hybrid") and len(direct) > MAX_DIRECT_LIGHTS:
-            _report(report, "WARNING", f"{len(direct)} sun/point/spot lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
+            _report(report, "WARNING", f"{len(direct)} lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
         for i in range(MAX_DIRECT_LIGHTS):
             if i < len(used):
                 t, pos, axis, col, spot = light_params(used[i])
+                edge = light_edge(used[i])
                 drive_slot(sn, i, used[i])  # drivers: every frame, no Python needed at render
             else:
                 t, pos, axis, col, spot = _EMPTY_SLOT
+                edge = (0.0, 0.0, 0.0)
                 clear_slot(sn, i)
             set_input(sn, f"Light{i}Type", t)
             set_input(sn, f"Light{i}Position", pos)
             set_input(sn, f"Light{i}Direction", axis)
             set_input(sn, f"Light{i}Color", col)
             set_input(sn, f"Light{i}Spot", spot)
+            set_input(sn, f"Light{i}Axis", edge)
         fallback.sync_key(sn.id_data, key_params)
         fallback.sync_image(sn)
         if mode == "hybrid" and used:

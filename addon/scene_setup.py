@@ -26,6 +26,7 @@ __all__ = [
     "add_camera",
     "add_sun",
     "add_point",
+    "add_area",
     "set_world",
     "configure_render",
     "principled_glossy",
@@ -148,6 +149,29 @@ def add_point(scene: bpy.types.Scene, location: Vector, power_w: float) -> bpy.t
         light.use_soft_falloff = False
     ob = _link(scene, bpy.data.objects.new("point", light))
     ob.location = location
+    return ob
+
+
+def add_area(scene: bpy.types.Scene, theta_deg: float, phi_deg: float, distance: float, power_w: float,
+             shape: str = "SQUARE", size: float = 1.0, size_y: float | None = None,
+             spread_deg: float = 180.0, target: Vector | None = None) -> bpy.types.Object:
+    """An area light at ``distance`` from ``target`` (the origin) in direction (θ, φ), facing it.
+
+    ``shape`` is Blender's (SQUARE, RECTANGLE, DISK, ELLIPSE); ``size`` the width along the light's
+    X (a diameter for DISK/ELLIPSE), ``size_y`` along Y (RECTANGLE/ELLIPSE); ``power_w`` Blender's
+    power in watts; ``spread_deg`` Blender's spread.
+    """
+    light = bpy.data.lights.new("area", "AREA")
+    light.energy = float(power_w)
+    light.shape = shape
+    light.size = float(size)
+    light.size_y = float(size if size_y is None else size_y)
+    light.spread = math.radians(spread_deg)
+    ob = _link(scene, bpy.data.objects.new("area", light))
+    d = direction(theta_deg, phi_deg)
+    centre = Vector((0.0, 0.0, 0.0)) if target is None else Vector(target)
+    ob.location = centre + d * distance
+    _aim(ob, -d)
     return ob
 
 
