@@ -18,7 +18,7 @@ for both materials (the structcolor reference's 99th percentile over the
 object's pixels at 0.5: the exposure an artist would pick to see the colour),
 clipped to [0, 1] and sRGB-encoded, and the noise is the RMS over the
 object's pixels and channels of (render − reference).  Time: the render's
-wall seconds.  Equal time: from the two sample counts, time = t0 + c·spp and
+CPU seconds.  Equal time: from the two sample counts, time = t0 + c·spp and
 noise = k/√spp per material; the Principled glossy's noise is taken at the
 structcolor render's time at the highest sample count.  ``ratio`` is the
 structcolor noise over the Principled noise at that time (≤ 1: no noisier).
