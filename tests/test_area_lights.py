@@ -173,6 +173,7 @@ def test_occluder_half_over_the_light(egg_tables, tmp_path):
         me.from_pydata([(-2, -2, 0), (0.05, -2, 0), (0.05, 2, 0), (-2, 2, 0)], [], [(0, 1, 2, 3)])
         ob = bpy.data.objects.new("blocker", me)
         ob.location.z = 0.6
+        ob.visible_camera = False  # the camera looks through it at the shadow
         scene.collection.objects.link(ob)
 
     light = dict(theta_deg=0.0, phi_deg=0.0, distance=1.5, power_w=60.0, size=0.8)

@@ -87,6 +87,68 @@ def test_drivers_follow_a_parented_quaternion_spot_and_a_point(tables):
     assert np.allclose(tuple(_evaluated(sn).inputs["Light0Position"].default_value), want, atol=1e-5)
 
 
+def test_drivers_follow_an_animated_area_light(tables):
+    """An area light under a rotated, moving parent, with animated size, power, exposure, spread and scale:
+    the driven slot equals light_params/light_edge on every frame, for each shape and with normalize off."""
+    scene = ss.new_scene()
+    ob = ss.add_mesh(scene, "plane")
+    rig = bpy.data.objects.new("rig", None)
+    scene.collection.objects.link(rig)
+    rig.rotation_euler = (0.2, 0.4, -0.3)
+    rig.scale = (1.5, 1.5, 1.5)  # uniform: a sheared world matrix has no rotation the drivers could read
+    for f, z in ((1, 0.0), (5, 1.5)):
+        rig.location.z = z
+        rig.keyframe_insert("location", index=2, frame=f)
+    area = ss.add_area(scene, 30, 40, 3.0, 100.0, shape="RECTANGLE", size=1.0, size_y=0.5, spread_deg=90.0)
+    area.parent = rig
+    area.scale = (1.0, 2.0, 1.0)
+    area.rotation_mode = "QUATERNION"
+    area.rotation_quaternion = (0.9, 0.1, -0.3, 0.2)
+    light = area.data
+    light.color = (1.0, 0.6, 0.3)
+    for f, size, sy, energy, expo, spread, sx in ((1, 1.0, 0.5, 100.0, 0.0, 1.5, 1.0), (5, 2.0, 0.8, 300.0, 1.0, 0.6, 1.5)):
+        light.size, light.size_y, light.energy, light.exposure, light.spread = size, sy, energy, expo, spread
+        area.scale.x = sx
+        for prop in ("size", "size_y", "energy", "exposure", "spread"):
+            light.keyframe_insert(prop, frame=f)
+        area.keyframe_insert("scale", index=0, frame=f)
+    mat = scm.apply_material(ob, str(tables), mode="direct")
+    sn = scm.script_node(mat)
+    assert lights.slot_driver_light(sn, 0) == area
+    for shape, normalize in (("RECTANGLE", True), ("ELLIPSE", True), ("SQUARE", False), ("DISK", True)):
+        light.shape, light.normalize = shape, normalize
+        scm.sync_lights(scene)
+        assert lights.all_simple(sn.id_data)
+        for f in (5, 3, 1):
+            scene.frame_set(f)
+            ev = _evaluated(sn)
+            t, pos, axis, col, spot = lights.light_params(area)
+            assert t == (5 if shape in ("DISK", "ELLIPSE") else 4)
+            assert ev.inputs["Light0Type"].default_value == t
+            for name, want in (("Position", pos), ("Direction", axis), ("Color", col), ("Spot", spot),
+                               ("Axis", lights.light_edge(area))):
+                got = tuple(ev.inputs[f"Light0{name}"].default_value)[:3]
+                assert np.allclose(got, want, rtol=1e-5, atol=1e-6), (shape, f, name, got, want)
+    # Cycles' radiance convention, by hand for the last case (disk, frame 1: 1 across, scale 1.5 x (1, 2)).
+    scene.frame_set(1)
+    len_u, len_v = 1.0 * 1.5, 1.0 * 3.0
+    want = 100.0 / (math.pi * math.pi / 4.0 * len_u * len_v)
+    assert lights.light_params(area)[3][0] == pytest.approx(want, rel=1e-5)
+    assert np.linalg.norm(lights.light_edge(area)) == pytest.approx(len_u, rel=1e-5)
+    assert lights.light_params(area)[4][0] == pytest.approx(len_v, rel=1e-5)
+
+
+def test_portal_is_not_a_direct_light(tables):
+    scene = ss.new_scene()
+    ob = ss.add_mesh(scene, "plane")
+    portal = ss.add_area(scene, 30, 0, 3.0, 100.0)
+    portal.data.cycles.is_portal = True
+    mat = scm.apply_material(ob, str(tables), mode="direct")
+    assert lights.scene_lights(scene)[0] == []
+    assert scm.script_node(mat).inputs["Light0Type"].default_value == 0
+    scene.frame_set(1)  # flush the pending updates here, not in the next test's first depsgraph evaluation
+
+
 def test_sync_lights_runs_once_per_render(tables, tmp_path, monkeypatch):
     """A scripted render syncs the lights once: not in apply_material, the script and render_pre again."""
     from structcolor.addon import render_cli
