@@ -10,8 +10,8 @@ direct table L(s) read by an Image Texture node::
 
 (g of the node's Model: Rayleigh–Rice 4 cos θi cos θo Q, or the paper's
 F_Schlick(θh) q⁴ / (4 cos θi cos θo)) plus a Principled BSDF for the highlight and the base colour.
-:func:`sync_key` writes the scene's key light (the brightest sun/point/spot
-light, :func:`.lights.key_light`, or a headlight at the viewer when there is none) into the nodes named
+:func:`sync_key` writes the scene's key light (the brightest sun/point/spot/area
+light, an area light as a point, :func:`.lights.key_light`, or a headlight at the viewer when there is none) into the nodes named
 ``sc_key_*``; :func:`sync_image` keeps the texture on the table the shader
 reads.  No shadows on the colour, one light, no environment diffraction:
 ``bench/eevee_fallback.py`` measures how close it comes (README).

@@ -314,7 +314,7 @@ def _point_equivalent(ob: bpy.types.Object, params: tuple) -> tuple:
 
 
 def key_light(direct: list[bpy.types.Object]) -> bpy.types.Object | None:
-    """The brightest sun/point/spot light at the world origin: the no-OSL preview's one light."""
+    """The brightest direct light at the world origin (an area light as its on-axis intensity): the no-OSL preview's one light."""
     best, best_e = None, 0.0
     for ob in direct:
         light = ob.data
@@ -350,20 +350,19 @@ def _world_has_light(scene: bpy.types.Scene) -> bool:
     return False
 
 
-def _is_direct(light) -> bool:
-    """The direct path takes suns, points, spots and area lights; a portal emits nothing."""
-    if light.type == "AREA":
-        return light.shape in AREA_SHAPE_INDEX and not getattr(light.cycles, "is_portal", False)
-    return light.type in LIGHT_TYPE_INDEX
+def _is_portal(light) -> bool:
+    """A Cycles light portal: it guides the world's sampling and emits nothing itself."""
+    return light.type == "AREA" and bool(getattr(light.cycles, "is_portal", False))
 
 
 def scene_lights(scene: bpy.types.Scene) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
-    """The scene's rendered lights: (those the direct path takes, the others)."""
+    """The scene's rendered lights: (those the direct path takes, the others); portals are neither."""
     direct, other = [], []
     for ob in scene.objects:
-        if ob.type != "LIGHT" or ob.hide_render:
+        if ob.type != "LIGHT" or ob.hide_render or _is_portal(ob.data):
             continue
-        (direct if _is_direct(ob.data) else other).append(ob)
+        is_direct = ob.data.type in LIGHT_TYPE_INDEX or ob.data.shape in AREA_SHAPE_INDEX
+        (direct if is_direct else other).append(ob)
     return direct, other
 
 

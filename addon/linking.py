@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Non-destructive light linking: exclude structcolor objects from the lights the direct path handles.
 
-The direct path evaluates sun/point/spot lights inside the shader, so those
+The direct path evaluates sun/point/spot/area lights inside the shader, so those
 lights must not light the same objects a second time through the closures
 (DESIGN.md §3).  That needs the objects excluded in the light's *receiver*
 collection.  A light that already has one (the user's own light linking) keeps

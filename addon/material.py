@@ -79,7 +79,7 @@ _GROUP_INPUTS = (
     ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
      "Direction of the scan's X axis on the surface (UV tangent)"),
     ("Lobes", "NodeSocketInt", 8, "Lobes", 0, int(LIMITS["lobes"].hi),
-     "Noise vs speed under environment and area light: directions sampled per shading point"),
+     "Noise vs speed under environment and bounced light: directions sampled per shading point"),
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, int(LIMITS["lobes"].hi),
      "As Lobes (sampled directions), for light bounced off other surfaces"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),

@@ -186,9 +186,9 @@ def draw_quality(layout: bpy.types.UILayout, context: bpy.types.Context) -> None
 _PATH_NAME = {"direct": "exact lamps", "lobes": "sampled light", "hybrid": "lamps + sampled"}
 #: Why each light path runs (the scene decides, unless the user forces one).
 _PATH_WHY = {
-    "direct": "only point/spot/sun lights: evaluated exactly, no noise",
-    "lobes": "no point/spot/sun light: sampled lobes for HDRI/area/indirect",
-    "hybrid": "delta lights exactly, the rest through sampled lobes",
+    "direct": "only point/spot/sun/area lights: evaluated in the shader, (almost) no noise",
+    "lobes": "no point/spot/sun/area light: sampled lobes for HDRI/indirect",
+    "hybrid": "lamps in the shader, the rest through sampled lobes",
 }
 
 

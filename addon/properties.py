@@ -47,10 +47,11 @@ MEDIUMS = (
     ("CUSTOM", "Custom", "Surrounding medium of the refractive index below"),
 )
 SPECTRAL_MODES = (
-    ("auto", "Auto", "Chosen from the scene: exact lamps when it has sun/point/spot lights, sampled light otherwise"),
-    ("lobes", "Sampled Light", "Every light (environment, area, bounced) through sampled directions: general, noisier"),
-    ("direct", "Exact Lamps", "Only the sun/point/spot lights, computed exactly: noise-free and fast, no environment"),
-    ("hybrid", "Lamps + Sampled", "Sun/point/spot lights exactly, everything else (environment, area) sampled"),
+    ("auto", "Auto", "Chosen from the scene: exact lamps when it has sun/point/spot/area lights, sampled light otherwise"),
+    ("lobes", "Sampled Light", "Every light (environment, lamps, bounced) through sampled directions: general, noisier"),
+    ("direct", "Exact Lamps", "Only the sun/point/spot/area lights, computed in the shader: sun/point/spot noise-free, "
+     "area lights integrated over their shape (little noise); no environment"),
+    ("hybrid", "Lamps + Sampled", "Sun/point/spot/area lights in the shader, everything else (environment, bounced) sampled"),
 )
 UNIT_ITEMS = (
     ("relative", "Paper (Relative)", "The paper's normalisation: the colour's peak just reaches the highlight of the flat "
@@ -174,13 +175,13 @@ class StructcolorSettings(bpy.types.PropertyGroup):
 
     # -- quality ----------------------------------------------------------------
     lobes: IntProperty(name="Colour Samples", default=8, min=0, max=int(LIMITS["lobes"].hi),
-                       description="Directions sampled per shading point for environment and area light: more = less "
+                       description="Directions sampled per shading point for environment and bounced light: more = less "
                        "noise, slower (8 is a good start; exact lamps need none)")  # type: ignore[valid-type]
     lobes_diffuse: IntProperty(name="Bounce Samples", default=2, min=0, max=int(LIMITS["lobes"].hi),
                                description="As Colour Samples, for light bounced off other surfaces (cheaper, less visible)")  # type: ignore[valid-type]
     spectral_mode: EnumProperty(name="Light Paths", items=SPECTRAL_MODES, default="auto",
                                 description="Which lights the structural colour is computed for, and how: exactly "
-                                "for sun/point/spot lights, by sampling for environment and area light")  # type: ignore[valid-type]
+                                "for sun/point/spot/area lights, by sampling for environment and bounced light")  # type: ignore[valid-type]
     direct_step_nm: FloatProperty(name="Reference Step (nm)", default=0.0, min=0.0, max=100.0, unit="NONE",
                                   description="Direct path: 0 (or below 0.5) reads the precomputed spectral integral L(s) (fast); "
                                   "0.5–100 nm sums the spectrum at that fixed step, as the paper's pixel shader "

@@ -185,8 +185,8 @@ class TestLightLinking:
         ob = ss.add_mesh(scene, "plane")
         ss.add_camera(scene, 60, 0)
         sun = ss.add_sun(scene, 60, 0, 3.0)
-        area = bpy.data.objects.new("area", bpy.data.lights.new("area", "AREA"))
-        scene.collection.objects.link(area)  # → hybrid: the sun must be excluded from the closures
+        world = bpy.data.worlds.new("lit")  # → hybrid: the sun must be excluded from the closures
+        scene.world = world
         other = bpy.data.objects.new("other", bpy.data.meshes.new("other"))
         scene.collection.objects.link(other)
         mine = bpy.data.collections.new("MyLinks")

@@ -108,7 +108,7 @@ def test_apply_twice_does_not_duplicate(tables):
 
 
 def test_auto_mode_and_light_linking(tables, tmp_path):
-    """Sun only → direct; sun + area → hybrid with the sun excluded from the object's closures."""
+    """Sun only → direct; sun + a lit world → hybrid with the sun excluded from the object's closures."""
     scene = ss.new_scene()
     ss.configure_render(scene, 16, (12, 12))
     ob = ss.add_mesh(scene, "plane")
@@ -117,9 +117,9 @@ def test_auto_mode_and_light_linking(tables, tmp_path):
     mat = scm.apply_material(ob, str(tables))
     assert scm.sync_lights(scene)["mode"] == "direct"
     direct = render_cli.render_scene(scene, str(tmp_path / "d.exr"))["mean_rgb"]
-    area = bpy.data.objects.new("area", bpy.data.lights.new("area", "AREA"))
-    area.data.energy = 0.0  # present (→ hybrid) but dark, so the image must equal the direct one
-    scene.collection.objects.link(area)
+    world = bpy.data.worlds.new("dim")  # lit (→ hybrid) but too dark to change the image
+    next(n for n in world.node_tree.nodes if n.type == "BACKGROUND").inputs["Color"].default_value = (1e-7, 1e-7, 1e-7, 1)
+    scene.world = world
     info = scm.sync_lights(scene)
     assert info["mode"] == "hybrid" and info["direct_lights"] == [sun.name]
     assert scm.script_node(mat).inputs["Mode"].default_value == 2
