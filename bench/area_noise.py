@@ -1,6 +1,6 @@
 """Display-encoded pixel noise of the structcolor material at equal render time, against a Principled glossy.
 
-    .venv/bin/python bench/area_noise.py [--scenes area,hdri] [--runs 3] [--samples 16,64] [--out FILE]
+    .venv/bin/python bench/area_noise.py [--scenes area,hdri] [--runs 3] [--samples 64,256] [--out FILE]
 
 A sphere (the default egg-sac tables, the material's defaults) seen by the
 perspective camera of ``render --mesh sphere``, lit by
@@ -12,16 +12,17 @@ perspective camera of ``render --mesh sphere``, lit by
 and the same sphere with a black Principled BSDF of the same roughness and
 relative IOR (``scene_setup.principled_glossy``) in the same scene.
 
-Noise: per material, a converged reference (``--reference-samples``) and
-renders at each of ``--samples`` (new seeds); the image is scaled by one gain
-for both materials (the structcolor reference's 99th percentile over the
-object's pixels at 0.5: the exposure an artist would pick to see the colour),
-clipped to [0, 1] and sRGB-encoded, and the noise is the RMS over the
-object's pixels and channels of (render − reference).  Time: the render's
-CPU seconds.  Equal time: from the two sample counts, time = t0 + c·spp and
-noise = k/√spp per material; the Principled glossy's noise is taken at the
-structcolor render's time at the highest sample count.  ``ratio`` is the
-structcolor noise over the Principled noise at that time (≤ 1: no noisier).
+Noise: per material, two renders at each of ``--samples`` with different
+seeds; the images are scaled by one gain for both materials (exposure 0: the
+converged Principled highlight's peak, the 99.9th percentile of the object's
+pixels, at 1; ``--stops`` adds brighter exposures, where the colour shows and
+the highlight clips), clipped to [0, 1] and sRGB-encoded, and the noise is
+the RMS over the object's pixels and channels of their difference / √2 (one
+render's noise, without a reference's own noise in it).  Equal time: from the
+two sample counts, time = t0 + c·spp and noise = k/√spp per material; the
+Principled glossy's noise is taken at the structcolor render's time at the
+highest sample count.  ``ratio`` is the structcolor noise over the Principled
+noise at that time (≤ 1: no noisier).
 Time is this process's CPU seconds over the render (all render threads), not
 wall-clock: on a shared machine the wall time of a render depends on the other
 work, its CPU time much less; it includes the OSL compile at render start.

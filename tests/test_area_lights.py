@@ -126,13 +126,15 @@ def test_points_behind_the_light_plane_get_nothing(egg_tables, tmp_path):
 
 
 def test_patch_diffraction_matches_converged_lobes(egg_tables, tmp_path):
-    """Back-scatter from a flat patch under a disk light: the direct path's mean = the lobes' (3 %)."""
+    """Back-scatter from a flat patch under a disk light: the direct path's mean = the lobes' within 3 % + 3 SE."""
     light = dict(theta_deg=60.0, phi_deg=0.0, distance=3.0, power_w=400.0, shape="DISK", size=1.0)
-    d, _ = _render(tmp_path, egg_tables, mode="direct", camera=(60, 0), light=light, samples=16)
-    lo, _ = _render(tmp_path, egg_tables, mode="lobes", camera=(60, 0), light=light, samples=1024)
-    ratio = _paired(d, lo, MEAN_TOL)
+    d, _ = _render(tmp_path, egg_tables, mode="direct", camera=(60, 0), light=light, samples=16, res=48)
+    lo, _ = _render(tmp_path, egg_tables, mode="lobes", camera=(60, 0), light=light, samples=2048, res=48)
+    ref = lo.mean(axis=0)
+    se = (d - lo).std(axis=0, ddof=1) / math.sqrt(len(d))  # paired: the lobes' noise, the view's variation cancels
+    assert np.all(se < 0.015 * ref), se / ref  # the comparison is meaningful at 3 %
+    assert np.all(np.abs(d.mean(axis=0) - ref) <= MEAN_TOL * ref + 3.0 * se), (d.mean(axis=0), ref, se)
     assert d.mean(axis=0)[2] > 1.5 * d.mean(axis=0)[0]  # the blue back-scatter
-    assert np.all(np.abs(ratio - 1.0) < MEAN_TOL + 0.02), ratio
 
 
 def test_sphere_matches_converged_lobes(egg_tables, tmp_path):
