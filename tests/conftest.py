@@ -27,7 +27,7 @@ AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "a
 # --- tiers: `make test` runs everything, `make test-fast` (-m "not slow") what is left here ----------
 #: Whole modules in the slow tier: renders through Cycles, the bench scripts, packaging the extension.
 SLOW_MODULES = frozenset({
-    "test_artist.py", "test_bench.py", "test_extension.py", "test_portable.py", "test_render.py",
+    "test_area_lights.py", "test_artist.py", "test_bench.py", "test_extension.py", "test_portable.py", "test_render.py",
     "test_shader.py", "test_shader_formulas.py", "test_shader_hard_cases.py", "test_shader_period_scale.py",
 })
 #: Single tests (node ids with or without parameters, or a class) that take a second or more on the
