@@ -410,10 +410,15 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
         if sn is None:
             continue
         mode = resolve_mode(scene, str(mat[MODE_PROP]))
+        # A script node compiled from an older shader text (a file saved before area lights) has no
+        # Axis sockets: its area lights stay with the lobes until the material is applied again.
+        takes = direct if "Light0Axis" in sn.inputs else [o for o in direct if o.data.type != "AREA"]
+        if mode == "direct" and len(takes) < len(direct) and str(mat[MODE_PROP]) == "auto":
+            mode = "hybrid" if takes else "lobes"
         set_input(sn, "Mode", MODE_INDEX[mode])
-        used = direct[:MAX_DIRECT_LIGHTS] if mode in ("direct", "hybrid") else []
-        if mode in ("direct", "hybrid") and len(direct) > MAX_DIRECT_LIGHTS:
-            _report(report, "WARNING", f"{len(direct)} lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
+        used = takes[:MAX_DIRECT_LIGHTS] if mode in ("direct", "hybrid") else []
+        if mode in ("direct", "hybrid") and len(takes) > MAX_DIRECT_LIGHTS:
+            _report(report, "WARNING", f"{len(takes)} lights; the direct path takes {MAX_DIRECT_LIGHTS}, the rest light the lobes")
         for i in range(MAX_DIRECT_LIGHTS):
             if i < len(used):
                 t, pos, axis, col, spot = light_params(used[i])
@@ -428,7 +433,8 @@ def sync_lights(scene: bpy.types.Scene | None = None, report: Report | None = No
             set_input(sn, f"Light{i}Direction", axis)
             set_input(sn, f"Light{i}Color", col)
             set_input(sn, f"Light{i}Spot", spot)
-            set_input(sn, f"Light{i}Axis", edge)
+            if f"Light{i}Axis" in sn.inputs:
+                set_input(sn, f"Light{i}Axis", edge)
         fallback.sync_key(sn.id_data, key_params)
         fallback.sync_image(sn)
         if mode == "hybrid" and used:
