@@ -60,6 +60,9 @@ LOOKS = {
                "egg-sac-like scan in air, Period Scale 0.9–1.4 from a noise texture, dark chitin base"),
     "eggsac": ("The paper's egg sac in water", "tube", "*Egg Sac in Water* preset (μ 230 nm, water n 1.33)"),
 }
+#: What an artist sees in each look (written after looking at the images; kept with the script
+#: so that the page it writes says it too).
+NOTES: dict[str, str] = {}
 #: Light rig name → title.
 LIGHTS = {"sun-hdri": "sun + forest HDRI", "area": "area light", "point-camera": "point light at the camera"}
 
@@ -170,6 +173,8 @@ def write_md(path: Path, out_dir: Path, args: argparse.Namespace, looks: list[st
     for look in looks:
         title, _mesh, what = LOOKS[look]
         lines += [f"## {title}", "", what + ".", ""]
+        if look in NOTES:
+            lines += [NOTES[look], ""]
         for light in lights:
             lines += [f"**{LIGHTS[light]}**", "", f"![{title}, {LIGHTS[light]}]({rel}/{look}_{light}.png)", "",
                       "```sh", command(look, light, args), "```", ""]
