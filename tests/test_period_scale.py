@@ -34,17 +34,28 @@ EGG_PARAMS = BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=25
 
 def scaled_scan_params(hf, params: BuildParams, c: float):
     """Scan A resampled to period cT: the same heights on pixels c times larger, and every
-    length of the build scaled with the structure (band, coherence window, layer and
-    scattering blurs), so the rebuilt tables describe exactly the structure scaled by c."""
+    length of the build scaled with the structure (band, coherence window, layer blur), so the
+    rebuilt tables describe exactly the structure scaled by c.  The scattering blur is a width in
+    direction (the light cone of the surface's facets), not a length of the structure: the
+    rebuilt scan keeps it."""
     hf_c = make_heightfield(hf.heights_m, (hf.pixel_size_m[0] * c, hf.pixel_size_m[1] * c), source=f"{hf.source} x{c}")
     p_c = params.replace(
         period_mean_m=params.period_mean_m * c,
         period_std_m=params.period_std_m * c,
         coherence_fwhm_m=params.coherence_fwhm_m * c,
         layers_sigma_per_um=params.layers_sigma_per_um / c,
-        scatter_blur=params.scatter_blur_s / c,
     )
     return hf_c, p_c
+
+
+#: λ grid of the vectorised material (the blur's per-λ smooth form, brdf.brdf_rgb_per_sr): thousands of
+#: pairs at once, where the order-by-order sum (brdf.material_rgb_per_sr) takes one pair at a time.
+LAM_5NM = np.arange(382.5, 780.0, 5.0)
+
+
+def material(t, wi, wo, **kw):
+    """The material against a white light, vectorised over pairs (per-λ smooth form of the blur, 5 nm)."""
+    return brdf.brdf_rgb_per_sr(t, wi, wo, LAM_5NM, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +80,8 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     hf_c, p_c = scaled_scan_params(hf, EGG_PARAMS, c)
     t_c = build_tables(hf_c, p_c)
     wi, wo = _pairs(300, 17)
-    ref = brdf.material_rgb_per_sr(t_c, wi, wo)
-    got = brdf.material_rgb_per_sr(t, wi, wo, period_scale=c)
+    ref = material(t_c, wi, wo)
+    got = material(t, wi, wo, period_scale=c)
     diff_ref = ref - brdf.glossy_rgb_per_sr(t_c, wi, wo)
     peak = diff_ref.max()
     assert peak > 1e-4  # the pairs see the scaled band's colour
@@ -85,7 +96,7 @@ def test_period_scale_equals_rescaled_scan(egg, c):
     np.testing.assert_allclose(d_got, d_ref, rtol=1e-4, atol=2 * DIRECT_TABLE_TOL * peak)
     np.testing.assert_allclose(d_got, ref, rtol=1e-4, atol=DIRECT_TABLE_TOL * peak + 0.02 * peak)
     # Not an identity: the unscaled material differs by far more than the tolerance.
-    assert np.abs(brdf.material_rgb_per_sr(t, wi, wo) - ref).max() > 0.2 * peak
+    assert np.abs(material(t, wi, wo) - ref).max() > 0.2 * peak
 
 
 @pytest.mark.parametrize("c", [0.8, 1.25])
@@ -116,8 +127,8 @@ def gratings():
 def test_orientation_equals_rotated_scan(gratings):
     t0, t30 = gratings
     wi, wo = _pairs(4000, 3)
-    ref = brdf.material_rgb_per_sr(t30, wi, wo) - brdf.glossy_rgb_per_sr(t30, wi, wo)
-    got = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
+    ref = material(t30, wi, wo) - brdf.glossy_rgb_per_sr(t30, wi, wo)
+    got = material(t0, wi, wo, orientation_deg=30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
     peak = ref.max()
     lit = ref.max(axis=1) > 0.05 * peak
     assert lit.sum() >= 20  # the grating's colour is seen by enough pairs
@@ -127,7 +138,7 @@ def test_orientation_equals_rotated_scan(gratings):
     # Summed over the pairs, the energy agrees to 2 %.
     np.testing.assert_allclose(got.sum(axis=0), ref.sum(axis=0), rtol=0.02)
     # The opposite turn puts the colour elsewhere (a sign error would pass otherwise).
-    wrong = brdf.material_rgb_per_sr(t0, wi, wo, orientation_deg=-30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
+    wrong = material(t0, wi, wo, orientation_deg=-30.0) - brdf.glossy_rgb_per_sr(t0, wi, wo)
     assert np.abs(wrong - ref).max() > 0.5 * peak
     # The direct path turns the same way.
     d_got = brdf.direct_diffraction_rgb_per_sr(t0, wi, wo, orientation_deg=30.0)
@@ -199,13 +210,13 @@ def test_scale_out_of_visible_is_glossy_only(gratings):
     t0, _ = gratings
     wi, wo = _pairs(500, 9, theta_max=89.9)
     glossy = brdf.glossy_rgb_per_sr(t0, wi, wo)
-    peak = (brdf.material_rgb_per_sr(t0, wi, wo) - glossy).max()  # the colour at c = 1
+    peak = (material(t0, wi, wo) - glossy).max()  # the colour at c = 1
     assert peak > 1e-4
     for c in (0.5, 1e-3):
         # out of the visible the glossy keeps what it lost to the diffraction at c = 1 (nothing propagates)
         glossy = brdf.glossy_rgb_per_sr(t0, wi, wo, period_scale=c)
         assert np.all(glossy >= brdf.glossy_rgb_per_sr(t0, wi, wo))
-        for fn in (brdf.material_rgb_per_sr, brdf.direct_rgb_per_sr):
+        for fn in (material, brdf.direct_rgb_per_sr):
             got = fn(t0, wi, wo, period_scale=c)
             assert np.all(np.isfinite(got))
             # glossy only: what is left is the scattering blur's far tail (< 1e-6 of the colour)
@@ -214,7 +225,7 @@ def test_scale_out_of_visible_is_glossy_only(gratings):
         assert np.all(np.isfinite(lobes)) and lobes.max() <= 1e-6 * peak
     # a large scale stays finite too (the band moves to long periods, then off the table)
     for c in (4.0, 100.0):
-        assert np.all(np.isfinite(brdf.material_rgb_per_sr(t0, wi, wo, period_scale=c)))
+        assert np.all(np.isfinite(material(t0, wi, wo, period_scale=c)))
         assert np.all(np.isfinite(brdf.direct_rgb_per_sr(t0, wi, wo, period_scale=c)))
     medium = t0.manifest["medium"]
     assert medium["diffraction_visible"]
@@ -236,7 +247,7 @@ def test_reach_follows_the_scale():
     assert not reach_over_scales(medium, 1.0, (0.5, 1.0))["diffraction_visible"]
     # and the tables hold the scaled-up band: colour at c = 1.25 where the grating equation puts it
     wi = brdf.direction(70, 0)
-    rgb = brdf.material_rgb_per_sr(t, wi, wi, period_scale=1.25) - brdf.glossy_rgb_per_sr(t, wi, wi)
+    rgb = material(t, wi, wi, period_scale=1.25) - brdf.glossy_rgb_per_sr(t, wi, wi)
     assert rgb[2] > 0 and rgb[2] > 3 * rgb[0]
 
 
@@ -244,7 +255,7 @@ def test_reach_follows_the_scale():
 def test_bad_period_scale_names_the_parameter(gratings, bad):
     t0, _ = gratings
     with pytest.raises(UserError, match="period_scale"):
-        brdf.material_rgb_per_sr(t0, brdf.direction(40, 0), brdf.direction(40, 0), period_scale=bad)
+        material(t0, brdf.direction(40, 0), brdf.direction(40, 0), period_scale=bad)
 
 
 def test_bad_period_scale_max_names_the_parameter():
@@ -258,7 +269,7 @@ def test_tables_cover_the_scale_range():
     for cm, n in ((1.0, 64), (2.0, 128), (1.5, 96)):
         t = build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=20e-9, resolution=64,
                                          direct_resolution=64, period_scale_max=cm))
-        assert t.direct.shape == (n, n, 3)
+        assert t.direct.shape == (len(t.direct_levels) * n, n, 3) and t.direct_levels[-1] >= cm
         assert t.direct_s_max == 2 * cm
         assert t.manifest["direct"]["period_scale_max"] == cm
 
@@ -277,7 +288,7 @@ def test_cli_build_and_brdf_take_the_scale(tmp_path, cli):
             "--period-scale-max", "1.5", "--json")
     assert r.returncode == 0, r.stderr
     t = load_tables(out)
-    assert t.direct_s_max == 3.0 and t.direct.shape[0] == 384
+    assert t.direct_s_max == 3.0 and t.direct.shape == (len(t.direct_levels) * 384, 384, 3)
     r = cli("brdf", str(out), "--wi", "60,0", "--wo", "60,0", "--period-scale", "1.25", "--orientation", "10", "--json")
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)["rgb_material_per_sr"]
@@ -288,3 +299,42 @@ def test_cli_build_and_brdf_take_the_scale(tmp_path, cli):
                      ["build", "-o", str(tmp_path / "u"), "--period-mean", "230nm", "--period-scale-max", "0.5"]):
         r = cli(*bad_args)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "period" in r.stderr, r.stderr
+
+
+# --- (e) the scattering blur follows the scale: a sharp grating ----------------------------
+
+
+@pytest.fixture(scope="module")
+def chirped():
+    """A sharp grating, 300 nm with its local period wandering ±10 %, in air (physical units)."""
+    from structcolor.precompute.synthetic import chirped_grating
+
+    hf = chirped_grating(300e-9, 20e-9, size_px=512)
+    params = BuildParams(period_mean_m=300e-9, period_std_m=30e-9, medium_ior=1.0, resolution=256, units="physical")
+    return hf, params, build_tables(hf, params)
+
+
+@pytest.mark.parametrize("c", [0.75, 1.5])
+def test_period_scale_blur_equals_rescaled_sharp_grating(chirped, c):
+    """Period Scale on a sharp band, where the blur's width matters: the structure scaled by c keeps the
+    scattering blur's angular width α, so c² L(c s) is blurred by cα (the tables' levels), not by α.
+    Retro-reflection across the grating plane: the direct path within 6 % of the rebuilt scan's peak
+    (measured 0.6 % at 0.75, 0.3 % at 1.5), the lobes' expectation equal to rounding; the table of scale
+    1 alone (the blur that shrank by 1/c) misses by 6.3 % and 20 % (the control)."""
+    hf, params, t = chirped
+    hf_c, p_c = scaled_scan_params(hf, params, c)
+    t_c = build_tables(hf_c, p_c)
+    th = np.linspace(5.0, 85.0, 33)
+    wi = brdf.direction(th, np.zeros_like(th))
+    ref = brdf.direct_diffraction_rgb_per_sr(t_c, wi, wi)
+    got = brdf.direct_diffraction_rgb_per_sr(t, wi, wi, period_scale=c)
+    peak = ref.max()
+    assert peak > 0
+    assert np.abs(got - ref).max() <= 0.06 * peak
+    one = t.direct_level(t.direct_levels.index(1.0))
+    old = brdf.direct_diffraction_rgb_per_sr(t, wi, wi, table=one, period_scale=c, s_max=t.direct_s_max)
+    assert np.abs(old - ref).max() > 0.06 * peak
+    brightest = np.argsort(-ref.max(axis=1))[:3]
+    e_ref = brdf.rendered_diffraction_rgb_per_sr(t_c, wi[brightest], wi[brightest], 4.0)
+    e_got = brdf.rendered_diffraction_rgb_per_sr(t, wi[brightest], wi[brightest], 4.0, period_scale=c)
+    np.testing.assert_allclose(e_got, e_ref, rtol=1e-9, atol=1e-9 * e_ref.max())
