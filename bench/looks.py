@@ -14,10 +14,10 @@ Looks (tables built here from the repository's own synthetic scans):
 
 Lights (each on a grey floor, Blender's default AgX view, OpenImageDenoise):
 
-* ``sun-hdri``: a sun of 3 W/m² at 45° over the camera's shoulder and Blender's
+* ``sun-hdri``: a sun of 3 W/m² at 50° over the camera's shoulder and Blender's
   bundled forest HDRI;
 * ``area``: one 1.5 m square area light of 250 W, 4 m away beside the camera
-  (50° from the zenith), and a dim grey world;
+  (55° from the zenith), and a dim grey world;
 * ``point-camera``: a point light at the camera (the paper's Fig. 9), black world.
 
 Writes one PNG per look and light to ``--out-dir`` and the gallery page
@@ -28,8 +28,9 @@ image (render seconds, mean linear RGB of the object).
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
-import math
+import shutil
 import sys
 import tempfile
 import time
@@ -46,9 +47,10 @@ import bpy  # noqa: E402
 from structcolor.addon import material as scm  # noqa: E402
 from structcolor.addon import scene_setup as ss  # noqa: E402
 from structcolor.addon.render_cli import render_scene  # noqa: E402
+from structcolor.precompute.errors import UserError  # noqa: E402
 from structcolor.precompute.params import EGG_SAC_IN_WATER, BuildParams  # noqa: E402
 from structcolor.precompute.synthetic import egg_sac_like, sinusoidal_grating  # noqa: E402
-from structcolor.precompute.tables import build_tables, write_tables  # noqa: E402
+from structcolor.precompute.tables import build_tables, load_tables, write_tables  # noqa: E402
 
 FOREST = Path(bpy.utils.system_resource("DATAFILES")) / "studiolights" / "world" / "forest.exr"
 
@@ -70,7 +72,11 @@ LIGHTS = {"sun-hdri": "sun + forest HDRI", "area": "area light", "point-camera":
 def _tables(look: str, cache: Path) -> Path:
     d = cache / look
     if (d / "manifest.json").exists():
-        return d
+        try:
+            load_tables(d)
+            return d
+        except UserError:  # an older table format: build again
+            shutil.rmtree(d)
     if look == "grating":
         hf = sinusoidal_grating(1000e-9, 30e-9, size_px=512)
         params = BuildParams(period_mean_m=1000e-9, period_std_m=100e-9, filter="gaussian", layers_sigma_per_um=0.0,
@@ -138,17 +144,19 @@ def render_look(look: str, light: str, tables: Path, size: tuple[int, int], samp
     _floor(scene, floor_z)
     cam = ss.add_camera(scene, 62, -30, mesh)
     if light == "sun-hdri":
-        ss.add_sun(scene, 45, -75, 3.0)  # over the camera's shoulder
+        ss.add_sun(scene, 50, -45, 3.0)  # over the camera's shoulder
         ss.set_world(scene, str(FOREST))
     elif light == "area":
-        ss.add_area(scene, 50, -70, 4.0, 250.0, shape="SQUARE", size=1.5)  # beside the camera
+        ss.add_area(scene, 55, -55, 4.0, 250.0, shape="SQUARE", size=1.5)  # beside the camera
         _grey_world(scene, 0.03)
     else:
         ss.add_point(scene, cam.location.copy(), 3000.0)
         scene.world = None
-    kwargs = {}
+    kwargs: dict = {}
     if look == "beetle":
         kwargs = dict(period_scale_range=(0.9, 1.4), base_color=(0.02, 0.012, 0.006), base_alpha=0.35)
+    if mesh == "sphere" and "tangent" in inspect.signature(scm.apply_material).parameters:
+        kwargs["tangent"] = "z"  # grating lines around the vertical axis: no pinch at the UV sphere's poles
     mat = scm.apply_material(ob, str(tables), **kwargs)
     if look == "beetle":
         _paint_period_scale(mat, 0.9, 1.4)
