@@ -1,7 +1,7 @@
 """The looks gallery: presets an artist starts from, each under three ordinary lights.
 
     .venv/bin/python bench/looks.py [--looks grating,beetle,eggsac] [--lights sun-hdri,area,point-camera]
-        [--resolution 360x270] [--samples 64] [--out-dir docs/looks] [--md docs/looks.md]
+        [--resolution 400x300] [--samples 64] [--out-dir docs/looks] [--md docs/looks.md]
 
 Looks (tables built here from the repository's own synthetic scans):
 
@@ -18,7 +18,8 @@ Lights (each on a grey floor, Blender's default AgX view, OpenImageDenoise):
   bundled forest HDRI;
 * ``area``: one 1.5 m square area light of 250 W, 4 m away beside the camera
   (55° from the zenith), and a dim grey world;
-* ``point-camera``: a point light at the camera (the paper's Fig. 9), black world.
+* ``point-camera``: a point light at the camera (the paper's Fig. 9), black world:
+  3 kW, 18 kW for the egg sac (``make demo``'s lamp).
 
 Writes one PNG per look and light to ``--out-dir`` and the gallery page
 ``--md`` with the command that renders each image; prints a JSON line per
@@ -150,7 +151,8 @@ def render_look(look: str, light: str, tables: Path, size: tuple[int, int], samp
         ss.add_area(scene, 55, -55, 4.0, 250.0, shape="SQUARE", size=1.5)  # beside the camera
         _grey_world(scene, 0.03)
     else:
-        ss.add_point(scene, cam.location.copy(), 3000.0)
+        # The egg sac's relative units put its colour at ~5 % of the highlight: the demo's 18 kW.
+        ss.add_point(scene, cam.location.copy(), 18000.0 if look == "eggsac" else 3000.0)
         scene.world = None
     kwargs: dict = {}
     if look == "beetle":
@@ -193,7 +195,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p = argparse.ArgumentParser()
     p.add_argument("--looks", default=",".join(LOOKS))
     p.add_argument("--lights", default=",".join(LIGHTS))
-    p.add_argument("--resolution", default="360x270")
+    p.add_argument("--resolution", default="400x300")
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--out-dir", default=str(ROOT / "docs" / "looks"))
     p.add_argument("--md", default=str(ROOT / "docs" / "looks.md"), help="gallery page ('' writes none)")
