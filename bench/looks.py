@@ -8,7 +8,7 @@ Looks (tables built here from the repository's own synthetic scans):
 * ``grating``: the *Plain Grating* preset (a 1 µm sinusoidal grating in air,
   surface n 1.5) on a sphere: rainbow orders;
 * ``beetle``: a beetle-like shell (an ellipsoid) with the egg-sac-like scan in
-  air, Period Scale painted from 0.9 to 1.4 by a noise texture (a bigger scale
+  air, Period Scale painted from 1.0 to 1.9 by a noise texture (a bigger scale
   pushes the colour from violet towards green) over a dark chitin base layer;
 * ``eggsac``: the *Egg Sac in Water* preset (the paper's set-up) on the tube.
 
@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import math
 import shutil
 import sys
 import tempfile
@@ -60,12 +61,37 @@ LOOKS = {
     "grating": ("Grating in sunlight", "sphere",
                 "*Plain Grating* preset: 1 µm sinusoidal grating in air, surface n 1.5"),
     "beetle": ("Beetle-like shell, painted Period Scale", "sphere",
-               "egg-sac-like scan in air, Period Scale 0.9–1.4 from a noise texture, dark chitin base"),
+               "egg-sac-like scan in air, Period Scale 1.0–1.9 from a noise texture, dark chitin base"),
     "eggsac": ("The paper's egg sac in water", "tube", "*Egg Sac in Water* preset (μ 230 nm, water n 1.33)"),
 }
 #: What an artist sees in each look (written after looking at the images; kept with the script
 #: so that the page it writes says it too).
-NOTES: dict[str, str] = {}
+NOTES: dict[str, str] = {
+    "grating": (
+        "*Looked at:* a black glass ball with small rainbow fringes beside each highlight (the ±1 orders of "
+        "the 1 µm grating); under the area light two tinted copies of the light's square hug its reflection, "
+        "under the point light two coloured dots flank the highlight.  It reads as a dark marble with a faint "
+        "holographic fringe, not as holographic foil: the colour covers a few per cent of the sphere.  The "
+        "grating follows the UV sphere's meridians (UV tangent)."),
+    "beetle": (
+        "*Looked at:* a dark brown shell with a blue-violet sheen towards the rim and mottled patches where "
+        "the painted Period Scale varies; only the largest scales (about 1.8–1.9) turn it yellow-green, and "
+        "only under the point light at the camera.  It looks like a dark beetle with an oily rim rather than "
+        "a jewel beetle: the colour is weak against the highlight, and the noise texture's blotches read as "
+        "stains, not the fine grain of real elytra.  Under the area light the soft highlight and the sheen "
+        "are clean (the area light on the direct path)."),
+    "eggsac": (
+        "*Looked at:* a black rod with a warm highlight line; deep-blue flanks show under the 18 kW point "
+        "light at the camera (the paper's Fig. 9 geometry), under the sun and the area light it is almost "
+        "black.  The real egg sac is a pale, translucent jelly: with no base layer and no translucency this "
+        "reads as black glass, not what an artist expects from the name."),
+}
+#: Said once, above the looks.
+CAVEAT = (
+    "All three look like dark glass on a bright floor: the structural colour is small against the "
+    "highlight in the tables' relative units, and Strength above 1 still took the highlight away on the "
+    "tree these were rendered on (main at 85b477b, before Strength became a pure gain and an imported scan "
+    "got a visible base layer); rerun the command after that lands.")
 #: Light rig name → title.
 LIGHTS = {"sun-hdri": "sun + forest HDRI", "area": "area light", "point-camera": "point light at the camera"}
 
@@ -141,6 +167,9 @@ def render_look(look: str, light: str, tables: Path, size: tuple[int, int], samp
     ob = ss.add_mesh(scene, mesh)
     if look == "beetle":
         ob.scale = (1.0, 0.72, 0.55)
+    if mesh == "tube":
+        # The tube's axis across the camera's view: its normals then face the camera and the lamps.
+        ob.rotation_euler.z = math.radians(-30.0)
     floor_z = -0.5 if mesh == "tube" else -ob.scale.z
     _floor(scene, floor_z)
     cam = ss.add_camera(scene, 62, -30, mesh)
@@ -156,12 +185,12 @@ def render_look(look: str, light: str, tables: Path, size: tuple[int, int], samp
         scene.world = None
     kwargs: dict = {}
     if look == "beetle":
-        kwargs = dict(period_scale_range=(0.9, 1.4), base_color=(0.02, 0.012, 0.006), base_alpha=0.35)
+        kwargs = dict(period_scale_range=(1.0, 1.9), base_color=(0.02, 0.012, 0.006), base_alpha=0.35)
     if mesh == "sphere" and "tangent" in inspect.signature(scm.apply_material).parameters:
         kwargs["tangent"] = "z"  # grating lines around the vertical axis: no pinch at the UV sphere's poles
     mat = scm.apply_material(ob, str(tables), **kwargs)
     if look == "beetle":
-        _paint_period_scale(mat, 0.9, 1.4)
+        _paint_period_scale(mat, 1.0, 1.9)
     t0 = time.perf_counter()
     stats = render_scene(scene, str(out))
     return {"look": look, "light": light, "output": str(out), "seconds": time.perf_counter() - t0,
@@ -179,7 +208,8 @@ def write_md(path: Path, out_dir: Path, args: argparse.Namespace, looks: list[st
              "Presets an artist starts from, each under three ordinary lights: a sun with Blender's bundled forest",
              "HDRI, one area light, a point light at the camera.  Grey floor, Blender's default AgX view,",
              f"{args.samples} samples with OpenImageDenoise, {args.resolution}.  All images: "
-             "`.venv/bin/python bench/looks.py` (the command under each image renders it alone).", ""]
+             "`.venv/bin/python bench/looks.py` (the command under each image renders it alone).", "",
+             CAVEAT, ""]
     for look in looks:
         title, _mesh, what = LOOKS[look]
         lines += [f"## {title}", "", what + ".", ""]
