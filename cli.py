@@ -69,9 +69,11 @@ def _angles(text: str, name: str) -> tuple[float, float]:
         raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)") from None
     if len(parts) != 2 or not all(math.isfinite(p) for p in parts):
         raise UserError(f"{name}: '{text}' is not θ,φ in degrees (e.g. 60,180)")
-    theta = LIMITS["theta_deg"]
+    theta, phi = LIMITS["theta_deg"], LIMITS["phi_deg"]
     if not theta.lo <= parts[0] <= theta.hi:
         raise UserError(f"{name}: θ = {parts[0]:g}° is outside {theta.lo:g}..{theta.hi:g} (directions point away from the surface)")
+    if not phi.lo <= parts[1] <= phi.hi:
+        raise UserError(f"{name}: φ = {parts[1]:g}° is outside {phi.lo:g}..{phi.hi:g}")
     return parts[0], parts[1]
 
 
@@ -216,20 +218,20 @@ def build_params_from_args(args: argparse.Namespace):
     from .precompute.params import BuildParams, parse_medium
 
     kw: dict[str, object] = {}
-    if getattr(args, "period_mean", None):
+    if getattr(args, "period_mean", None) is not None:
         kw["period_mean_m"] = parse_length_option(args.period_mean, "period_mean_m", "--period-mean")
-    if getattr(args, "period_std", None):
+    if getattr(args, "period_std", None) is not None:
         kw["period_std_m"] = parse_length_option(args.period_std, "period_std_m", "--period-std")
-    if getattr(args, "filter", None):
+    if getattr(args, "filter", None) is not None:
         kw["filter"] = args.filter
     if getattr(args, "layers_sigma", None) is not None:
         kw["layers_sigma_per_um"] = check("layers_sigma_per_um", args.layers_sigma, "--layers-sigma")
-    if getattr(args, "coherence_fwhm", None):
+    if getattr(args, "coherence_fwhm", None) is not None:
         kw["coherence_fwhm_m"] = (
             float("inf") if args.coherence_fwhm in ("inf", "off")
             else parse_length_option(args.coherence_fwhm, "coherence_fwhm_m", "--coherence-fwhm")
         )
-    if getattr(args, "medium", None):
+    if getattr(args, "medium", None) is not None:
         kw["medium_ior"] = parse_medium(args.medium)
     if getattr(args, "material_ior", None) is not None:
         kw["material_ior"] = check("material_ior", args.material_ior, "--material-ior")
@@ -242,7 +244,9 @@ def build_params_from_args(args: argparse.Namespace):
     if getattr(args, "no_level", False):
         kw["level"] = False
     if getattr(args, "period_scale_max", None) is not None:
-        kw["period_scale_max"] = float(args.period_scale_max)
+        from .precompute.validate import check_number
+
+        kw["period_scale_max"] = float(check_number(args.period_scale_max, "--period-scale-max", 1.0, 4.0))
     if getattr(args, "model", None):
         kw["model"] = args.model
     if getattr(args, "units", None):
@@ -350,8 +354,11 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     wi = brdf.direction(*_angles(args.wi, "--wi"))
     wo = brdf.direction(*_angles(args.wo, "--wo"))
     lam = np.asarray(_wavelengths(args.wavelengths))
+    from .precompute.limits import check
+
+    c = check("period_scale", args.period_scale, "--period-scale")
+    psi = check("orientation_deg", args.orientation, "--orientation")
     tables = load_tables(args.dir, units=args.units).with_model(args.model)
-    c, psi = args.period_scale, args.orientation
     diff = brdf.diffraction_per_sr(tables, wi, wo, lam, period_scale=c, orientation_deg=psi)
     spec = float(brdf.glossy_per_sr(tables, wi, wo))
     if tables.model == "rayleigh-rice":  # the glossy less what the diffraction scatters
@@ -421,8 +428,11 @@ def cmd_slice(args: argparse.Namespace) -> int:
     out = check_output_file(args.output, "-o", (".png",))
     tables = load_tables(args.dir)
     image = slice_image(tables, theta, phi, args.size)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_png(out, image)
+    from .precompute.errors import os_errors_named
+
+    with os_errors_named(out, "write"):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_png(out, image)
     _emit({"output": str(out.resolve())}, args.json)
     return 0
 
@@ -448,7 +458,8 @@ def add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--point-at-camera", metavar="STRENGTH", help="point light of STRENGTH W at the camera")
     p.add_argument("--hdri", help="equirectangular environment image")
     medium = PARAMS["medium_ior"]
-    p.add_argument(medium.flag, help=f"{medium.description}, for building tables (default: the tables' own, or water)")
+    p.add_argument(medium.flag, help=f"{medium.description}, for building tables (default: the tables' own, or air; "
+                                      "water for the embedded egg-sac scan)")
     for field, default in (("period_mean_m", "the scan's detected period; 230nm for the embedded scan"),
                            ("period_std_m", "30%% of μ; 72nm for the embedded scan")):
         d = PARAMS[field]
@@ -466,6 +477,8 @@ def add_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--direct-spectral-step", metavar="NM",
                    help="direct path reference mode: sum the spectrum every NM nanometres (0.5..100) instead of reading L(s) (0)")
     p.add_argument("--lobe-roughness", help="override the diffraction lobes' Beckmann α, in (0, 1] (default: the glossy α)")
+    p.add_argument("--base-alpha", help="share of the diffuse base layer under the structure, 0..1 "
+                                        "(default: a new material's, 0.1; 0 = structural colour and highlight only)")
     for field in ("model", "units"):
         d = PARAMS[field]
         p.add_argument(d.flag, choices=d.choices, help=f"{d.description} (default: the tables' own)")
@@ -490,12 +503,29 @@ def cmd_render(args: argparse.Namespace) -> int:
     return int(render_cli.run(args) or 0)
 
 
+def check_render_size(resolution: str, samples: int | str, denoise: bool = False) -> tuple[int, int]:
+    """``WxH`` within 1..16384 a side and samples within Cycles' range; the render's memory refused up front."""
+    from .precompute.limits import check_render_memory
+    from .precompute.validate import check_number
+
+    try:
+        w, h = (int(x) for x in str(resolution).lower().split("x"))
+    except ValueError:
+        raise UserError(f"--resolution: '{resolution}' is not WxH (e.g. 128x128)") from None
+    if not (1 <= w <= 16384 and 1 <= h <= 16384):
+        raise UserError(f"--resolution: {w}x{h} is outside 1x1..16384x16384")
+    check_number(samples, "--samples", 1, CYCLES_MAX_SAMPLES, integer=True)
+    check_render_memory("--resolution", (w, h), denoise)  # before bpy is imported
+    return w, h
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Tables and a BRDF slice of the default scan (or FILE), then a render."""
     from .demo import run
     from .precompute.validate import check_folder_target
 
     check_folder_target(args.output, "-o")  # before the scan is read or made
+    check_render_size(args.resolution, args.samples)  # before the tables are built, not at the render after them
     return int(run(args.output, load_scan_or_default(args.file), user_file=args.file is not None,
                    samples=args.samples, resolution=args.resolution) or 0)
 
@@ -568,7 +598,8 @@ def _debug_requested(argv: list[str]) -> bool:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
-    A user error is one line on stderr and exit 2.  Anything else (a bug, or a
+    A user error is one line on stderr and exit 2; so is an error of the system
+    (a full disk, a missing folder, no permission: the path and the cause).  Anything else (a bug, or a
     failure no check foresaw) is one line too, exit 1, naming ``--debug``: with
     ``--debug`` (or ``STRUCTCOLOR_DEBUG=1``) the traceback and every Python
     warning are printed as well; without it warnings are not shown.
@@ -596,9 +627,10 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(exc, BrokenPipeError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `... | head`: the reader left
                 return 141
-            where = f"{exc.filename}: " if exc.filename else ""
-            sys.stderr.write(f"structcolor: {where}{exc.strerror or exc}\n")
-            return 1
+            from .precompute.errors import os_error_line
+
+            sys.stderr.write(f"structcolor: {os_error_line(exc)}\n")
+            return 2
         except MemoryError:
             if debug:
                 traceback.print_exc()
@@ -620,4 +652,15 @@ def _dispatch(argv: list[str]) -> int:
     if extra:  # named by the verb's own parser ("structcolor render: unrecognized arguments: ...")
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    _refuse_empty_values(parser, args)
     return int(args.func(args) or 0)
+
+
+def _refuse_empty_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """An option or argument given as empty text (``--medium ""``, ``brdf ""``) is an error, not its default."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for action in sub.choices[args.command]._actions:
+        value = getattr(args, action.dest, None)
+        if isinstance(value, str) and not value.strip():
+            name = "/".join(action.option_strings) or action.metavar or action.dest
+            raise UserError(f"{name}: empty value; give one or leave the option out")

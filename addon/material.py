@@ -35,6 +35,8 @@ from .fallback import (  # noqa: F401  (re-exported: the group's fallback output
 
 __all__ = [
     "apply_material",
+    "set_tangent",
+    "TANGENT_MODES",
     "ensure_cycles_osl",
     "sync_lights",
     "resolve_mode",
@@ -64,20 +66,33 @@ def check_direct_spectral_step(step_nm: float, name: str = "direct_spectral_step
         raise UserError(f"{name}: {step_nm:g} nm is neither 0 (the table) nor in {lo:g}..{hi:g}")
     return float(step_nm)
 
+#: The base layer a new material starts with: a diffuse neutral under the structure (the pigment
+#: light reaches through the transparent surface), mixed in at a small share, so a first render reads
+#: as a surface with structural colour on it, not as black glass.  Its albedo is their product, 0.02,
+#: a dark pigment (the melanin under a beetle's or a butterfly's structure is darker still); 0.9 of the
+#: structural colour and the highlight is kept.
+DEFAULT_BASE_COLOR = (0.2, 0.2, 0.2)
+DEFAULT_BASE_ALPHA = 0.1
+
 # Group sockets: (name, socket type, default, script input, min, max, description)
 _GROUP_INPUTS = (
     ("Strength", "NodeSocketFloat", 1.0, "Diffraction", 0.0, 20.0,
-     "Brightness of the structural colour: 1 = the paper's normalisation (its peak just reaches the "
-     "highlight of the flat surface, or as far as energy allows); above 1 it reflects more than it receives; 0 turns it off"),
+     "Gain on the structural colour: 1 = the paper's normalisation (its peak just reaches the highlight of "
+     "the flat surface, or as far as energy allows). Below 1 the relief is made shallower and the highlight takes "
+     "back what the colour gives up (energy conserved); above 1 it brightens the colour alone, the highlight stays "
+     "as at 1, so the surface reflects more than it receives (an artistic gain, not energy-conserving); 0 turns it off"),
     ("Glossy", "NodeSocketFloat", 1.0, "Glossy", 0.0, 1.0, "Weight of the glossy highlight (1 = physical)"),
-    ("Base Color", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0), "BaseColor", None, None,
-     "Diffuse colour under the structure (pigment)"),
-    ("Base Alpha", "NodeSocketFloat", 0.0, "BaseAlpha", 0.0, 1.0,
-     "Mix of the base colour: 0 structural colour only, 1 base colour only"),
+    ("Base Color", "NodeSocketColor", (*DEFAULT_BASE_COLOR, 1.0), "BaseColor", None, None,
+     "The base layer: a diffuse colour under the structure, the pigment light reaches through the "
+     "transparent surface (default a dark neutral, so the body reads as a surface, not black glass)"),
+    ("Base Alpha", "NodeSocketFloat", DEFAULT_BASE_ALPHA, "BaseAlpha", 0.0, 1.0,
+     "Share of the base layer: the diffuse base takes this share of the reflection from the structural "
+     "colour and the highlight (energy conserved); 0 structural colour only, 1 base colour only"),
     ("Normal", "NodeSocketVector", None, "Normal", None, None,
      "Shading normal: link a Bump or Normal Map node here (unlinked: the surface normal)"),
     ("Tangent", "NodeSocketVector", None, "Tangent", None, None,
-     "Direction of the scan's X axis on the surface (UV tangent)"),
+     "Direction of the scan's X axis on the surface: the UV tangent, or around an object axis "
+     "(the panel's Grating Direction)"),
     ("Lobes", "NodeSocketInt", 8, "Lobes", 0, int(LIMITS["lobes"].hi),
      "Noise vs speed under environment and bounced light: directions sampled per shading point"),
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, int(LIMITS["lobes"].hi),
@@ -88,7 +103,7 @@ _GROUP_INPUTS = (
     ("Period Scale", "NodeSocketFloat", 1.0, "PeriodScale", 0.5, 2.0,
      "Lateral scale c of the structure (period T → cT), per shading point; tables serve c up to their period_scale_max"),
     ("Orientation", "NodeSocketFloat", 0.0, "Orientation", -360.0, 360.0,
-     "Turn of the grating about the normal (degrees), added to the UV tangent's direction"),
+     "Turn of the grating about the normal (degrees), added to the tangent's direction"),
 )
 #: Shader's Model input per diffraction model name (precompute.brdf.MODELS).
 MODEL_INDEX = {"rayleigh-rice": 0, "paper": 1}
@@ -134,13 +149,15 @@ def osl_support(scene: bpy.types.Scene) -> str | None:
         return (f"{name} cannot run OSL: it shows the preview fallback (colour from the key light's table, "
                 "no shadows on the colour, no environment diffraction); render in Cycles for the full shader")
     if not scene.cycles.shading_system:
-        return ("Open Shading Language is off: Cycles renders the shader black; tick Render Properties ▸ "
-                "Open Shading Language")
+        return ("Open Shading Language is off: Cycles renders the preview fallback (colour from the key light's "
+                "table, no shadows on the colour, no environment diffraction); tick Render Properties ▸ "
+                "Open Shading Language for the full shader")
     if scene.cycles.device == "GPU":
         backend = compute_backend()
         if backend in NO_OSL_BACKENDS:
-            return (f"Cycles cannot run OSL on {backend} (CPU and OptiX only): the structural colour will not "
-                    "render; set Render Properties ▸ Device to CPU (or use OptiX)")
+            return (f"Cycles cannot run OSL on {backend} (CPU and OptiX only): it renders the preview fallback "
+                    "(colour from the key light's table, no environment diffraction); set Render Properties ▸ "
+                    "Device to CPU (or use OptiX) for the full shader")
         if backend == "OPTIX":
             return ("OptiX runs OSL without trace(): the direct lights cast no shadows onto the material "
                     "(CPU renders them)")
@@ -279,6 +296,69 @@ def _build_group(name: str, report: Report | None) -> bpy.types.NodeTree:
     return group
 
 
+#: Where the grating's X axis comes from: the UV map's tangent, or around an object axis.
+TANGENT_MODES = ("uv", "x", "y", "z")
+UV_TANGENT_NODE = "structcolor tangent"
+AXIS_NODE = "structcolor axis"
+AXIS_TANGENT_NODE = "structcolor axis tangent"
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def check_tangent(mode: str) -> str:
+    """``mode`` if it is one of :data:`TANGENT_MODES`, else a UserError naming ``tangent``."""
+    if mode not in TANGENT_MODES:
+        raise UserError(f"tangent: '{mode}' is not one of {', '.join(TANGENT_MODES)}")
+    return mode
+
+
+def set_tangent(mat: bpy.types.Material, mode: str) -> None:
+    """Wire the group's Tangent input from the UV map (``uv``) or around the object's ``x``/``y``/``z`` axis.
+
+    Around an axis a the tangent is ``a × N`` (a in world space, N the shading normal): the grating's
+    X axis runs along the circles about a, so a sphere or a tube needs no careful UVs (at the poles,
+    where a ∥ N, the shader falls back to the surface's own parametric direction).  Both shading
+    paths and the fallback read the one Tangent input.
+    """
+    check_tangent(mode)
+    nt = mat.node_tree
+    gnode = nt.nodes.get(GROUP_NODE)
+    if gnode is None:
+        return
+    if mode == "uv":
+        src = nt.nodes.get(UV_TANGENT_NODE)
+        if src is None:
+            src = nt.nodes.new("ShaderNodeTangent")
+            src.name = UV_TANGENT_NODE
+            src.direction_type = "UV_MAP"
+            src.location = (-300, 0)
+        out = src.outputs["Tangent"]
+    else:
+        axis = nt.nodes.get(AXIS_NODE)
+        if axis is None:
+            axis = nt.nodes.new("ShaderNodeVectorTransform")
+            axis.name = axis.label = AXIS_NODE
+            axis.vector_type = "VECTOR"
+            axis.convert_from = "OBJECT"
+            axis.convert_to = "WORLD"
+            axis.location = (-500, -200)
+        axis.inputs["Vector"].default_value = _AXES[mode]
+        cross = nt.nodes.get(AXIS_TANGENT_NODE)
+        if cross is None:
+            geo = nt.nodes.new("ShaderNodeNewGeometry")
+            geo.location = (-500, -350)
+            cross = nt.nodes.new("ShaderNodeVectorMath")
+            cross.name = cross.label = AXIS_TANGENT_NODE
+            cross.operation = "CROSS_PRODUCT"
+            cross.location = (-300, -250)
+            nt.links.new(axis.outputs["Vector"], cross.inputs[0])
+            nt.links.new(geo.outputs["Normal"], cross.inputs[1])
+        out = cross.outputs["Vector"]
+    sock = gnode.inputs["Tangent"]
+    if not (sock.is_linked and sock.links[0].from_socket == out):
+        nt.links.new(out, sock)
+    mat["structcolor_tangent"] = mode
+
+
 def apply_material(
     obj: bpy.types.Object,
     table_dir: str,
@@ -288,7 +368,7 @@ def apply_material(
     lobes_diffuse: int = 2,
     mode: str = "auto",
     base_color: tuple[float, float, float] | None = None,
-    base_alpha: float = 0.0,
+    base_alpha: float | None = None,
     direct_spectral_step: float = 0.0,
     strength: float | None = None,
     slot: int | None = None,
@@ -300,13 +380,15 @@ def apply_material(
     orientation_deg: float = 0.0,
     period_scale_range: tuple[float, float] | None = None,
     sync: bool = True,
+    tangent: str | None = None,
 ) -> bpy.types.Material:
     """Give ``obj`` the structcolor material for the tables in ``table_dir``.
 
     ``direct_spectral_step`` (nm): 0 makes the direct path read the table L(s);
     0.5–100 makes it sum the spectrum at that fixed Δλ instead (the paper's
     pixel shader: a reference mode, slower).  ``strength`` sets the node's
-    Strength (the diffraction gain; None keeps it).  The material goes into
+    Strength (the diffraction gain; None keeps it); ``base_color`` and ``base_alpha`` the base
+    layer's (None keeps the node's: :data:`DEFAULT_BASE_COLOR`, :data:`DEFAULT_BASE_ALPHA` on a new material).  The material goes into
     material slot ``slot`` (default: the active slot; a new slot when the
     object has none).  ``setup_render`` switches the scene to Cycles + OSL
     (never the device).  ``model`` (``rayleigh-rice`` | ``paper``) must be
@@ -321,7 +403,10 @@ def apply_material(
     (default: ``period_scale`` alone).  The shader also skips unreachable
     lobes per shading point at its own scale.  ``sync`` hands the scene's
     lights to the material now (:func:`.lights.sync_lights`); a caller that
-    renders next and syncs there passes False.
+    renders next and syncs there passes False.  ``tangent``: the grating's X
+    axis from the UV map (``uv``) or around the object's ``x``, ``y`` or
+    ``z`` axis (:func:`set_tangent`; no UV map needed); None keeps the
+    material's choice (a new material: ``uv``).
 
     Re-applying with the same ``name`` updates the material and its node group
     in place (no ``.001`` copies).  Raises :class:`UserError` for a mesh
@@ -335,9 +420,14 @@ def apply_material(
     direct_spectral_step = check_direct_spectral_step(direct_spectral_step)
     if obj is None or obj.type != "MESH":
         raise UserError(f"{getattr(obj, 'name', obj)}: not a mesh object")
+    if tangent is not None:
+        check_tangent(tangent)
     uv = obj.data.uv_layers.active
-    if uv is None:
-        raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction")
+    existing = bpy.data.materials.get(name)
+    chosen = tangent or (existing.get("structcolor_tangent", "uv") if existing is not None else "uv")
+    if uv is None and chosen == "uv":
+        raise UserError(f"{obj.name}: mesh has no UV map; add one (UV > Unwrap) so the grating has a direction, "
+                        "or set the tangent around an object axis (tangent='z')")
     d, manifest = _read_manifest(table_dir)
     scene = bpy.context.scene
     if hasattr(bpy.utils, "expose_bundled_modules"):
@@ -402,7 +492,8 @@ def apply_material(
     if model_index != MODEL_INDEX["rayleigh-rice"] or manifest.get("diffraction_visible", True) is False:
         sigma2 = 0.0
     keep_rgb = tuple(float(x) for x in specular_loss_rgb(sigma2, (0.0, 0.0, 1.0), (0.0, 0.0, 1.0), float(sh["n1"])))
-    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"], specular_keep=keep_rgb)
+    fallback.set_tables(group, d / files["direct"], sh, manifest["direct"]["s_max"], specular_keep=keep_rgb,
+                        levels=tuple(manifest["direct"]["blur_levels"]), resolution=manifest["direct"]["resolution"])
 
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     nt = mat.node_tree  # Blender 5: every material has a node tree (use_nodes is deprecated)
@@ -412,7 +503,7 @@ def apply_material(
         # user's links into the group (a bump map, a base colour texture) survive.
         nt.nodes.clear()
         out = nt.nodes.new("ShaderNodeOutputMaterial")
-        out.name = "Output (Cycles)"
+        out.name = CYCLES_OUTPUT
         out.target = "CYCLES"
         out.location = (300, 100)
         out_e = nt.nodes.new("ShaderNodeOutputMaterial")
@@ -423,24 +514,21 @@ def apply_material(
         gnode.name = GROUP_NODE
         gnode.node_tree = group
         gnode.label = "Structural Colour"
-        tan = nt.nodes.new("ShaderNodeTangent")
-        tan.name = "structcolor tangent"
-        tan.direction_type = "UV_MAP"
-        tan.location = (-300, 0)
-        nt.links.new(tan.outputs["Tangent"], gnode.inputs["Tangent"])
         nt.links.new(gnode.outputs["BSDF"], out.inputs["Surface"])
         nt.links.new(gnode.outputs[FALLBACK_OUTPUT], out_e.inputs["Surface"])
     else:
         gnode.node_tree = group
-    tan = nt.nodes.get("structcolor tangent")
-    if tan is not None and tan.uv_map != uv.name:
+    set_tangent(mat, chosen)
+    tan = nt.nodes.get(UV_TANGENT_NODE)
+    if tan is not None and uv is not None and tan.uv_map != uv.name:
         tan.uv_map = uv.name
     gnode.inputs["Lobes"].default_value = int(lobes)
     gnode.inputs["Lobes Diffuse"].default_value = int(lobes_diffuse)
     if base_color is not None:
         c = tuple(base_color)[:3]
         gnode.inputs["Base Color"].default_value = (*c, 1.0)
-    gnode.inputs["Base Alpha"].default_value = float(base_alpha)
+    if base_alpha is not None:
+        gnode.inputs["Base Alpha"].default_value = float(base_alpha)
     gnode.inputs["Model"].default_value = model_index
     if strength is not None:
         gnode.inputs["Strength"].default_value = float(strength)
@@ -483,9 +571,63 @@ def apply_material(
     warn = osl_support(scene)
     if warn:
         _report(report, "WARNING", warn)
+    sync_surface(scene)
     if sync:
         lights.sync_lights(scene, report=report)
     return mat
+
+
+CYCLES_OUTPUT = "Output (Cycles)"
+
+
+def cycles_runs_osl(scene: bpy.types.Scene) -> bool:
+    """Whether Cycles would run OSL for ``scene``: the setting on, and a device that runs it (CPU, OptiX)."""
+    if not scene.cycles.shading_system:
+        return False
+    return not (scene.cycles.device == "GPU" and compute_backend() in NO_OSL_BACKENDS)
+
+
+def _scene_materials(scene: bpy.types.Scene) -> list[bpy.types.Material]:
+    seen: dict[str, bpy.types.Material] = {}
+    for ob in scene.objects:
+        for slot in getattr(ob, "material_slots", ()):
+            m = slot.material
+            if m is not None and _PROP in m.keys() and m.node_tree is not None:
+                seen.setdefault(m.name, m)
+    return list(seen.values())
+
+
+def sync_surface(scene: bpy.types.Scene) -> int:
+    """Wire each structcolor material's Cycles output to the shader, or to the node fallback without OSL.
+
+    Cycles without OSL (the setting off, or a GPU backend that cannot run it) gives the script node no
+    closure, so the material's surface would render black; the group's second output, the plain-node
+    fallback (``fallback.py``), renders there instead, and the OSL shader again once OSL is on.  Only
+    links that differ are changed (a depsgraph handler calls this on every update).  Returns how many
+    materials were rewired.
+    """
+    if scene is None or scene.render.engine != "CYCLES":
+        return 0
+    want = GROUP_OUTPUT_OSL if cycles_runs_osl(scene) else FALLBACK_OUTPUT
+    changed = 0
+    for mat in _scene_materials(scene):
+        nt = mat.node_tree
+        gnode, out = nt.nodes.get(GROUP_NODE), nt.nodes.get(CYCLES_OUTPUT)
+        if gnode is None or out is None or want not in gnode.outputs:
+            continue
+        sock = out.inputs["Surface"]
+        src = gnode.outputs[want]
+        if not sock.is_linked or sock.links[0].from_socket == src:
+            continue
+        if sock.links[0].from_node != gnode:
+            continue  # the user wired something else into the output (or nothing): theirs
+        nt.links.new(src, sock)
+        changed += 1
+    return changed
+
+
+#: The group's OSL output (the full shader).
+GROUP_OUTPUT_OSL = "BSDF"
 
 
 def render_warning(scene: bpy.types.Scene) -> str | None:
@@ -498,6 +640,7 @@ def render_warning(scene: bpy.types.Scene) -> str | None:
 
 @bpy.app.handlers.persistent
 def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
+    sync_surface(scene)
     msg = render_warning(scene)
     if msg:
         import sys
@@ -505,11 +648,56 @@ def _render_init(scene: bpy.types.Scene, *_args: object) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
+_in_surface_sync = False
+
+
+@bpy.app.handlers.persistent
+def _surface_handler(scene: bpy.types.Scene | None = None, *_args: object) -> None:
+    """Follow the OSL setting and the device as the user changes them (viewport renders included)."""
+    global _in_surface_sync
+    if _in_surface_sync:
+        return
+    _in_surface_sync = True
+    try:
+        scene = scene if isinstance(scene, bpy.types.Scene) else getattr(bpy.context, "scene", None)
+        sync_surface(scene)
+    finally:
+        _in_surface_sync = False
+
+
+_SURFACE_HANDLERS = ("depsgraph_update_post", "load_post")
+#: Owner of the message-bus subscriptions: ticking Open Shading Language or changing the device in the
+#: UI tags no depsgraph update (measured on bpy 5.3), so the viewport would keep the old surface.
+_MSGBUS_OWNER = object()
+
+
+def _subscribe_osl_settings() -> None:
+    settings = getattr(bpy.types, "CyclesRenderSettings", None)
+    if settings is None:
+        return
+    bpy.msgbus.clear_by_owner(_MSGBUS_OWNER)
+    for prop in ("shading_system", "device"):
+        bpy.msgbus.subscribe_rna(key=(settings, prop), owner=_MSGBUS_OWNER, args=(), notify=_surface_handler)
+
+
+@bpy.app.handlers.persistent
+def _load_post(*_args: object) -> None:
+    _subscribe_osl_settings()  # a file load clears the message bus
+
+
 def register_handlers() -> None:
-    """Keep the shader's light parameters in sync (:func:`.lights.register_handlers`); warn at render time."""
+    """Keep the shader's light parameters in sync (:func:`.lights.register_handlers`); warn at render time;
+    wire the surface to the node fallback while Cycles cannot run OSL (:func:`sync_surface`)."""
     lights.register_handlers()
     if _render_init not in bpy.app.handlers.render_init:
         bpy.app.handlers.render_init.append(_render_init)
+    for name in _SURFACE_HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        if _surface_handler not in lst:
+            lst.append(_surface_handler)
+    if _load_post not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(_load_post)
+    _subscribe_osl_settings()
 
 
 def unregister_handlers() -> None:
@@ -517,3 +705,10 @@ def unregister_handlers() -> None:
     lights.unregister_handlers()
     while _render_init in bpy.app.handlers.render_init:
         bpy.app.handlers.render_init.remove(_render_init)
+    for name in _SURFACE_HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        while _surface_handler in lst:
+            lst.remove(_surface_handler)
+    while _load_post in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_load_post)
+    bpy.msgbus.clear_by_owner(_MSGBUS_OWNER)

@@ -19,7 +19,7 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
-from ..precompute.errors import UserError
+from ..precompute.errors import UserError, os_error_line
 from . import jobs, portable, state
 from .properties import MATERIAL_MARKER, active_material, copy_settings, is_structcolor, settings_for
 from .state import build_params, in_blender_terms as _in_blender_terms, load_scan_into, scan_spec
@@ -103,7 +103,9 @@ class STRUCTCOLOR_OT_import_scan(bpy.types.Operator):
             settings.channel = chosen
         if not load_scan_into(settings, report=self.report):
             return {"CANCELLED"}
-        self.report({"INFO"}, f"structcolor: {settings.status}, period {settings.detected_period_nm:.0f} nm")
+        found = (f"detected period {settings.detected_period_nm:.0f} nm" if settings.detected_period_nm > 0
+                 else "no clear period, so the band stays as set")
+        self.report({"INFO"}, f"structcolor: {settings.status}; {found}")
         return {"FINISHED"}
 
 
@@ -184,6 +186,8 @@ class _TableBuild:
     def _fail(self, exc: BaseException) -> set[str]:
         if isinstance(exc, UserError):
             self.report({"ERROR"}, _in_blender_terms(str(exc)))
+        elif isinstance(exc, OSError):  # the system refused a file (disk full, permission): the path and why
+            self.report({"ERROR"}, f"structcolor: {os_error_line(exc)}")
         else:
             traceback.print_exception(exc)
             self.report({"ERROR"}, f"structcolor: {type(exc).__name__}: {exc} (details in the system console)")
@@ -323,9 +327,10 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
             self.report({"ERROR"}, "no mesh selected: select the meshes to give the structcolor material")
             return False
         no_uv = [o.name for o in meshes if not o.data.uv_layers]
-        if len(no_uv) == len(meshes):
+        if len(no_uv) == len(meshes) and settings_for(context).tangent == "UV":
             self.report({"ERROR"}, f"{', '.join(no_uv)}: no UV map (the diffraction direction follows the UVs); "
-                        "add one with Edit Mode ▸ UV ▸ Unwrap or Object Data Properties ▸ UV Maps ▸ +")
+                        "add one with Edit Mode ▸ UV ▸ Unwrap or Object Data Properties ▸ UV Maps ▸ +, "
+                        "or set Grating Direction around an object axis")
             return False
         return _ensure_render(context.scene, self.setup_render, self.report)
 
@@ -337,7 +342,7 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
             return {"CANCELLED"}
         settings = settings_for(context)
         meshes = _selected_meshes(context)
-        skipped = [o.name for o in meshes if not o.data.uv_layers]
+        skipped = [o.name for o in meshes if not o.data.uv_layers and settings.tangent == "UV"]
         current = active_material(context)
         if is_structcolor(current):
             name = current.name  # edit the active structcolor material in place
@@ -360,6 +365,7 @@ class STRUCTCOLOR_OT_apply(_TableBuild, bpy.types.Operator):
                 direct_spectral_step=_direct_step(settings.direct_step_nm),
                 setup_render=self.setup_render,
                 report=lambda level, msg: self.report({level}, msg),
+                tangent=settings.tangent.lower(),
             )
             mat[MATERIAL_MARKER] = str(folder)  # also set by apply_material; ours either way
             name = mat.name
@@ -381,7 +387,11 @@ class STRUCTCOLOR_OT_clear_cache(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        freed, kept = jobs.clear_cache(_tables_in_use())
+        try:
+            freed, kept = jobs.clear_cache(_tables_in_use())
+        except OSError as exc:
+            self.report({"ERROR"}, f"structcolor: {os_error_line(exc)}")
+            return {"CANCELLED"}
         self.report({"INFO"}, f"structcolor: freed {jobs.human_size(freed)}"
                     + (f"; kept {kept} table set(s) used by this file" if kept else ""))
         return {"FINISHED"}
@@ -462,8 +472,11 @@ class STRUCTCOLOR_OT_preset_save(bpy.types.Operator):
 
         try:
             path = save_preset(settings_for(context), self.name, self.description, self.overwrite)
-        except (UserError, OSError) as exc:
+        except UserError as exc:
             self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except OSError as exc:
+            self.report({"ERROR"}, f"structcolor: preset '{self.name}': {os_error_line(exc)}")
             return {"CANCELLED"}
         settings_for(context).preset = self.name
         self.report({"INFO"}, f"structcolor: saved preset '{self.name}' to {path}")

@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", default="", help="write the results as JSON to this file")
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench-"))
-    tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    tables = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))
     egg = write_tables(tables, tmp / "egg")
     sh = tables.manifest["shading"]
     out = str(tmp / "r.exr")
@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> dict:
             scm.SHADER_PATH = path
             try:
                 scene, ob = sc._patch_scene(args, (60, 0), (60, 0))
-                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8)
+                mat = scm.apply_material(ob, str(egg), mode="lobes", lobes=8, base_alpha=0.0)
                 if name in TILED:
                     scm.script_node(mat).inputs["AliasTable"].default_value = str(alias_file)
                 t = [sc.timed_render(scene, out) for _ in range(2)]

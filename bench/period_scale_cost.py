@@ -90,7 +90,7 @@ CONFIGS = (
 
 
 def _apply(ob, tables, mode, kind):
-    mat = scm.apply_material(ob, str(tables), mode=mode, lobes=8, period_scale=1.2 if kind == "const" else 1.0)
+    mat = scm.apply_material(ob, str(tables), mode=mode, lobes=8, period_scale=1.2 if kind == "const" else 1.0, base_alpha=0.0)
     if kind == "image":
         link_image(mat, "Period Scale", 1.0, 1.2)
     elif kind == "noise":
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="structcolor-bench17-"))
     egg = tmp / "egg"
     write_tables(build_tables(egg_sac_like(size_px=512 if args.quick else 1536, extent_m=24e-6 if args.quick else 72e-6),
-                              BuildParams(period_mean_m=230e-9, period_std_m=72e-9)), egg)
+                              BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9)), egg)
     g190 = tmp / "g190w"
     write_tables(build_tables(sinusoidal_grating(190e-9, 20e-9, size_px=256),
                               BuildParams(period_mean_m=190e-9, period_std_m=10e-9, medium_ior=1.33, resolution=256)), g190)
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     def skip_scene(kind, skip):
         scene, ob = _patch_scene(args, (70, 180), (10, 180))
-        mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8)
+        mat = scm.apply_material(ob, str(g190), mode="lobes", lobes=8, base_alpha=0.0)
         scm.script_node(mat).inputs["SkipUnreachable"].default_value = skip
         if kind == "image":
             link_image(mat, "Period Scale", 1.0, 1.6)

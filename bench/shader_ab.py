@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> dict:
         sizes = {name: oso_lines(path) for name, path in shaders.items()}
         print(json.dumps({"rev": args.rev, "oso_lines": sizes}))
         return sizes
-    tables = build_tables(egg_sac_like(), BuildParams(period_mean_m=230e-9, period_std_m=72e-9))
+    tables = build_tables(egg_sac_like(), BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9))
     egg = write_tables(tables, tmp / "egg")
     sh = tables.manifest["shading"]
     out = str(tmp / "r.exr")
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> dict:
                 else:
                     scm.SHADER_PATH = shaders[name.rsplit(" ", 1)[1]]
                     try:
-                        scm.apply_material(ob, str(egg), mode=name.split()[0], lobes=8)
+                        scm.apply_material(ob, str(egg), mode=name.split()[0], lobes=8, base_alpha=0.0)
                     finally:
                         scm.SHADER_PATH = shipped
                 times.setdefault(name, []).append(min(sc.render_scene(scene, out)["seconds"] for _ in range(2)))

@@ -33,13 +33,13 @@ except ImportError:
 with tempfile.TemporaryDirectory() as tmp:
     d = Path(tmp) / "tables"
     hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
                                               direct_resolution=32)), d)
     calls = []
     real = owner.sync_lights
     owner.sync_lights = lambda *a, **k: calls.append(1) or real(*a, **k)
     material.register_handlers()
-    rc = render_cli.main([str(d), "-o", str(Path(tmp) / "r.exr"), "--sun", "45,0,3", "--mode", "direct",
+    rc = render_cli.main([str(d), "-o", str(Path(tmp) / "r.exr"), "--base-alpha", "0", "--sun", "45,0,3", "--mode", "direct",
                           "--samples", "1", "--resolution", "4x4"])
     material.unregister_handlers()
     print(f"light syncs per render: {len(calls)} (exit {rc}; sync in {owner.__name__})")

@@ -35,7 +35,7 @@ from .direct_table import (
 )
 from .errors import UserError
 from .first_order import first_order_check, white_furnace
-from .heightfield import HeightField, check_plausible_heights
+from .heightfield import HeightField, check_plausible_heights, check_plausible_scan
 from .limits import check, check_band, check_build_memory
 from .hemisphere_blur import blur_levels_table, level_scales
 from .params import VISIBLE_NM, BuildParams, default_period_std_m
@@ -127,6 +127,7 @@ def build_tables(
         model=params.model if model is None else model,
     )
     units, glossy_exponent, model = params.units, params.glossy_exponent, params.model
+    check_plausible_scan(hf)
     check_plausible_heights(hf)
     for px in hf.pixel_size_m:  # a file may read with 1 m steps (unit-less XYZ); tables need an AFM's scale
         check("pixel_size_m", px, f"{hf.source or hf.format}: pixel size",

@@ -27,7 +27,8 @@ AFM_DIR = Path(os.environ.get("STRUCTCOLOR_AFM_DIR", ROOT.parent / "shared" / "a
 # --- tiers: `make test` runs everything, `make test-fast` (-m "not slow") what is left here ----------
 #: Whole modules in the slow tier: renders through Cycles, the bench scripts, packaging the extension.
 SLOW_MODULES = frozenset({
-    "test_area_lights.py", "test_artist.py", "test_bench.py", "test_extension.py", "test_portable.py", "test_render.py",
+    "test_area_lights.py", "test_artist.py", "test_bench.py", "test_extension.py", "test_look.py", "test_portable.py",
+    "test_render.py", "test_render_tables.py",
     "test_shader.py", "test_shader_formulas.py", "test_shader_hard_cases.py", "test_shader_period_scale.py",
 })
 #: Single tests (node ids with or without parameters, or a class) that take a second or more on the
@@ -43,6 +44,9 @@ SLOW_TESTS = frozenset({
     "test_fuzz.py::test_subprocess_build_refused_under_a_small_address_space",
     "test_fuzz.py::test_subprocess_nid_huge_group_count_reads_quickly",
     "test_lights.py::test_spot_is_a_point_light_times_blenders_cone",  # Cycles renders
+    "test_manifest_schema.py::test_every_field_damaged_gives_one_line_or_the_same_result",  # 420 brdf runs
+    "test_os_errors.py::test_file_size_limit_is_one_line_without_traceback",  # the script under RLIMIT_FSIZE
+    "test_os_errors.py::test_render_memory_is_refused_up_front",  # the script under RLIMIT_AS
     "test_period_scale.py::test_period_scale_lobes_equal_rescaled_scan",
     "test_period_scale.py::test_cli_build_and_brdf_take_the_scale",
     "test_cli.py::test_user_errors_exit_2_with_one_line[args2-period-mean]",  # generates the default 1536² scan first
@@ -167,7 +171,7 @@ def egg_1536_tables(egg_1536, tmp_path_factory: pytest.TempPathFactory) -> Path:
     from structcolor.precompute.tables import build_tables, write_tables
 
     d = tmp_path_factory.mktemp("egg1536") / "tables"
-    write_tables(build_tables(egg_1536, BuildParams(**EGG_BAND)), d)
+    write_tables(build_tables(egg_1536, BuildParams(**EGG_BAND, medium_ior=1.33)), d)
     return d
 
 
@@ -183,6 +187,6 @@ def small_egg_tables(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     d = tmp_path_factory.mktemp("small_egg") / "tables"
     hf = egg_sac_like(size_px=128, extent_m=10e-6)
-    write_tables(build_tables(hf, BuildParams(period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
+    write_tables(build_tables(hf, BuildParams(medium_ior=1.33, period_mean_m=230e-9, period_std_m=72e-9, resolution=32,
                                               direct_resolution=32)), d)
     return d
