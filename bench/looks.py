@@ -18,8 +18,7 @@ Lights (each on a grey floor, Blender's default AgX view, OpenImageDenoise):
   bundled forest HDRI;
 * ``area``: one 1.5 m square area light of 250 W, 4 m away beside the camera
   (55° from the zenith), and a dim grey world;
-* ``point-camera``: a point light at the camera (the paper's Fig. 9), black world:
-  3 kW, 18 kW for the egg sac (``make demo``'s lamp).
+* ``point-camera``: a 3 kW point light at the camera (the paper's Fig. 9), black world.
 
 Writes one PNG per look and light to ``--out-dir`` and the gallery page
 ``--md`` with the command that renders each image; prints a JSON line per
@@ -62,36 +61,38 @@ LOOKS = {
                 "*Plain Grating* preset: 1 µm sinusoidal grating in air, surface n 1.5"),
     "beetle": ("Beetle-like shell, painted Period Scale", "sphere",
                "egg-sac-like scan in air, Period Scale 1.0–1.9 from a noise texture, dark chitin base"),
-    "eggsac": ("The paper's egg sac in water", "tube", "*Egg Sac in Water* preset (μ 230 nm, water n 1.33)"),
+    "eggsac": ("The paper's egg sac in water", "tube",
+               "*Egg Sac in Water* preset (μ 230 nm, water n 1.33), Strength 4, the default base layer"),
 }
 #: What an artist sees in each look (written after looking at the images; kept with the script
 #: so that the page it writes says it too).
 NOTES: dict[str, str] = {
     "grating": (
-        "*Looked at:* a black glass ball with small rainbow fringes beside each highlight (the ±1 orders of "
-        "the 1 µm grating); under the area light two tinted copies of the light's square hug its reflection, "
-        "under the point light two coloured dots flank the highlight.  It reads as a dark marble with a faint "
-        "holographic fringe, not as holographic foil: the colour covers a few per cent of the sphere.  The "
-        "grating follows the UV sphere's meridians (UV tangent)."),
+        "*Looked at:* a dark grey ball (the default base layer) with small rainbow fringes beside each "
+        "highlight, the ±1 orders of the 1 µm grating: under the area light two tinted copies of the "
+        "light's square hug its reflection, under the point light two coloured dots flank the highlight, "
+        "under the sun they sit in the forest's reflection.  It reads as grey plastic with a faint "
+        "holographic fringe, not as holographic foil: the colour covers a few per cent of the ball.  The "
+        "grating runs around the vertical axis (axis tangent), so no pinch at the poles."),
     "beetle": (
         "*Looked at:* a dark brown shell with a blue-violet sheen towards the rim and mottled patches where "
         "the painted Period Scale varies; only the largest scales (about 1.8–1.9) turn it yellow-green, and "
         "only under the point light at the camera.  It looks like a dark beetle with an oily rim rather than "
         "a jewel beetle: the colour is weak against the highlight, and the noise texture's blotches read as "
         "stains, not the fine grain of real elytra.  Under the area light the soft highlight and the sheen "
-        "are clean (the area light on the direct path)."),
+        "are clean, no speckle (the area light on the direct path)."),
     "eggsac": (
-        "*Looked at:* a black rod with a warm highlight line; deep-blue flanks show under the 18 kW point "
-        "light at the camera (the paper's Fig. 9 geometry), under the sun and the area light it is almost "
-        "black.  The real egg sac is a pale, translucent jelly: with no base layer and no translucency this "
-        "reads as black glass, not what an artist expects from the name."),
+        "*Looked at:* a dark grey rod with steel-blue bands along both flanks and a warm highlight line, "
+        "under all three lights (Strength 4; at Strength 1 the blue is hard to see beside the base layer). "
+        "It reads as blued steel or anodised metal: the real egg sac is a pale, translucent jelly, and "
+        "there is no translucency here, so the name promises more than the look gives."),
 }
 #: Said once, above the looks.
 CAVEAT = (
-    "All three look like dark glass on a bright floor: the structural colour is small against the "
-    "highlight in the tables' relative units, and Strength above 1 still took the highlight away on the "
-    "tree these were rendered on (main at 85b477b, before Strength became a pure gain and an imported scan "
-    "got a visible base layer); rerun the command after that lands.")
+    "On the whole these look like dark glass or grey plastic with a coloured sheen: the structural colour "
+    "is small against the highlight in the tables' relative units, so an artist raises Strength (a gain on "
+    "the diffraction alone) as the egg sac does.  Rendered on this tree merged with main at a46cdf3 "
+    "(the default base layer, air, the axis tangent).")
 #: Light rig name → title.
 LIGHTS = {"sun-hdri": "sun + forest HDRI", "area": "area light", "point-camera": "point light at the camera"}
 
@@ -180,14 +181,17 @@ def render_look(look: str, light: str, tables: Path, size: tuple[int, int], samp
         ss.add_area(scene, 55, -55, 4.0, 250.0, shape="SQUARE", size=1.5)  # beside the camera
         _grey_world(scene, 0.03)
     else:
-        # The egg sac's relative units put its colour at ~5 % of the highlight: the demo's 18 kW.
-        ss.add_point(scene, cam.location.copy(), 18000.0 if look == "eggsac" else 3000.0)
+        ss.add_point(scene, cam.location.copy(), 3000.0)
         scene.world = None
     kwargs: dict = {}
     if look == "beetle":
         kwargs = dict(period_scale_range=(1.0, 1.9), base_color=(0.02, 0.012, 0.006), base_alpha=0.35)
     if mesh == "sphere" and "tangent" in inspect.signature(scm.apply_material).parameters:
         kwargs["tangent"] = "z"  # grating lines around the vertical axis: no pinch at the UV sphere's poles
+    if look == "eggsac":
+        # The colour's peak is ~5 % of the highlight in relative units: Strength (a gain on the
+        # diffraction alone) brings it up beside the base layer, as an artist would.
+        kwargs["strength"] = 4.0
     mat = scm.apply_material(ob, str(tables), **kwargs)
     if look == "beetle":
         _paint_period_scale(mat, 1.0, 1.9)
