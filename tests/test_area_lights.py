@@ -128,8 +128,10 @@ def test_points_behind_the_light_plane_get_nothing(egg_tables, tmp_path):
 def test_patch_diffraction_matches_converged_lobes(egg_tables, tmp_path):
     """Back-scatter from a flat patch under a disk light: the direct path's mean = the lobes' within 3 % + 3 SE."""
     light = dict(theta_deg=60.0, phi_deg=0.0, distance=3.0, power_w=400.0, shape="DISK", size=1.0)
-    d, _ = _render(tmp_path, egg_tables, mode="direct", camera=(60, 0), light=light, samples=16, res=48)
-    lo, _ = _render(tmp_path, egg_tables, mode="lobes", camera=(60, 0), light=light, samples=2048, res=48)
+    # No base layer: the diffraction alone is compared.
+    d, _ = _render(tmp_path, egg_tables, mode="direct", camera=(60, 0), light=light, samples=16, res=48, base=0.0)
+    lo, _ = _render(tmp_path, egg_tables, mode="lobes", camera=(60, 0), light=light, samples=2048, res=48,
+                    base=0.0)
     ref = lo.mean(axis=0)
     se = (d - lo).std(axis=0, ddof=1) / math.sqrt(len(d))  # paired: the lobes' noise, the view's variation cancels
     assert np.all(se < 0.015 * ref), se / ref  # the comparison is meaningful at 3 %
@@ -140,7 +142,7 @@ def test_patch_diffraction_matches_converged_lobes(egg_tables, tmp_path):
 def test_sphere_matches_converged_lobes(egg_tables, tmp_path):
     """A sphere under a disk light (glossy + diffraction): the direct path's mean = the lobes' within 3 % + 3 SE."""
     light = dict(theta_deg=50.0, phi_deg=20.0, distance=4.0, power_w=300.0, shape="DISK", size=1.5)
-    kw = dict(mesh="sphere", camera=(60, 0), light=light, res=64)
+    kw = dict(mesh="sphere", camera=(60, 0), light=light, res=64, base=0.0)  # glossy + diffraction, no base layer
     d, _ = _render(tmp_path, egg_tables, mode="direct", samples=16, **kw)
     a, _ = _render(tmp_path, egg_tables, mode="lobes", samples=1024, seed=1, **kw)
     b, _ = _render(tmp_path, egg_tables, mode="lobes", samples=1024, seed=2, **kw)
@@ -148,12 +150,14 @@ def test_sphere_matches_converged_lobes(egg_tables, tmp_path):
     se = np.sqrt(((a - b) ** 2 / 2.0).sum(axis=0)) / len(a) / math.sqrt(2.0)  # of the two renders' mean
     assert np.all(se < 0.02 * lobes), se / lobes  # the comparison is meaningful at 3 %
     assert np.all(np.abs(d.mean(axis=0) - lobes) <= MEAN_TOL * lobes + 3.0 * se), (d.mean(axis=0), lobes, se)
-    # The diffraction alone (the glossy off): the colour, not the highlight, is held.
+    # The diffraction alone (the glossy off): the colour, not the highlight, is held.  The lobes'
+    # sparkle is heavy-tailed here: 4096 spp for a standard error of 1-2 %.
     d, _ = _render(tmp_path, egg_tables, mode="direct", samples=16, glossy=0.0, **kw)
-    a, _ = _render(tmp_path, egg_tables, mode="lobes", samples=1024, seed=1, glossy=0.0, **kw)
-    b, _ = _render(tmp_path, egg_tables, mode="lobes", samples=1024, seed=2, glossy=0.0, **kw)
+    a, _ = _render(tmp_path, egg_tables, mode="lobes", samples=4096, seed=1, glossy=0.0, **kw)
+    b, _ = _render(tmp_path, egg_tables, mode="lobes", samples=4096, seed=2, glossy=0.0, **kw)
     lobes = 0.5 * (a.mean(axis=0) + b.mean(axis=0))
     se = np.sqrt(((a - b) ** 2 / 2.0).sum(axis=0)) / len(a) / math.sqrt(2.0)
+    assert np.all(se < 0.03 * lobes), se / lobes
     assert np.all(np.abs(d.mean(axis=0) - lobes) <= MEAN_TOL * lobes + 3.0 * se), (d.mean(axis=0), lobes, se)
 
 
