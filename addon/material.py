@@ -94,7 +94,7 @@ _GROUP_INPUTS = (
      "Direction of the scan's X axis on the surface: the UV tangent, or around an object axis "
      "(the panel's Grating Direction)"),
     ("Lobes", "NodeSocketInt", 8, "Lobes", 0, int(LIMITS["lobes"].hi),
-     "Noise vs speed under environment and area light: directions sampled per shading point"),
+     "Noise vs speed under environment and bounced light: directions sampled per shading point"),
     ("Lobes Diffuse", "NodeSocketInt", 2, "LobesDiffuse", 0, int(LIMITS["lobes"].hi),
      "As Lobes (sampled directions), for light bounced off other surfaces"),
     ("Seed", "NodeSocketFloat", 0.0, "Seed", None, None, "Random seed of the sampled directions"),
