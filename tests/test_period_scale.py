@@ -10,7 +10,6 @@ Held against references no one here wrote the c- or ψ-transform for:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
